@@ -1,0 +1,1 @@
+"""The calsim command-line app and the Rerun recording of runs."""

@@ -1,0 +1,13 @@
+"""The typer application object; command modules register on it."""
+
+import typer
+
+app = typer.Typer(
+    name="calsim",
+    help="Robot kinematic-calibration testbed: a MuJoCo virtual laser tracker and identifiers.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+EXIT_INPUT = 2  # bad input: one-line message, no traceback

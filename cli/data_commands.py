@@ -1,0 +1,105 @@
+"""Commands about robots and data: ``robots``, ``simulate``, ``export-mjcf``."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from calsim.models.dataset import atomic_write_texts, check_writable, write_dataset
+from calsim.models.mjcf import build_spec
+from calsim.models.robot import DEFAULT_ROBOT, load_robot, preset_names
+from calsim.sim.poses import DEFAULT_MARGIN_DEG
+from calsim.sim.simulate import simulate as simulate_campaign
+from calsim.sim.tracker import TrackerPlacement
+
+from . import options
+from .app import app
+
+RobotOpt = Annotated[str, typer.Option("--robot", help="Preset name or path to a robot TOML file.")]
+ToolOpt = Annotated[Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: robot file).")]
+ErrorsOpt = Annotated[str, typer.Option("--errors", help="Error set: table2, zero or random.")]
+ErrorSeedOpt = Annotated[Optional[int], typer.Option(help="Seed of the random error set (default: --seed).")]
+LengthOpt = Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")]
+AngleOpt = Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")]
+
+
+@app.command()
+def robots() -> None:
+    """List the robot presets with their DH tables."""
+    console = Console()
+    for name in preset_names():
+        robot = load_robot(name)
+        table = Table(title=f"{name}  (tool offset {list(robot.tool_offset_mm)} mm)")
+        for col in ("joint", "a mm", "alpha deg", "d mm", "theta_off deg", "sign", "range deg"):
+            table.add_column(col, justify="right")
+        for i, j in enumerate(robot.joints):
+            table.add_row(
+                str(i + 1),
+                f"{j.a_mm:g}",
+                f"{math.degrees(j.alpha_rad):g}",
+                f"{j.d_mm:g}",
+                f"{math.degrees(j.theta_offset_rad):g}",
+                f"{j.sign:+d}",
+                f"{math.degrees(j.min_rad):g} .. {math.degrees(j.max_rad):g}",
+            )
+        console.print(table)
+
+
+@app.command()
+def simulate(
+    out: Annotated[Path, typer.Option("--out", help="Measurement CSV to write (sidecar JSON beside it).")],
+    robot: RobotOpt = DEFAULT_ROBOT,
+    errors: ErrorsOpt = "table2",
+    poses: Annotated[int, typer.Option(help="Number of poses to measure.")] = 20,
+    noise_mm: Annotated[Optional[float], typer.Option(help="Isotropic noise sigma per axis, mm.")] = None,
+    noise_model: Annotated[str, typer.Option(help="isotropic or tracker (range-dependent).")] = "isotropic",
+    seed: Annotated[int, typer.Option(help="Seed of poses and noise.")] = 0,
+    error_seed: ErrorSeedOpt = None,
+    error_length_mm: LengthOpt = None,
+    error_angle_rad: AngleOpt = None,
+    tool_offset: ToolOpt = None,
+    tracker_pos: Annotated[Optional[str], typer.Option(help="Tracker position in the base frame, 'x,y,z' mm.")] = None,
+    margin_deg: Annotated[float, typer.Option(help="Keep sampled joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
+) -> None:
+    """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
+    check_writable(out)
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
+    noise = options.noise_model(noise_model, noise_mm)
+    placement = TrackerPlacement()
+    if tracker_pos is not None:
+        placement = TrackerPlacement(options.parse_vector(tracker_pos, 3, "--tracker-pos"), placement.rpy_deg)
+    if poses < 1:
+        raise options.InputError(f"--poses must be at least 1, got {poses}")
+    dataset = simulate_campaign(
+        arm, table, poses, noise=noise, seed=seed, placement=placement, margin_deg=margin_deg,
+        extra_meta={"error_set": errors},
+    )
+    write_dataset(out, dataset)
+    typer.echo(f"wrote {dataset.n} poses to {out} (+ {out.with_suffix('.json').name})")
+
+
+@app.command("export-mjcf")
+def export_mjcf(
+    out: Annotated[Path, typer.Option("--out", help="MJCF XML file to write.")],
+    robot: RobotOpt = DEFAULT_ROBOT,
+    errors: ErrorsOpt = "zero",
+    seed: Annotated[int, typer.Option(help="Seed of a random error set.")] = 0,
+    error_length_mm: LengthOpt = None,
+    error_angle_rad: AngleOpt = None,
+    tool_offset: ToolOpt = None,
+) -> None:
+    """Write the MuJoCo model of an arm for viewing (python -m mujoco.viewer --mjcf=FILE).
+
+    The XML keeps about six significant digits, so it is for looking at, not for measuring.
+    """
+    check_writable(out)
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed, error_length_mm, error_angle_rad)
+    atomic_write_texts({out: build_spec(arm, table).to_xml()})
+    typer.echo(f"wrote {out}; view it with: python -m mujoco.viewer --mjcf={out}")

@@ -1,0 +1,47 @@
+"""Entry point of the ``calsim`` command: builds the typer app and turns input errors into one line."""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+from typer._click.exceptions import NoArgsIsHelpError
+
+from calsim.models.exceptions import InputError
+
+from .app import EXIT_INPUT, app
+
+
+def fail(message: str) -> None:
+    """Print a one-line error and exit with the input-error code."""
+    print(f"calsim: error: {message}", file=sys.stderr)
+    raise SystemExit(EXIT_INPUT)
+
+
+def _register_commands() -> None:
+    # Command modules attach themselves to `app` on import.
+    from . import bench, data_commands  # noqa: F401
+
+
+def main(argv: list[str] | None = None) -> None:
+    _register_commands()
+    try:
+        app(args=argv, standalone_mode=False)
+    except InputError as exc:
+        fail(str(exc))
+    except NoArgsIsHelpError as exc:
+        print(exc.format_message())
+    except typer.Exit as exc:
+        raise SystemExit(exc.exit_code) from None
+    except typer.Abort:
+        print("calsim: interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+    except typer.TyperException as exc:  # usage errors: bad option values, unknown options
+        fail(" ".join(exc.format_message().split()))
+    except KeyboardInterrupt:
+        print("calsim: interrupted", file=sys.stderr)
+        raise SystemExit(130) from None
+
+
+if __name__ == "__main__":
+    main()

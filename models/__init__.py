@@ -1,0 +1,1 @@
+"""Robot descriptions (DH tables, error sets), vectorised kinematics and MJCF building."""

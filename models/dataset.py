@@ -1,0 +1,141 @@
+"""Measurement datasets: a CSV of joint angles and measured points plus a JSON sidecar.
+
+CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm``, one row per pose, positions in the robot base
+frame. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
+for simulated data, ``true_error_table``. Values are written with ``repr`` so reading a file back
+gives exactly the numbers that were written. Output appears atomically: both files are written
+to temporary names and renamed only when complete.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import InputError
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    q_deg: np.ndarray  # (N, J) joint variables as written, degrees
+    points_mm: np.ndarray  # (N, 3) measured target positions, base frame, mm
+    meta: dict = field(default_factory=dict)  # sidecar content
+
+    @property
+    def q(self) -> np.ndarray:
+        """(N, J) joint variables, rad."""
+        return np.deg2rad(self.q_deg)
+
+    @property
+    def n(self) -> int:
+        return self.q_deg.shape[0]
+
+    @property
+    def n_joints(self) -> int:
+        return self.q_deg.shape[1]
+
+    @property
+    def true_error_table(self) -> np.ndarray | None:
+        table = self.meta.get("true_error_table")
+        return None if table is None else np.asarray(table, dtype=float)
+
+
+def header(n_joints: int) -> list[str]:
+    return [f"q{i + 1}_deg" for i in range(n_joints)] + ["x_mm", "y_mm", "z_mm"]
+
+
+def sidecar_path(csv_path: Path) -> Path:
+    return Path(csv_path).with_suffix(".json")
+
+
+def check_writable(path: Path) -> None:
+    """Fail early, before any work, if ``path`` cannot be created."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise InputError(f"output {path} is a directory")
+    if not folder.is_dir():
+        raise InputError(f"cannot write {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"cannot write {path}: folder {folder} is not writable")
+
+
+def atomic_write_texts(files: dict[Path, str]) -> None:
+    """Write several text files so that either all appear complete or none does."""
+    temps = {}
+    try:
+        for path, text in files.items():
+            fd, tmp = tempfile.mkstemp(dir=Path(path).parent or ".", prefix=f".{Path(path).name}.", suffix=".tmp")
+            with os.fdopen(fd, "w", newline="") as fh:
+                fh.write(text)
+            temps[path] = tmp
+        for path, tmp in temps.items():
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp in temps.values():
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        raise
+
+
+def write_dataset(path: Path, dataset: Dataset) -> None:
+    path = Path(path)
+    check_writable(path)
+    lines = [",".join(header(dataset.n_joints))]
+    for q_row, p_row in zip(dataset.q_deg, dataset.points_mm):
+        lines.append(",".join(repr(float(v)) for v in (*q_row, *p_row)))
+    files = {path: "\n".join(lines) + "\n"}
+    if dataset.meta:
+        files[sidecar_path(path)] = json.dumps(dataset.meta, indent=2) + "\n"
+    atomic_write_texts(files)
+
+
+def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
+    """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"no such dataset file: {path}")
+    try:
+        with path.open(newline="") as fh:
+            rows = [row for row in csv.reader(fh) if row]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path}: cannot read ({exc})") from None
+    if not rows:
+        raise InputError(f"{path}: empty file")
+    names = [h.strip() for h in rows[0]]
+    joints = sum(1 for h in names if h.startswith("q"))
+    if names != header(joints):
+        missing = [h for h in header(joints) if h not in names]
+        detail = f"missing {', '.join(missing)}" if missing else f"got {','.join(names)}"
+        raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm ({detail})")
+    if n_joints is not None and joints != n_joints:
+        raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
+    if len(rows) < 2:
+        raise InputError(f"{path}: no data rows")
+    values = np.empty((len(rows) - 1, len(names)))
+    for r, row in enumerate(rows[1:]):
+        if len(row) != len(names):
+            raise InputError(f"{path}: line {r + 2} has {len(row)} fields, expected {len(names)}")
+        for c, cell in enumerate(row):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise InputError(f"{path}: line {r + 2}, column {names[c]}: not a number ({cell!r})") from None
+            if not math.isfinite(value):
+                raise InputError(f"{path}: line {r + 2}, column {names[c]}: {cell.strip()} is not a finite number")
+            values[r, c] = value
+    meta = {}
+    side = sidecar_path(path)
+    if side.is_file():
+        try:
+            meta = json.loads(side.read_text())
+        except json.JSONDecodeError as exc:
+            raise InputError(f"{side}: not valid JSON ({exc})") from None
+    return Dataset(values[:, :joints], values[:, joints:], meta)

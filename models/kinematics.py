@@ -1,0 +1,179 @@
+"""Forward kinematics of a DH arm, vectorised over parameter batches and poses.
+
+Standard DH: ``T_i = Rz(theta_off_i + dtheta_i + s_i q_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``.
+Lengths in mm, angles in rad. Parameter vectors are error vectors (the deviation from the
+nominal table, DESIGN.md order); ``errors`` of shape (P, 4J) is a batch of P of them.
+
+The target position needs no 4x4 products: walking from the tool back to the base, each link
+maps a point v to ``Rz(theta) (Rx(alpha) v + (a, 0, d))``, about twenty flops. The angle sum is
+split as cos(theta0 + q) = cos theta0 cos q - sin theta0 sin q, so no trigonometry is evaluated
+per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba); `frames` is the
+plain numpy 4x4 version used for drawing, the Jacobian and as the reference in tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from .robot import Robot
+
+
+@dataclass(frozen=True, eq=False)
+class PoseSet:
+    """Joint configurations prepared for repeated evaluation.
+
+    q: (N, J) joint variables, rad; cos, sin: (N, J) of the signed variable s_i q_i.
+    """
+
+    q: np.ndarray
+    cos: np.ndarray
+    sin: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.q.shape[0]
+
+
+def prepare_poses(robot: Robot, q: np.ndarray) -> PoseSet:
+    q = np.ascontiguousarray(q, dtype=float)
+    if q.ndim != 2 or q.shape[1] != robot.n_joints:
+        raise ValueError(f"q must be (N, {robot.n_joints}), got {q.shape}")
+    signed = q * robot.signs
+    return PoseSet(q, np.cos(signed), np.sin(signed))
+
+
+def _link_terms(robot: Robot, errors: np.ndarray):
+    """Per-particle link constants from a (P, 4J) error batch: a, cos/sin alpha, cos/sin theta0, d."""
+    dh = robot.dh[None, :, :] + errors.reshape(errors.shape[0], robot.n_joints, 4)
+    a, alpha, theta, d = (np.ascontiguousarray(dh[:, :, k]) for k in range(4))
+    return a, np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta), d
+
+
+def _batch(errors) -> tuple[np.ndarray, bool]:
+    errors = np.asarray(errors, dtype=float)
+    single = errors.ndim == 1
+    return np.ascontiguousarray(np.atleast_2d(errors)), single
+
+
+def _tool_batch(tool, robot: Robot, p: int) -> np.ndarray:
+    tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
+
+
+def _as_poses(robot: Robot, q_or_poses) -> PoseSet:
+    return q_or_poses if isinstance(q_or_poses, PoseSet) else prepare_poses(robot, q_or_poses)
+
+
+def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
+    """Target positions, mm.
+
+    errors: (P, 4J) or (4J,); q_or_poses: (N, J) rad or a PoseSet; tool: (3,) or (P, 3) mm in the
+    flange frame (default the robot's). Returns (P, N, 3), or (N, 3) for a single error vector.
+    """
+    errors, single = _batch(errors)
+    poses = _as_poses(robot, q_or_poses)
+    out = np.empty((errors.shape[0], poses.n, 3))
+    _positions_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), out)
+    return out[0] if single else out
+
+
+def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
+    """Seed eq. (1): sum over poses of |predicted - measured|, mm. (P,) for (P, 4J) errors."""
+    errors, single = _batch(errors)
+    out = np.empty(errors.shape[0])
+    measured = np.ascontiguousarray(measured, dtype=float)
+    _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), measured, False, out)
+    return out[0] if single else out
+
+
+def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
+    """Sum over poses of |predicted - measured|^2, mm^2 (the least-squares objective)."""
+    errors, single = _batch(errors)
+    out = np.empty(errors.shape[0])
+    measured = np.ascontiguousarray(measured, dtype=float)
+    _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), measured, True, out)
+    return out[0] if single else out
+
+
+@numba.njit(cache=True)
+def _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool):
+    vx, vy, vz = tool[p, 0], tool[p, 1], tool[p, 2]
+    for i in range(a.shape[1] - 1, -1, -1):
+        c = ct[p, i] * cq[n, i] - st[p, i] * sq[n, i]
+        s = st[p, i] * cq[n, i] + ct[p, i] * sq[n, i]
+        ux = vx + a[p, i]
+        uy = ca[p, i] * vy - sa[p, i] * vz
+        uz = sa[p, i] * vy + ca[p, i] * vz + d[p, i]
+        vx = c * ux - s * uy
+        vy = s * ux + c * uy
+        vz = uz
+    return vx, vy, vz
+
+
+@numba.njit(cache=True)
+def _positions_kernel(a, ca, sa, ct, st, d, cq, sq, tool, out):
+    for p in range(a.shape[0]):
+        for n in range(cq.shape[0]):
+            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool)
+            out[p, n, 0] = x
+            out[p, n, 1] = y
+            out[p, n, 2] = z
+
+
+@numba.njit(cache=True)
+def _distance_kernel(a, ca, sa, ct, st, d, cq, sq, tool, measured, squared, out):
+    for p in range(a.shape[0]):
+        total = 0.0
+        for n in range(cq.shape[0]):
+            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool)
+            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
+            total += e2 if squared else np.sqrt(e2)
+        out[p] = total
+
+
+def dh_transforms(robot: Robot, errors: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(N, J, 4, 4) link transforms T_i(q) for one error vector (4J,), built as explicit products."""
+    dh = robot.dh + np.asarray(errors, dtype=float).reshape(robot.n_joints, 4)
+    theta = dh[:, 2] + robot.signs * np.asarray(q, dtype=float)  # (N, J)
+    n, j = theta.shape
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(dh[:, 1]), np.sin(dh[:, 1])
+    t = np.zeros((n, j, 4, 4))
+    # Rz(theta) Tz(d) Tx(a) Rx(alpha), multiplied out
+    t[..., 0, 0], t[..., 0, 1], t[..., 0, 2], t[..., 0, 3] = ct, -st * ca, st * sa, dh[:, 0] * ct
+    t[..., 1, 0], t[..., 1, 1], t[..., 1, 2], t[..., 1, 3] = st, ct * ca, -ct * sa, dh[:, 0] * st
+    t[..., 2, 1], t[..., 2, 2], t[..., 2, 3] = sa, ca, dh[:, 3]
+    t[..., 3, 3] = 1.0
+    return t
+
+
+def frames(robot: Robot, errors: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """(N, J+1, 4, 4) base-frame poses of DH frames 0..J (frame 0 is the base), mm."""
+    links = dh_transforms(robot, errors, np.atleast_2d(q))
+    out = np.empty((links.shape[0], robot.n_joints + 1, 4, 4))
+    out[:, 0] = np.eye(4)
+    for i in range(robot.n_joints):
+        out[:, i + 1] = out[:, i] @ links[:, i]
+    return out
+
+
+def jacobian(robot: Robot, errors: np.ndarray, q: np.ndarray, tool=None) -> np.ndarray:
+    """(N, 3, 4J) derivative of each target position (mm) with respect to the error vector.
+
+    Column order per joint (da, dalpha, dtheta, dd). Geometric form: dtheta_i and dd_i act about /
+    along z_{i-1} at o_{i-1}; da_i and dalpha_i along / about x_i at o_i.
+    """
+    tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    f = frames(robot, errors, q)
+    target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]  # (N, 3)
+    z_prev, o_prev = f[:, :-1, :3, 2], f[:, :-1, :3, 3]  # (N, J, 3)
+    x_cur, o_cur = f[:, 1:, :3, 0], f[:, 1:, :3, 3]
+    jac = np.empty((f.shape[0], 3, robot.n_joints, 4))
+    jac[:, :, :, 0] = np.moveaxis(x_cur, 2, 1)
+    jac[:, :, :, 1] = np.moveaxis(np.cross(x_cur, target[:, None, :] - o_cur), 2, 1)
+    jac[:, :, :, 2] = np.moveaxis(np.cross(z_prev, target[:, None, :] - o_prev), 2, 1)
+    jac[:, :, :, 3] = np.moveaxis(z_prev, 2, 1)
+    return jac.reshape(f.shape[0], 3, 4 * robot.n_joints)

@@ -1,0 +1,157 @@
+"""Robot descriptions: the DH table of an arm, its joint ranges and its measured target.
+
+A robot is read from a TOML file (schema in DESIGN.md). Joint variables ``q`` are what the
+controller reports (for the KUKA preset, the axis angles A1..A6); the DH angle of joint i is
+``theta_i = theta_offset_i + sign_i * q_i``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .exceptions import InputError
+
+DEFAULT_ROBOT = "kr10-paper"
+PRESET_DIR = Path(__file__).parent / "presets"
+_JOINT_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_deg", "max_deg")
+
+
+@dataclass(frozen=True)
+class Joint:
+    a_mm: float  # common-normal length
+    alpha_rad: float  # twist about x_i
+    d_mm: float  # offset along z_{i-1}
+    theta_offset_rad: float  # DH angle at q = 0
+    min_rad: float  # joint range, in the joint variable's convention
+    max_rad: float
+    sign: int = 1  # theta = theta_offset + sign * q
+
+
+@dataclass(frozen=True)
+class Robot:
+    name: str
+    joints: tuple[Joint, ...]
+    tool_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # target in the flange (DH frame J)
+    source: str = field(default="", compare=False)  # preset name or file path it came from
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joints)
+
+    @property
+    def n_params(self) -> int:
+        return 4 * len(self.joints)
+
+    @property
+    def dh(self) -> np.ndarray:
+        """(J, 4) nominal DH table in error-table column order: a mm, alpha rad, theta_offset rad, d mm."""
+        return np.array([[j.a_mm, j.alpha_rad, j.theta_offset_rad, j.d_mm] for j in self.joints])
+
+    @property
+    def signs(self) -> np.ndarray:
+        """(J,) +1 or -1: direction of each joint variable about its DH z axis."""
+        return np.array([j.sign for j in self.joints], dtype=float)
+
+    @property
+    def limits(self) -> np.ndarray:
+        """(J, 2) joint ranges, rad, [min, max] per joint."""
+        return np.array([[j.min_rad, j.max_rad] for j in self.joints])
+
+    @property
+    def tool(self) -> np.ndarray:
+        """(3,) target position in the flange frame, mm."""
+        return np.array(self.tool_offset_mm, dtype=float)
+
+    def with_tool(self, offset_mm) -> Robot:
+        offset = tuple(float(v) for v in offset_mm)
+        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+            raise InputError(f"tool offset must be three finite numbers in mm, got {offset_mm!r}")
+        return Robot(self.name, self.joints, offset, self.source)
+
+    def to_toml(self) -> str:
+        lines = [f'name = "{self.name}"', ""]
+        for j in self.joints:
+            lines += [
+                "[[joint]]",
+                f"a_mm = {j.a_mm!r}",
+                f"alpha_deg = {math.degrees(j.alpha_rad)!r}",
+                f"d_mm = {j.d_mm!r}",
+                f"theta_offset_deg = {math.degrees(j.theta_offset_rad)!r}",
+                f"sign = {j.sign}",
+                f"min_deg = {math.degrees(j.min_rad)!r}",
+                f"max_deg = {math.degrees(j.max_rad)!r}",
+                "",
+            ]
+        lines += ["[tool]", f"offset_mm = [{', '.join(repr(v) for v in self.tool_offset_mm)}]", ""]
+        return "\n".join(lines)
+
+
+def preset_names() -> list[str]:
+    return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
+
+
+def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> Robot:
+    """A preset by name (``kr10-paper``, ``kr10r1420``) or any robot TOML file by path."""
+    text_name = str(name_or_path)
+    if text_name in preset_names():
+        text = (PRESET_DIR / f"{text_name}.toml").read_text()
+        return parse_robot(text, source=text_name)
+    path = Path(text_name)
+    if not path.is_file():
+        raise InputError(
+            f"unknown robot {text_name!r}: not a preset ({', '.join(preset_names())}) and no such file"
+        )
+    return parse_robot(path.read_text(), source=str(path))
+
+
+def parse_robot(text: str, source: str = "<string>") -> Robot:
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{source}: not valid TOML ({exc})") from None
+    name = doc.get("name")
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{source}: missing 'name' (a non-empty string)")
+    rows = doc.get("joint")
+    if not isinstance(rows, list) or len(rows) < 2:
+        raise InputError(f"{source}: needs at least two [[joint]] tables")
+    joints = tuple(_parse_joint(row, i + 1, source) for i, row in enumerate(rows))
+    tool = doc.get("tool", {}).get("offset_mm", [0.0, 0.0, 0.0])
+    if not (isinstance(tool, list) and len(tool) == 3 and all(_is_number(v) for v in tool)):
+        raise InputError(f"{source}: [tool] offset_mm must be a list of three numbers")
+    return Robot(name, joints, tuple(float(v) for v in tool), source)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _parse_joint(row: dict, index: int, source: str) -> Joint:
+    where = f"{source}: joint {index}"
+    for key in _JOINT_KEYS:
+        if key not in row:
+            raise InputError(f"{where}: missing field '{key}'")
+        if not _is_number(row[key]):
+            raise InputError(f"{where}: '{key}' must be a finite number, got {row[key]!r}")
+    unknown = set(row) - set(_JOINT_KEYS) - {"sign"}
+    if unknown:
+        raise InputError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
+    sign = row.get("sign", 1)
+    if sign not in (1, -1) or isinstance(sign, bool):
+        raise InputError(f"{where}: 'sign' must be 1 or -1, got {sign!r}")
+    if row["min_deg"] >= row["max_deg"]:
+        raise InputError(f"{where}: min_deg {row['min_deg']} is not below max_deg {row['max_deg']}")
+    return Joint(
+        a_mm=float(row["a_mm"]),
+        alpha_rad=math.radians(row["alpha_deg"]),
+        d_mm=float(row["d_mm"]),
+        theta_offset_rad=math.radians(row["theta_offset_deg"]),
+        min_rad=math.radians(row["min_deg"]),
+        max_rad=math.radians(row["max_deg"]),
+        sign=int(sign),
+    )

@@ -1,0 +1,1 @@
+"""Identification: the problem, identifiers, identifiability and metrics."""

@@ -1,0 +1,1 @@
+"""The MuJoCo virtual laser tracker: pose sampling, measurement, noise."""

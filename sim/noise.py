@@ -1,0 +1,85 @@
+"""Measurement noise models of a laser tracker, applied in the tracker's own frame.
+
+A laser tracker measures range (interferometer / ADM) far better than direction (angle
+encoders), so its error ellipsoid is a thin disc facing the instrument: ``radial`` sigma along
+the line of sight, ``transverse`` sigma across it. Manufacturers quote a maximum permissible
+error MPE = +-(A + B * range); we take sigma = MPE / 2 (MPE read as a 2-sigma bound).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from calsim.models.exceptions import InputError
+
+
+@dataclass(frozen=True)
+class IsotropicNoise:
+    sigma_mm: float = 0.0  # per-axis standard deviation
+
+    def __post_init__(self):
+        if not (self.sigma_mm >= 0):
+            raise InputError(f"noise sigma must be >= 0 mm, got {self.sigma_mm}")
+
+    def sigmas(self, points_tracker_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(radial, transverse) sigma per point, mm."""
+        s = np.full(len(points_tracker_mm), self.sigma_mm)
+        return s, s
+
+    def describe(self) -> dict:
+        return {"model": "isotropic", "sigma_mm": self.sigma_mm}
+
+
+@dataclass(frozen=True)
+class TrackerNoise:
+    # Leica AT9xx-class figures, MPE = A + B * range
+    transverse_a_um: float = 15.0  # angular (transverse) MPE, constant part
+    transverse_b_um_per_m: float = 6.0  # ... and per metre of range
+    radial_a_um: float = 10.0  # distance (radial) MPE, constant part
+    radial_b_um_per_m: float = 0.3
+
+    def __post_init__(self):
+        if min(self.transverse_a_um, self.transverse_b_um_per_m, self.radial_a_um, self.radial_b_um_per_m) < 0:
+            raise InputError("tracker noise coefficients must be >= 0")
+
+    def sigmas(self, points_tracker_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        range_m = np.linalg.norm(points_tracker_mm, axis=1) * 1e-3
+        radial = (self.radial_a_um + self.radial_b_um_per_m * range_m) * 1e-3 / 2.0
+        transverse = (self.transverse_a_um + self.transverse_b_um_per_m * range_m) * 1e-3 / 2.0
+        return radial, transverse
+
+    def describe(self) -> dict:
+        return {
+            "model": "tracker",
+            "transverse_a_um": self.transverse_a_um,
+            "transverse_b_um_per_m": self.transverse_b_um_per_m,
+            "radial_a_um": self.radial_a_um,
+            "radial_b_um_per_m": self.radial_b_um_per_m,
+        }
+
+
+NoiseModel = IsotropicNoise | TrackerNoise
+
+
+def sample_noise(model: NoiseModel, points_tracker_mm: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) noise vectors in the tracker frame for points given in that frame (mm).
+
+    With g ~ N(0, I): e = s_t g + (s_r - s_t)(u . g) u has sigma s_r along the sight line u and
+    s_t in each direction across it. Three normal draws per point, whatever the model, so the
+    random stream does not depend on the model chosen.
+    """
+    g = rng.standard_normal(points_tracker_mm.shape)
+    radial, transverse = model.sigmas(points_tracker_mm)
+    u = points_tracker_mm / np.linalg.norm(points_tracker_mm, axis=1, keepdims=True)
+    along = np.sum(u * g, axis=1, keepdims=True) * u
+    return transverse[:, None] * g + (radial - transverse)[:, None] * along
+
+
+def noise_from_meta(meta: dict | None) -> NoiseModel:
+    """Inverse of ``describe()``."""
+    if not meta or meta.get("model") == "isotropic":
+        return IsotropicNoise((meta or {}).get("sigma_mm", 0.0))
+    fields = {k: v for k, v in meta.items() if k != "model"}
+    return TrackerNoise(**fields)

@@ -1,0 +1,132 @@
+"""The virtual laser tracker: MuJoCo's kinematics of the actual (perturbed) arm, seen from a tracker.
+
+The MuJoCo world holds the actual robot (nominal DH + true errors) and a tracker body. A
+measurement is the target site's position read in the tracker body's frame, plus tracker noise
+in that frame, then expressed in the robot base frame through the tracker placement, which the
+user is assumed to know (as after a base-frame registration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from calsim.models.exceptions import InputError
+from calsim.models.mjcf import MM, TARGET_SITE, build_spec
+from calsim.models.robot import Robot
+
+from .noise import IsotropicNoise, NoiseModel, sample_noise
+
+TRACKER_BODY = "tracker"
+
+
+def _rpy_matrix(rpy_deg) -> np.ndarray:
+    """Rotation Rz(yaw) Ry(pitch) Rx(roll) from (roll, pitch, yaw) in degrees."""
+    r, p, y = np.deg2rad(rpy_deg)
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class TrackerPlacement:
+    """Tracker frame in the robot base frame: position (mm) and roll/pitch/yaw (deg)."""
+
+    position_mm: tuple[float, float, float] = (2500.0, 1500.0, 500.0)  # about 2.9 m from the base
+    rpy_deg: tuple[float, float, float] = (0.0, 0.0, -149.0)  # x axis pointing back at the robot
+
+    @property
+    def rotation(self) -> np.ndarray:
+        return _rpy_matrix(self.rpy_deg)
+
+    def to_tracker(self, points_base_mm: np.ndarray) -> np.ndarray:
+        return (np.asarray(points_base_mm) - np.array(self.position_mm)) @ self.rotation
+
+    def to_base(self, points_tracker_mm: np.ndarray) -> np.ndarray:
+        return np.asarray(points_tracker_mm) @ self.rotation.T + np.array(self.position_mm)
+
+    def describe(self) -> dict:
+        return {"position_mm": list(self.position_mm), "rpy_deg": list(self.rpy_deg)}
+
+
+class VirtualTracker:
+    """MuJoCo world of the actual arm plus a tracker; measures the target at joint configurations."""
+
+    def __init__(
+        self,
+        robot: Robot,
+        error_table: np.ndarray,
+        *,
+        placement: TrackerPlacement = TrackerPlacement(),
+        noise: NoiseModel = IsotropicNoise(0.0),
+    ):
+        self.robot = robot
+        self.error_table = np.asarray(error_table, dtype=float).reshape(robot.n_joints, 4)
+        self.placement = placement
+        self.noise = noise
+        spec = build_spec(robot, self.error_table)
+        body = spec.worldbody.add_body(
+            name=TRACKER_BODY,
+            pos=np.array(placement.position_mm) * MM,
+            quat=_quat(placement.rotation),
+        )
+        body.add_geom(
+            type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.15], contype=0, conaffinity=0, rgba=[0.2, 0.2, 0.25, 1]
+        )
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._site = self.model.site(TARGET_SITE).id
+        self._tracker = self.model.body(TRACKER_BODY).id
+
+    def _set(self, q_row: np.ndarray) -> None:
+        self.data.qpos[: self.robot.n_joints] = q_row
+        mujoco.mj_kinematics(self.model, self.data)
+
+    def target_in_tracker(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3) noise-free target positions in the tracker frame, mm, for q (N, J) rad."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.empty((len(q), 3))
+        for k, q_row in enumerate(q):
+            self._set(q_row)
+            rot = self.data.xmat[self._tracker].reshape(3, 3)
+            out[k] = rot.T @ (self.data.site_xpos[self._site] - self.data.xpos[self._tracker])
+        return out / MM
+
+    def true_positions(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3) noise-free target positions in the robot base frame, mm (MuJoCo's world)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.empty((len(q), 3))
+        for k, q_row in enumerate(q):
+            self._set(q_row)
+            out[k] = self.data.site_xpos[self._site]
+        return out / MM
+
+    def measure(self, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """(N, 3) measured target positions in the robot base frame, mm, noise included."""
+        local = self.target_in_tracker(q)
+        return self.placement.to_base(local + sample_noise(self.noise, local, rng))
+
+    def in_collision(self, q_row: np.ndarray) -> bool:
+        """True if the arm touches itself or the floor at this configuration."""
+        self.data.qpos[: self.robot.n_joints] = q_row
+        mujoco.mj_fwdPosition(self.model, self.data)
+        return self.data.ncon > 0
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).reshape(-1))
+    return quat
+
+
+def check_margin(robot: Robot, margin_rad: float) -> None:
+    span = robot.limits[:, 1] - robot.limits[:, 0]
+    if margin_rad < 0 or np.any(2 * margin_rad >= span):
+        raise InputError(f"joint margin {np.degrees(margin_rad):g} deg leaves no room inside some joint range")

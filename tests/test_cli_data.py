@@ -1,0 +1,102 @@
+"""`calsim simulate`, `robots`, `export-mjcf` from the command line, including bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from calsim.models.dataset import read_dataset
+from calsim.models.error_sets import TABLE2
+
+
+def test_simulate_writes_csv_and_sidecar_as_designed(cli, tmp_path):
+    out = tmp_path / "m.csv"
+    res = cli("simulate", "--robot", "kr10-paper", "--errors", "table2", "--poses", 20, "--noise-mm", 0.01, "--seed", 0, "--out", out)
+    assert res.code == 0, res.err
+    ds = read_dataset(out, n_joints=6)
+    assert ds.n == 20
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert meta["robot"] == "kr10-paper" and meta["seed"] == 0
+    assert meta["noise"] == {"model": "isotropic", "sigma_mm": 0.01}
+    assert meta["tool_offset_mm"] == [0.0, 0.0, 0.0]
+    assert np.array_equal(np.array(meta["true_error_table"]), TABLE2)
+
+
+def test_simulate_is_reproducible_bit_for_bit(cli, tmp_path):
+    for name in ("a", "b"):
+        assert cli("simulate", "--noise-model", "tracker", "--seed", 3, "--out", tmp_path / f"{name}.csv").code == 0
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ["--robot", "no-such-arm"],
+        ["--poses", "0"],
+        ["--poses", "-3"],
+        ["--noise-mm", "-0.1"],
+        ["--errors", "bogus"],
+        ["--noise-model", "fancy"],
+        ["--tool-offset", "1,2"],
+        ["--margin-deg", "400"],
+    ],
+)
+def test_bad_simulate_input_gives_one_line_and_exit_2_and_no_file(cli, tmp_path, args):
+    out = tmp_path / "m.csv"
+    res = cli("simulate", "--out", out, *args)
+    assert res.code == 2
+    assert len(res.err.strip().splitlines()) == 1 and "error" in res.err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_malformed_robot_file_is_rejected(cli, tmp_path):
+    robot = tmp_path / "r.toml"
+    robot.write_text("name = 'r'\n[[joint]]\na_mm = 1.0\n")
+    res = cli("simulate", "--robot", robot, "--out", tmp_path / "m.csv")
+    assert res.code == 2 and "at least two" in res.err
+    assert not (tmp_path / "m.csv").exists()
+
+
+def test_unwritable_output_fails_before_any_work(cli, tmp_path):
+    res = cli("simulate", "--out", tmp_path / "missing" / "m.csv")
+    assert res.code == 2 and "does not exist" in res.err
+
+
+def test_console_script_prints_no_traceback(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "calsim.cli.main", "simulate", "--poses", "abc", "--out", str(tmp_path / "m.csv")],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_robots_lists_both_presets(cli):
+    res = cli("robots")
+    assert res.code == 0 and "kr10-paper" in res.out and "kr10r1420" in res.out
+
+
+def test_export_mjcf_writes_a_loadable_model(cli, tmp_path):
+    import mujoco
+
+    out = tmp_path / "arm.xml"
+    assert cli("export-mjcf", "--robot", "kr10r1420", "--errors", "table2", "--out", out).code == 0
+    model = mujoco.MjModel.from_xml_path(str(out))
+    assert model.njnt == 6 and model.nsite == 1
+
+
+@pytest.mark.parametrize(
+    "name, poses, noise, seed",
+    [("table2-n20", 20, 0, 0), ("table2-n20-val", 200, 0, 1), ("table2-n20-noise10um", 20, 0.01, 0), ("table2-n20-noise10um-val", 200, 0.01, 1)],
+)
+def test_shipped_datasets_are_reproduced_by_their_commands(cli, tmp_path, name, poses, noise, seed):
+    from pathlib import Path
+
+    data = Path(__file__).resolve().parent.parent / "data"
+    out = tmp_path / f"{name}.csv"
+    assert cli("simulate", "--errors", "table2", "--poses", poses, "--noise-mm", noise, "--seed", seed, "--out", out).code == 0
+    assert out.read_bytes() == (data / f"{name}.csv").read_bytes()
+    assert json.loads(out.with_suffix(".json").read_text()) == json.loads((data / f"{name}.json").read_text())
