@@ -68,7 +68,68 @@ def bench_kinematics(repeats: int, particles: int = 200, poses: int = 20) -> dic
     }
 
 
-SECTIONS = {"kinematics": bench_kinematics}
+def _seed_problem():
+    from calsim.optim.problem import Problem
+    from calsim.sim.noise import IsotropicNoise
+    from calsim.sim.simulate import simulate
+    from calsim.models.error_sets import make_error_table
+
+    robot = load_robot("kr10-paper")
+    data = simulate(robot, make_error_table("table2", 6), 20, noise=IsotropicNoise(0.0), seed=0)
+    return robot, data, Problem.from_dataset(robot, data)
+
+
+def bench_identifiers(repeats: int) -> dict:
+    """pso-aco in the paper's configuration vs pyswarms GlobalBestPSO on a 4x4-matrix fitness; LM."""
+    from calsim.optim.registry import solve
+
+    robot, data, problem = _seed_problem()
+    runs = max(3, min(repeats, 15))
+    seeds = iter(range(10**6))
+    t_aco = median_seconds(lambda: solve("pso-aco", problem, rng=np.random.default_rng(next(seeds))), runs)
+    t_lm = median_seconds(lambda: solve("lm", problem, rng=np.random.default_rng(0)), max(runs, 20))
+    out = {
+        "case": "seed Table-2, 20 poses, noise-free; 200 particles x 200 iterations",
+        "pso_aco_median_s": t_aco,
+        "lm_median_s": t_lm,
+        "runs": runs,
+    }
+    try:
+        import pyswarms
+    except ImportError:
+        out["pyswarms"] = "not installed (pip install '.[bench]')"
+        return out
+    q = data.q
+    measured = data.points_mm
+    lower, upper = problem.lower, problem.upper
+
+    def matrix_fitness(x):
+        return np.linalg.norm(matrix_positions(robot, x, q) - measured, axis=2).sum(axis=1)
+
+    def run_pyswarms():
+        np.random.seed(0)  # pyswarms draws from numpy's global generator
+        opt = pyswarms.single.GlobalBestPSO(
+            n_particles=200, dimensions=24, options={"c1": 1.49, "c2": 1.49, "w": 0.6}, bounds=(lower, upper)
+        )
+        return opt.optimize(matrix_fitness, iters=200, verbose=False)
+
+    import logging
+
+    logging.getLogger("pyswarms").setLevel(logging.ERROR)
+    t_py = median_seconds(run_pyswarms, max(3, runs // 3))
+    best_cost, _ = run_pyswarms()
+    out.update(
+        {
+            "pyswarms_version": pyswarms.__version__,
+            "pyswarms_gbest_median_s": t_py,
+            "pyswarms_final_fitness": float(best_cost),
+            "pso_aco_speedup_vs_pyswarms": t_py / t_aco,
+        }
+    )
+    return out
+
+
+SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers}
 
 
 @app.command()

@@ -1,0 +1,104 @@
+"""``calsim calibrate`` (a dataset from a file) and ``calsim run`` (simulate, identify, validate)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from calsim.models.dataset import check_writable, read_dataset, write_dataset
+from calsim.models.exceptions import InputError
+from calsim.models.robot import DEFAULT_ROBOT
+from calsim.optim.registry import DEFAULT_METHOD, get_method
+from calsim.sim.noise import IsotropicNoise
+from calsim.sim.simulate import simulate
+
+from . import options
+from .app import app
+from .pipeline import calibrate as run_calibration
+from .pipeline import print_summary, write_json
+
+MethodOpt = Annotated[str, typer.Option(help="Identification method (see `calsim methods`).")]
+
+
+@app.command()
+def calibrate(
+    data: Annotated[Path, typer.Argument(help="Measurement CSV (q1_deg..qN_deg,x_mm,y_mm,z_mm).")],
+    out: Annotated[Path, typer.Option("--out", help="Result JSON to write.")] = Path("result.json"),
+    robot: Annotated[str, typer.Option(help="Preset name or robot TOML file (the nominal model).")] = DEFAULT_ROBOT,
+    method: MethodOpt = DEFAULT_METHOD,
+    seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
+    validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar or summary.")] = False,
+) -> None:
+    """Identify the DH errors from a measurement CSV and write result.json."""
+    get_method(method)
+    check_writable(out)
+    dataset = read_dataset(data)
+    arm = options.robot_with_tool(robot, tool_offset)
+    if tool_offset is None and "tool_offset_mm" in dataset.meta:
+        arm = arm.with_tool(dataset.meta["tool_offset_mm"])
+    if dataset.n_joints != arm.n_joints:
+        raise InputError(f"{data}: has {dataset.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
+    held_out = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
+    _, _, doc = run_calibration(arm, dataset, method, seed, validation=held_out, show_progress=not quiet, extra={"dataset": str(data), "robot": arm.source or arm.name})
+    write_json(out, doc)
+    if not quiet:
+        print_summary(arm, dataset, doc, held_out, f"calsim calibrate {data.name} --method {method}")
+        typer.echo(f"wrote {out}")
+
+
+@app.command()
+def run(
+    out: Annotated[Optional[Path], typer.Option("--out", help="Run folder (default runs/<timestamp>).")] = None,
+    robot: Annotated[str, typer.Option(help="Preset name or robot TOML file.")] = DEFAULT_ROBOT,
+    errors: Annotated[str, typer.Option(help="Error set: table2, zero or random.")] = "table2",
+    poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
+    validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
+    noise_mm: Annotated[Optional[float], typer.Option(help="Isotropic noise sigma, mm (0: the seed's noise-free case). Default: tracker model.")] = None,
+    method: MethodOpt = DEFAULT_METHOD,
+    seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
+    error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random error set (default: --seed).")] = None,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
+) -> None:
+    """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
+    get_method(method)
+    if poses < 1 or validation_poses < 1:
+        raise InputError("--poses and --validation-poses must be at least 1")
+    folder = out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    if folder.exists() and any(folder.iterdir()):
+        raise InputError(f"run folder {folder} exists and is not empty")
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed if error_seed is None else error_seed, None, None)
+    noise = options.noise_model("tracker", None) if noise_mm is None else options.noise_model("isotropic", noise_mm)
+    meta = {"error_set": errors}
+    ident = simulate(arm, table, poses, noise=noise, seed=seed, extra_meta=meta)
+    held_out = simulate(arm, table, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta)
+    folder.mkdir(parents=True, exist_ok=True)
+    noise_text = f"noise: {_describe_noise(noise)}"
+    typer.echo(f"calsim run: {arm.name}, errors {errors}, {poses} poses + {validation_poses} held out, {noise_text}, method {method}, seed {seed}")
+    _, _, doc = run_calibration(arm, ident, method, seed, validation=held_out, show_progress=not quiet, extra={"robot": arm.source or arm.name, "noise": noise.describe()})
+    write_dataset(folder / "measurements.csv", ident)
+    write_dataset(folder / "validation.csv", held_out)
+    write_json(folder / "result.json", doc)
+    print_summary(arm, ident, doc, held_out, f"calsim run ({noise_text})")
+    typer.echo(f"wrote {folder}/result.json, measurements.csv, validation.csv")
+
+
+def _describe_noise(noise) -> str:
+    if isinstance(noise, IsotropicNoise):
+        return "none" if noise.sigma_mm == 0 else f"isotropic sigma {noise.sigma_mm} mm"
+    return "laser-tracker model (AT9xx-class, range dependent)"
+
+
+@app.command()
+def methods() -> None:
+    """List the registered identification methods."""
+    from calsim.optim.registry import METHODS
+
+    for m in METHODS.values():
+        typer.echo(f"{m.name:16s} {m.family:8s} {m.summary}")

@@ -1,0 +1,101 @@
+"""``calsim identifiability``: which error parameters a pose set can determine, and how well."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+
+from calsim.models.dataset import read_dataset, sidecar_path
+from calsim.models.exceptions import InputError
+from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot
+from calsim.optim.identifiability import IdentifiabilityReport, analyse_robot
+from calsim.sim.poses import sample_poses
+from calsim.sim.simulate import campaign_rngs
+from calsim.sim.tracker import VirtualTracker
+
+from . import options
+from .app import app
+
+DEFAULT_POSES = 20
+
+RobotOpt = Annotated[
+    Optional[str], typer.Option("--robot", help="Preset or robot TOML (default: the CSV sidecar's, else kr10-paper).")
+]
+ToolOpt = Annotated[
+    Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: CSV sidecar, else robot file).")
+]
+FromOpt = Annotated[Optional[Path], typer.Option("--from", help="Take the joint angles from this measurement CSV.")]
+
+
+@app.command("identifiability")
+def identifiability(
+    robot: RobotOpt = None,
+    poses: Annotated[Optional[int], typer.Option(help=f"Number of random poses (default {DEFAULT_POSES}).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the random poses.")] = 0,
+    tool_offset: ToolOpt = None,
+    from_csv: FromOpt = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+) -> None:
+    """Rank, identifiable basis, dependencies and observability indices of the DH error parameters."""
+    if from_csv is not None:
+        if poses is not None:
+            raise InputError("give either --poses (random poses) or --from (poses of a dataset), not both")
+        arm, q_rad, source = _dataset_poses(from_csv, robot, tool_offset)
+    else:
+        n = DEFAULT_POSES if poses is None else poses
+        if n < 1:
+            raise InputError(f"--poses must be at least 1, got {n}")
+        arm = options.robot_with_tool(DEFAULT_ROBOT if robot is None else robot, tool_offset)
+        # the nominal arm is enough for collision checks: the sampler only needs plausible poses
+        tracker = VirtualTracker(arm, np.zeros((arm.n_joints, 4)))
+        pose_rng, _ = campaign_rngs(seed)  # the same poses `calsim simulate --seed` measures
+        q_rad = np.radians(sample_poses(tracker, n, pose_rng))
+        source = f"{n} random poses, seed {seed}"
+    report = analyse_robot(arm, q_rad)
+    if as_json:
+        typer.echo(json.dumps(report.to_dict(), indent=2))
+    else:
+        typer.echo(_describe(report, arm, source))
+
+
+def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None) -> tuple[Robot, np.ndarray, str]:
+    """Robot, joint angles (N, J) rad and a description, from a dataset CSV and its sidecar."""
+    data = read_dataset(path)
+    arm = load_robot(robot or str(data.meta.get("robot") or DEFAULT_ROBOT))
+    if data.n_joints != arm.n_joints:
+        raise InputError(f"{path}: has {data.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
+    if tool_offset is not None:
+        arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"))
+    elif "tool_offset_mm" in data.meta:
+        offset = data.meta["tool_offset_mm"]
+        if not isinstance(offset, list):
+            raise InputError(f"{sidecar_path(path)}: tool_offset_mm must be a list of three numbers, got {offset!r}")
+        try:
+            arm = arm.with_tool(offset)
+        except (TypeError, ValueError):  # InputError is a ValueError: one message for every bad form
+            where = sidecar_path(path)
+            raise InputError(f"{where}: tool_offset_mm must be three finite numbers, got {offset!r}") from None
+    return arm, data.q, f"{data.n} poses from {path}"
+
+
+def _describe(report: IdentifiabilityReport, arm: Robot, source: str) -> str:
+    tool = ", ".join(f"{v:g}" for v in arm.tool_offset_mm)
+    cond = report.condition_number
+    obs = report.observability
+    lines = [
+        f"robot {arm.name}, target ({tool}) mm in the flange frame, {source}",
+        f"rank {report.rank} of {report.n_params} parameters"
+        + (f", condition number {cond:.4g} (column-scaled, on the basis)" if math.isfinite(cond) else ""),
+        f"identifiable basis ({len(report.identifiable)}): {' '.join(report.identifiable) or '-'}",
+        f"not separately identifiable ({len(report.dependent)}): {' '.join(report.dependent) or '-'}",
+        f"  unobservable (no effect on the measurements): {' '.join(report.unobservable) or '-'}",
+        "  identifiable combinations:" + ("" if report.combinations else " -"),
+        *(f"    {c}" for c in report.combinations),
+        "observability (larger is better): " + "  ".join(f"{k} {v:.4g}" for k, v in obs.items()),
+    ]
+    return "\n".join(lines)

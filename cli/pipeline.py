@@ -1,0 +1,103 @@
+"""Shared steps of calibrate / run / compare: load, check, identify with progress, summarise."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from calsim.models.dataset import Dataset, atomic_write_texts
+from calsim.models.robot import Robot
+from calsim.optim.metrics import error_stats, position_errors
+from calsim.optim.problem import Problem
+from calsim.optim.registry import get_method
+from calsim.optim.report import check_dataset, result_document
+from calsim.optim.result import Result
+
+console = Console(stderr=True)
+
+
+def expected_iterations(identifier) -> int | None:
+    """Iteration budget of an identifier, for the progress bar (None: unknown, e.g. LM)."""
+    for attr in ("config", "first"):
+        if hasattr(identifier, attr) and not isinstance(getattr(identifier, attr), dict):
+            return expected_iterations(getattr(identifier, attr))
+    for attr in ("iterations", "maxiter", "generations"):
+        if hasattr(identifier, attr):
+            return int(getattr(identifier, attr))
+    if hasattr(identifier, "maxfun"):
+        return int(identifier.maxfun) // 200
+    return None
+
+
+def progress_bar(show: bool) -> Progress:
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("best {task.fields[best]:.4g} mm"),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not show,
+        transient=True,
+    )
+
+
+def identify(problem: Problem, method: str, seed: int, *, show_progress: bool = True, label: str | None = None) -> Result:
+    entry = get_method(method)
+    total = expected_iterations(entry.identifier)
+    with progress_bar(show_progress and sys.stderr.isatty()) as bar:
+        task = bar.add_task(label or method, total=total, best=float("nan"))
+
+        def on_iteration(i, best):
+            bar.update(task, completed=i, best=best)
+
+        return entry.identifier.solve(problem, rng=np.random.default_rng(seed), callback=on_iteration, method=method)
+
+
+def calibrate(robot: Robot, dataset: Dataset, method: str, seed: int, *, validation: Dataset | None, show_progress=True, extra=None):
+    """Check the data, identify, and build the result document. Returns (result, problem, document)."""
+    get_method(method)  # unknown method: fail before any work
+    problem = Problem.from_dataset(robot, dataset)
+    report, warnings = check_dataset(problem, dataset)
+    for w in warnings:
+        console.print(f"[yellow]calsim: warning: {w}[/yellow]")
+    result = identify(problem, method, seed, show_progress=show_progress)
+    doc = result_document(result, problem, seed=seed, identifiability=report, validation=validation, truth=dataset.true_error_table, extra=extra)
+    return result, problem, doc
+
+
+def write_json(path: Path, doc: dict) -> None:
+    atomic_write_texts({Path(path): json.dumps(doc, indent=2) + "\n"})
+
+
+def summary_table(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str) -> Table:
+    """Before / after errors (mm) on the identification and validation sets."""
+    table = Table(title=title)
+    for col in ("set", "poses", "model", "mean mm", "rms mm", "max mm", "eq.(1) mm"):
+        table.add_column(col, justify="right")
+    x = np.array(doc["error_table"], float).reshape(-1)
+    sets = [("identify", dataset)] + ([("validate", validation)] if validation is not None else [])
+    for name, ds in sets:
+        for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
+            s = error_stats(position_errors(robot, vector, ds))
+            table.add_row(name, str(s["n"]), model, f"{s['mean_mm']:.4f}", f"{s['rms_mm']:.4f}", f"{s['max_mm']:.4f}", f"{s['fitness_mm']:.4f}")
+    return table
+
+
+def print_summary(robot, dataset, doc, validation, title, out=None) -> None:
+    con = Console(file=out)
+    con.print(summary_table(robot, dataset, doc, validation, title))
+    ident = doc["identifiability"]
+    con.print(
+        f"method {doc['method']}  seed {doc['seed']}  nfev {doc['nfev']}  wall {doc['wall_s']:.3f} s  "
+        f"rank {ident['rank']}/{ident['n_params']}  not identifiable: {', '.join(ident['dependent']) or 'none'}"
+    )
+    if "validation" in doc and "truth" in doc["validation"]:
+        t = doc["validation"]["truth"]
+        con.print(f"validation against the true positions (no measurement noise): mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm")

@@ -1,0 +1,117 @@
+"""Least-squares identification (Levenberg-Marquardt) and the memetic swarm-then-polish method."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from calsim.models.error_sets import length_mask
+
+from .identifiability import analyse
+from .problem import Problem
+from .result import History, HistoryRecorder, Result, StopReason
+
+
+def identifiable_basis(problem: Problem) -> np.ndarray:
+    """(P,) bool: a basis of the identifiable parameters among the free ones.
+
+    Judged at the nominal geometry. At a perturbed point the exact dependencies of the nominal
+    arm (parallel axes, target on the J6 axis) turn into directions as weak as the perturbation
+    itself, which no realistic noise level lets the data resolve.
+    """
+    jac = problem.jacobian(np.zeros(problem.n_params))[:, problem.free]
+    names = [n for n, f in zip(problem.names, problem.free) if f]
+    report = analyse(jac, names, length_mask(problem.robot.n_joints)[problem.free])
+    mask = np.zeros(problem.n_params, bool)
+    mask[np.flatnonzero(problem.free)[report.mask]] = True
+    return mask
+
+
+@dataclass(frozen=True)
+class LevenbergMarquardt:
+    """scipy's MINPACK Levenberg-Marquardt on the identifiable parameters only.
+
+    The dependent parameters stay at their starting value (zero) and are reported as not
+    identified; estimating them too would only let them drift along the null space.
+    Least squares is the maximum-likelihood fit under Gaussian noise; the result is still scored
+    on seed eq. (1).
+    """
+
+    xtol: float = 1e-12
+    ftol: float = 1e-12
+    max_nfev: int = 200
+
+    def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm") -> Result:
+        start = time.perf_counter()
+        x_full = np.zeros(problem.n_params) if x0 is None else np.array(x0, float)
+        basis = identifiable_basis(problem)
+        x_full[~basis] = 0.0  # not identifiable: reported as such, never left at a drifted value
+        recorder = HistoryRecorder(callback)
+        best = [np.inf]
+
+        def residuals(z):
+            x = x_full.copy()
+            x[basis] = z
+            return problem.residuals(x)
+
+        def jacobian(z):
+            x = x_full.copy()
+            x[basis] = z
+            fit = float(problem.position_errors(x).sum())
+            best[0] = min(best[0], fit)
+            recorder.record(best[0], fit)  # one Jacobian per LM iteration
+            return problem.jacobian(x)[:, basis]
+
+        sol = least_squares(
+            residuals, x_full[basis], jac=jacobian, method="lm", xtol=self.xtol, ftol=self.ftol, max_nfev=self.max_nfev
+        )
+        x_final = x_full.copy()
+        x_final[basis] = sol.x
+        fun = float(problem.position_errors(x_final).sum())
+        recorder.record(min(best[0], fun), fun)
+        status = StopReason.CONVERGED if sol.status > 0 else StopReason.MAX_EVALUATIONS
+        return Result(
+            method=method,
+            x=x_final,
+            fun=fun,
+            nfev=int(sol.nfev + (sol.njev or 0)),
+            nit=len(recorder.rows),
+            status=status,
+            history=recorder.history(),
+            config={"xtol": self.xtol, "ftol": self.ftol, "max_nfev": self.max_nfev, "estimated": int(basis.sum())},
+            identified=basis,
+            wall_s=time.perf_counter() - start,
+        )
+
+    def describe(self) -> dict:
+        return {"identifier": repr(self)}
+
+
+@dataclass(frozen=True)
+class Memetic:
+    """A global identifier followed by a local polish started from its answer."""
+
+    first: object
+    second: object
+
+    def solve(self, problem: Problem, *, rng, callback=None, method="memetic") -> Result:
+        a = self.first.solve(problem, rng=rng, callback=callback, method=method)
+        b = self.second.solve(problem, rng=rng, callback=None, x0=a.x, method=method)
+        hist = History(
+            np.concatenate([a.history.best, np.minimum(b.history.best, a.fun)]),
+            np.concatenate([a.history.mean, b.history.mean]),
+        )
+        return replace(
+            b,
+            nfev=a.nfev + b.nfev,
+            nit=a.nit + b.nit,
+            history=hist,
+            config={"first": a.config, "second": b.config},
+            wall_s=a.wall_s + b.wall_s,
+        )
+
+    def describe(self) -> dict:
+        return {"identifier": repr(self)}

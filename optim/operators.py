@@ -1,0 +1,173 @@
+"""Named pieces a swarm identifier is composed of (see swarm.py).
+
+Each operator is a small frozen dataclass, so its repr names the variant and goes into
+result.json. Where the seed paper leaves a detail open, the field that decides it says so;
+docs/paper-to-implementation.md lists every such decision.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# ---------------------------------------------------------------- inertia schedules (iteration -> w)
+
+
+@dataclass(frozen=True)
+class ConstantInertia:
+    w: float = 0.729  # Clerc-Kennedy constriction value, the usual partner of c1 = c2 = 1.49
+
+    def __call__(self, t: int, t_max: int) -> float:
+        return self.w
+
+
+@dataclass(frozen=True)
+class LinearInertia:
+    """Seed eq. (4): w = w_max - T / T_max (w_max - w_min), Shi & Eberhart.
+
+    Decision: T runs over 0..T_max with T_max = iterations - 1, so the first iteration uses
+    w_max and the last exactly w_min.
+    """
+
+    w_max: float = 0.8
+    w_min: float = 0.4
+
+    def __call__(self, t: int, t_max: int) -> float:
+        return self.w_max - (t / max(t_max, 1)) * (self.w_max - self.w_min)
+
+
+# ---------------------------------------------------------------- pheromone
+
+
+@dataclass(frozen=True)
+class PheromoneTrail:
+    """The pheromone intensity tau(t) of seed eqs. (2)-(3); the paper defines none of its dynamics.
+
+    Decisions: one scalar trail (the paper writes pheromone(t), no index); initial value
+    ``initial``; each iteration it evaporates by ``evaporation`` and the perturbed particles that
+    improved on their previous fitness deposit ``evaporation * success_rate`` — so tau tracks how
+    productive exploration has been lately and stays in [0, initial].
+    """
+
+    initial: float = 1.0  # tau(0)
+    evaporation: float = 0.1  # rho: fraction lost per iteration
+
+    def update(self, tau: float, success_rate: float) -> float:
+        return (1.0 - self.evaporation) * tau + self.evaporation * success_rate
+
+
+# ---------------------------------------------------------------- global-best refinement (seed eq. 2)
+
+
+@dataclass(frozen=True)
+class PheromoneStep:
+    """Seed eq. (2): P_g_new = P_g + alpha * tau(t) * dX, kept only if it improves the fitness.
+
+    Decisions: alpha = step_size / i (the paper's "P = i" with step size 2: the move shrinks as
+    1/iteration); dX = pbest_a - pbest_b for two random particles — a direction "obtained from
+    local particle interactions" whose length follows the swarm's spread; ``tries`` candidates
+    per iteration.
+    """
+
+    step_size: float = 2.0
+    tries: int = 1
+
+    def candidates(self, state, tau, t, rng, span):
+        a = rng.integers(0, len(state.pbest), self.tries)
+        b = rng.integers(0, len(state.pbest), self.tries)
+        delta = state.pbest[a] - state.pbest[b]
+        return state.gbest + (self.step_size / (t + 1)) * tau * delta
+
+
+@dataclass(frozen=True)
+class ArchiveStep:
+    """Improved eq. (2): Gaussian steps around P_g with the ACO_R kernel width of the archive.
+
+    sigma_j = xi * mean_l |x_lj - g_j| over the k best personal bests (Socha & Dorigo 2008), scaled
+    by tau; ``tries`` candidates per iteration, the best kept if it improves P_g.
+    """
+
+    tries: int = 4
+    archive: int = 50  # k
+    xi: float = 0.85
+
+    def candidates(self, state, tau, t, rng, span):
+        archive = state.pbest[np.argsort(state.pbest_f, kind="stable")[: self.archive]]
+        sigma = self.xi * np.mean(np.abs(archive - state.gbest), axis=0)
+        return state.gbest + tau * sigma * rng.standard_normal((self.tries, state.gbest.size))
+
+
+# ---------------------------------------------------------------- population perturbations
+
+
+def pick_fraction(n: int, fraction: float, rng) -> np.ndarray:
+    """Indices of round(fraction * n) distinct particles chosen uniformly."""
+    return rng.choice(n, size=int(round(fraction * n)), replace=False)
+
+
+@dataclass(frozen=True)
+class MultiplicativePerturbation:
+    """Seed eq. (3), literal: X_new = X (1 + rand * tau(t)), rand ~ U(0, 1) per component.
+
+    For a fraction ``pm`` of particles. Parameters near zero barely move, and every component is
+    only scaled away from zero: the weakness the improved variant addresses.
+    """
+
+    pm: float = 0.2
+
+    def apply(self, state, tau, rng, span):
+        idx = pick_fraction(len(state.x), self.pm, rng)
+        return idx, state.x[idx] * (1.0 + rng.random((len(idx), state.x.shape[1])) * tau)
+
+
+@dataclass(frozen=True)
+class ArchiveSampling:
+    """Improved eq. (3): perturbed particles are redrawn from the ACO_R pheromone model.
+
+    The archive is the k best personal bests, ranked; a kernel is chosen with weight
+    w_l ~ exp(-(l-1)^2 / (2 q^2 k^2)) and a new point sampled around it with
+    sigma_j = xi * mean |x_ej - x_lj| (Socha & Dorigo 2008, k = 50, q = 1e-4, xi = 0.85), scaled by tau.
+    """
+
+    pm: float = 0.2
+    archive: int = 50
+    q: float = 1e-4
+    xi: float = 0.85
+
+    def apply(self, state, tau, rng, span):
+        x, pbest = state.x, state.pbest
+        idx = pick_fraction(len(x), self.pm, rng)
+        order = np.argsort(state.pbest_f, kind="stable")[: self.archive]
+        k = len(order)
+        ranks = np.arange(k)
+        weights = np.exp(-(ranks**2) / (2 * (self.q * k) ** 2 + 1e-300))
+        chosen = order[rng.choice(k, size=len(idx), p=weights / weights.sum())]
+        archive = pbest[order]
+        sigma = self.xi * np.mean(np.abs(archive[None, :, :] - pbest[chosen][:, None, :]), axis=1)
+        return idx, pbest[chosen] + tau * sigma * rng.standard_normal((len(idx), x.shape[1]))
+
+
+@dataclass(frozen=True)
+class BreedingCrossover:
+    """BPSO's hybridisation (Løvbjerg, Rasmussen & Krink 2001) plus a random perturbation.
+
+    A fraction ``pm`` of particles is paired at random; each pair is replaced by arithmetic
+    crossovers c1 = r p1 + (1 - r) p2, c2 = r p2 + (1 - r) p1 (r ~ U(0,1) per pair). The seed's
+    "stochastic perturbation" is read as Gaussian noise of ``sigma`` (fraction of the bounds
+    range) added to the children.
+    """
+
+    pm: float = 0.2
+    sigma: float = 0.01
+
+    def apply(self, state, tau, rng, span):
+        x = state.x
+        idx = pick_fraction(len(x), self.pm, rng)
+        idx = idx[: len(idx) // 2 * 2]
+        p1, p2 = x[idx[0::2]], x[idx[1::2]]
+        r = rng.random((len(p1), 1))
+        children = np.concatenate([r * p1 + (1 - r) * p2, r * p2 + (1 - r) * p1])
+        order = np.concatenate([idx[0::2], idx[1::2]])
+        noise = rng.standard_normal(children.shape) * self.sigma * span
+        return order, children + noise

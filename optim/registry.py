@@ -1,0 +1,71 @@
+"""The one table of identification methods: name -> configured identifier.
+
+The CLI, ``compare``, studies and the tests all read METHODS; a method is tested the moment it
+is registered here. Every identifier has ``solve(problem, *, rng, callback=None, method=name)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from calsim.models.exceptions import InputError
+
+from . import operators as op
+from .global_methods import DifferentialEvolution, GeneticAlgorithm, GreyWolf, SimulatedAnnealing
+from .local import LevenbergMarquardt, Memetic
+from .swarm import SwarmConfig, run_swarm
+
+
+@dataclass(frozen=True)
+class Swarm:
+    config: SwarmConfig
+
+    def solve(self, problem, *, rng, callback=None, method="swarm", x0=None):
+        return run_swarm(problem, self.config, rng=rng, method=method, callback=callback)
+
+
+PSO = SwarmConfig(inertia=op.ConstantInertia())
+WPSO = replace(PSO, inertia=op.LinearInertia())  # seed eq. (4)
+BPSO = replace(WPSO, perturb=op.BreedingCrossover())
+PSO_ACO = replace(
+    WPSO, perturb=op.MultiplicativePerturbation(), refine=op.PheromoneStep(), pheromone=op.PheromoneTrail()
+)  # the seed's algorithm read literally: eqs. (2)-(4)
+PSO_ACO_PLUS = replace(PSO_ACO, perturb=op.ArchiveSampling(), refine=op.ArchiveStep())  # ACO_R pheromone model
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    identifier: object
+    summary: str
+    family: str  # "swarm", "local", "global", "memetic"
+
+
+_ENTRIES = [
+    Method("pso", Swarm(PSO), "global-best PSO, constant inertia 0.729", "swarm"),
+    Method("wpso", Swarm(WPSO), "PSO with inertia falling linearly 0.8 -> 0.4 (seed eq. 4)", "swarm"),
+    Method("bpso", Swarm(BPSO), "WPSO + breeding crossover and random perturbation of pm = 0.2 of particles", "swarm"),
+    Method("pso-aco", Swarm(PSO_ACO), "the seed's PSO-ACO, literal: WPSO + eq. 2 pheromone step + eq. 3 multiplicative perturbation", "swarm"),
+    Method("pso-aco+", Swarm(PSO_ACO_PLUS), "PSO-ACO with the ACO_R pheromone model for eqs. 2 and 3", "swarm"),
+    Method("pso-aco-no-eq2", Swarm(replace(PSO_ACO, refine=None)), "ablation: pso-aco without the global-best move", "swarm"),
+    Method("pso-aco-no-eq3", Swarm(replace(PSO_ACO, perturb=None)), "ablation: pso-aco without the population perturbation", "swarm"),
+    Method("lm", LevenbergMarquardt(), "Levenberg-Marquardt (scipy MINPACK) on the identifiable parameters", "local"),
+    Method("de", DifferentialEvolution(), "differential evolution (scipy, vectorised)", "global"),
+    Method("sa", SimulatedAnnealing(), "simulated annealing (scipy dual_annealing, no local search)", "global"),
+    Method("ga", GeneticAlgorithm(), "real-coded genetic algorithm", "global"),
+    Method("gwo", GreyWolf(), "grey wolf optimiser", "global"),
+    Method("pso-aco+lm", Memetic(Swarm(PSO_ACO), LevenbergMarquardt()), "memetic: pso-aco, then LM polish", "memetic"),
+]
+METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
+DEFAULT_METHOD = "pso-aco"
+
+
+def get_method(name: str) -> Method:
+    if name not in METHODS:
+        raise InputError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
+    return METHODS[name]
+
+
+def solve(name: str, problem, *, rng, callback=None):
+    method = get_method(name)
+    return method.identifier.solve(problem, rng=rng, callback=callback, method=name)

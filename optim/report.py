@@ -1,0 +1,136 @@
+"""The result document (result.json, DESIGN.md) and the checks run on a dataset before identifying."""
+
+from __future__ import annotations
+
+import math
+from importlib.metadata import PackageNotFoundError, version
+
+import numpy as np
+
+from calsim.models import kinematics
+from calsim.models.dataset import Dataset
+from calsim.models.error_sets import as_table, length_mask
+from calsim.models.exceptions import InputError
+
+from .identifiability import IdentifiabilityReport, analyse, identifiable_error
+from .metrics import error_stats, validation_report
+from .problem import Problem
+from .result import Result
+
+UNITS_RATIO_LIMIT = 0.02  # measured points this much smaller than the model's: metres, not mm
+
+
+def calsim_version() -> str:
+    try:
+        return version("calsim")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityReport, list[str]]:
+    """Reject data no identifier can use; return the identifiability report and any warnings."""
+    warnings = []
+    zero = np.zeros(problem.n_params)
+    nominal_points = problem.residuals(zero).reshape(-1, 3) + problem.measured
+    model_reach = float(np.median(np.linalg.norm(nominal_points, axis=1)))
+    data_reach = float(np.median(np.linalg.norm(problem.measured, axis=1)))
+    if data_reach < UNITS_RATIO_LIMIT * model_reach:
+        raise InputError(
+            f"measured points lie about {model_reach / max(data_reach, 1e-12):.0f}x closer to the base than the nominal "
+            "model puts them: they look like metres; the CSV needs millimetres"
+        )
+    nominal = problem.position_errors(zero)
+    limits = problem.robot.limits
+    outside = np.any((problem.poses.q < limits[:, 0] - 1e-9) | (problem.poses.q > limits[:, 1] + 1e-9), axis=1)
+    if outside.any():
+        warnings.append(f"{int(outside.sum())} of {dataset.n} poses have joint angles outside the robot's limits")
+    if np.median(nominal) > 100.0:
+        warnings.append(
+            f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
+            "its joint conventions and the base frame"
+        )
+    mask = length_mask(problem.robot.n_joints)
+    report = analyse(problem.jacobian(zero), problem.names, mask)
+    structural = structural_rank(problem)
+    if 3 * dataset.n <= structural:
+        raise InputError(
+            f"{dataset.n} poses give {3 * dataset.n} equations for the {structural} parameters this robot's "
+            f"positions can identify; use at least {structural // 3 + 1} poses"
+        )
+    return report, warnings
+
+
+def structural_rank(problem: Problem, n_poses: int = 40) -> int:
+    """Rank the arm's geometry allows at all: the Jacobian rank over random joint configurations.
+
+    Kinematics only (no simulator): configurations uniform in the joint limits, fixed seed.
+    """
+    limits = problem.robot.limits
+    q = np.random.default_rng(0).uniform(limits[:, 0], limits[:, 1], (n_poses, problem.robot.n_joints))
+    jac = kinematics.jacobian(problem.robot, np.zeros(problem.n_params), q)
+    return analyse(jac, problem.names, length_mask(problem.robot.n_joints)).rank
+
+
+def result_document(
+    result: Result,
+    problem: Problem,
+    *,
+    seed: int,
+    identifiability: IdentifiabilityReport,
+    validation: Dataset | None = None,
+    truth: np.ndarray | None = None,
+    extra: dict | None = None,
+) -> dict:
+    """The result.json content (DESIGN.md), JSON-ready."""
+    stats = error_stats(problem.position_errors(result.x))
+    identified = result.identified if result.identified is not None else problem.free
+    doc = {
+        "method": result.method,
+        "seed": seed,
+        "config": result.config,
+        "error_table": as_table(result.x).tolist(),
+        "fitness_mm": stats["fitness_mm"],
+        "mean_mm": stats["mean_mm"],
+        "rms_mm": stats["rms_mm"],
+        "max_mm": stats["max_mm"],
+        "n_poses": problem.n_poses,
+        "identified": [n for n, k in zip(problem.names, identified) if k],
+        "not_identified": [n for n, k in zip(problem.names, identified) if not k],
+        "identifiability": identifiability.to_dict(),
+        "history": result.history.best.tolist(),
+        "history_mean": result.history.mean.tolist(),
+        "nfev": result.nfev,
+        "nit": result.nit,
+        "status": result.status.name,
+        "message": result.message,
+        "wall_s": result.wall_s,
+        "calsim_version": calsim_version(),
+    }
+    if result.history.pheromone is not None:
+        doc["history_pheromone"] = result.history.pheromone.tolist()
+    if result.history.diversity is not None:
+        doc["history_diversity"] = result.history.diversity.tolist()
+    if validation is not None:
+        doc["validation"] = validation_report(problem.robot, result.x, validation)
+    if truth is not None:
+        doc["parameter_error"] = identifiable_error(
+            result.x, np.asarray(truth, float).reshape(-1), problem.jacobian(np.zeros(problem.n_params)), length_mask(problem.robot.n_joints)
+        )
+    doc.update(extra or {})
+    return _json_safe(doc)
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.ndarray):
+        return _json_safe(value.tolist())
+    return value

@@ -1,0 +1,73 @@
+"""What an identifier returns: scipy-style fields, an enum stop reason, a per-iteration history."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class StopReason(enum.Enum):
+    MAX_ITERATIONS = "reached the iteration limit"
+    CONVERGED = "converged (tolerance met)"
+    MAX_EVALUATIONS = "reached the evaluation limit"
+    INTERRUPTED = "interrupted"
+
+
+@dataclass(frozen=True, eq=False)
+class History:
+    """Per-iteration trace; arrays of length nit. Fitness is seed eq. (1), mm."""
+
+    best: np.ndarray  # best-so-far fitness
+    mean: np.ndarray  # mean fitness of the population (or of the trial point for local methods)
+    pheromone: np.ndarray | None = None  # pheromone level, where the method has one
+    diversity: np.ndarray | None = None  # mean distance of particles to their centroid, in bounds-normalised units
+
+    def to_dict(self) -> dict:
+        out = {"best": self.best.tolist(), "mean": self.mean.tolist()}
+        if self.pheromone is not None:
+            out["pheromone"] = self.pheromone.tolist()
+        if self.diversity is not None:
+            out["diversity"] = self.diversity.tolist()
+        return out
+
+
+class HistoryRecorder:
+    """Collects one row per iteration and reports it to an optional callback."""
+
+    def __init__(self, callback=None):
+        self.callback = callback
+        self.rows: list[tuple] = []
+
+    def record(self, best: float, mean: float, pheromone: float | None = None, diversity: float | None = None):
+        self.rows.append((best, mean, pheromone, diversity))
+        if self.callback is not None:
+            self.callback(len(self.rows), best)
+
+    def history(self) -> History:
+        cols = list(zip(*self.rows)) if self.rows else [(), (), (), ()]
+        optional = [np.array(c, float) if c and c[0] is not None else None for c in cols[2:]]
+        return History(np.array(cols[0], float), np.array(cols[1], float), *optional)
+
+
+@dataclass(frozen=True, eq=False)
+class Result:
+    method: str
+    x: np.ndarray  # (P,) identified error vector (zeros where not identified)
+    fun: float  # seed eq. (1) on the identification set, mm
+    nfev: int  # number of (single-vector) fitness or residual evaluations
+    nit: int
+    status: StopReason
+    history: History
+    config: dict = field(default_factory=dict)  # every hyperparameter, JSON-ready
+    identified: np.ndarray | None = None  # (P,) bool: which entries of x the method estimated
+    wall_s: float = 0.0
+
+    @property
+    def message(self) -> str:
+        return self.status.value
+
+    @property
+    def success(self) -> bool:
+        return self.status in (StopReason.MAX_ITERATIONS, StopReason.CONVERGED, StopReason.MAX_EVALUATIONS)

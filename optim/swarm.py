@@ -1,0 +1,133 @@
+"""One particle-swarm core; PSO, WPSO, BPSO and PSO-ACO are configurations of it.
+
+The step is global-best PSO with an inertia schedule, velocity clamping and absorbing bounds,
+followed by two optional named slots: ``perturb`` (population-level diversity: seed eq. (3), or
+breeding crossover) and ``refine`` (a move of the global best: seed eq. (2)). A pheromone trail
+exists when either slot uses it. An ablation is ``dataclasses.replace(config, refine=None)``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, is_dataclass
+
+import numpy as np
+
+from .operators import ConstantInertia, PheromoneTrail
+from .problem import Problem
+from .result import HistoryRecorder, Result, StopReason
+
+
+@dataclass(frozen=True)
+class SwarmConfig:
+    particles: int = 200  # seed section 4
+    iterations: int = 200
+    c1: float = 1.49  # cognitive pull (towards the particle's own best)
+    c2: float = 1.49  # social pull (towards the global best)
+    inertia: object = ConstantInertia()  # schedule: (t, t_max) -> w
+    velocity_clamp: float = 0.5  # |v_j| <= clamp * (upper_j - lower_j); the paper gives none
+    perturb: object | None = None  # population perturbation: apply(state, tau, rng, span) -> (idx, x_new)
+    refine: object | None = None  # global-best move: candidates(state, tau, t, rng, span) -> (K, F)
+    pheromone: PheromoneTrail | None = None  # tau(t); None means tau = 1 throughout
+
+    def describe(self) -> dict:
+        """Every hyperparameter, with operators named by their repr."""
+        out = {}
+        for key, value in self.__dict__.items():
+            out[key] = repr(value) if is_dataclass(value) else value
+        return out
+
+
+@dataclass
+class SwarmState:
+    x: np.ndarray  # (n, F) positions
+    v: np.ndarray  # (n, F) velocities
+    f: np.ndarray  # (n,) current fitness
+    pbest: np.ndarray  # (n, F) personal best positions
+    pbest_f: np.ndarray  # (n,)
+    gbest: np.ndarray  # (F,) global best position
+    gbest_f: float
+    tau: float  # pheromone level
+
+
+def run_swarm(problem: Problem, config: SwarmConfig, *, rng: np.random.Generator, method: str = "swarm", callback=None) -> Result:
+    start = time.perf_counter()
+    lower, upper = problem.free_lower, problem.free_upper
+    span = upper - lower
+    vmax = config.velocity_clamp * span
+    n, dims = config.particles, problem.n_free
+    fitness = problem.fitness
+
+    x = rng.uniform(lower, upper, (n, dims))
+    v = rng.uniform(-1.0, 1.0, (n, dims)) * 0.1 * span
+    f = fitness(x)
+    best = int(np.argmin(f))
+    tau0 = config.pheromone.initial if config.pheromone else 1.0
+    state = SwarmState(x, v, f, x.copy(), f.copy(), x[best].copy(), float(f[best]), tau0)
+    nfev = n
+    recorder = HistoryRecorder(callback)
+    uses_tau = config.pheromone is not None
+
+    for t in range(config.iterations):
+        w = config.inertia(t, config.iterations - 1)
+        r1 = rng.random((n, dims))
+        r2 = rng.random((n, dims))
+        state.v = w * state.v + config.c1 * r1 * (state.pbest - state.x) + config.c2 * r2 * (state.gbest - state.x)
+        np.clip(state.v, -vmax, vmax, out=state.v)
+        state.x = state.x + state.v
+        _absorb(state, lower, upper)
+        state.f = fitness(state.x)
+        nfev += n
+        _update_bests(state)
+
+        success = 0.0
+        if config.perturb is not None:
+            idx, trial = config.perturb.apply(state, state.tau, rng, span)
+            trial = np.clip(trial, lower, upper)
+            trial_f = fitness(trial)
+            nfev += len(idx)
+            success = float(np.mean(trial_f < state.f[idx])) if len(idx) else 0.0
+            state.x[idx], state.f[idx] = trial, trial_f
+            _update_bests(state)
+        if config.refine is not None:
+            cand = np.clip(config.refine.candidates(state, state.tau, t, rng, span), lower, upper)
+            cand_f = fitness(cand)
+            nfev += len(cand)
+            k = int(np.argmin(cand_f))
+            if cand_f[k] < state.gbest_f:  # seed: the moved global best replaces it only if better
+                state.gbest, state.gbest_f = cand[k].copy(), float(cand_f[k])
+        if config.pheromone is not None:
+            state.tau = config.pheromone.update(state.tau, success)
+
+        diversity = float(np.mean(np.linalg.norm((state.x - state.x.mean(0)) / span, axis=1)))
+        recorder.record(state.gbest_f, float(np.mean(state.f)), state.tau if uses_tau else None, diversity)
+
+    return Result(
+        method=method,
+        x=problem.full(state.gbest),
+        fun=state.gbest_f,
+        nfev=nfev,
+        nit=config.iterations,
+        status=StopReason.MAX_ITERATIONS,
+        history=recorder.history(),
+        config=config.describe(),
+        identified=problem.free.copy(),
+        wall_s=time.perf_counter() - start,
+    )
+
+
+def _absorb(state: SwarmState, lower, upper) -> None:
+    """Clip positions into the box and stop the velocity component that hit a wall."""
+    out = (state.x < lower) | (state.x > upper)
+    if out.any():
+        np.clip(state.x, lower, upper, out=state.x)
+        state.v[out] = 0.0
+
+
+def _update_bests(state: SwarmState) -> None:
+    better = state.f < state.pbest_f
+    state.pbest[better] = state.x[better]
+    state.pbest_f[better] = state.f[better]
+    k = int(np.argmin(state.pbest_f))
+    if state.pbest_f[k] < state.gbest_f:
+        state.gbest, state.gbest_f = state.pbest[k].copy(), float(state.pbest_f[k])

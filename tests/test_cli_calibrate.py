@@ -1,0 +1,114 @@
+"""`calsim calibrate`, `run` and `compare` end to end, and their handling of bad input."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calsim.models.dataset import Dataset, read_dataset, write_dataset
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+RESULT_KEYS = {"method", "seed", "config", "error_table", "fitness_mm", "rms_mm", "max_mm", "validation", "identifiability", "history", "nfev", "wall_s", "calsim_version"}
+
+
+def test_calibrate_writes_the_designed_result_json(cli, tmp_path):
+    out = tmp_path / "result.json"
+    res = cli("calibrate", DATA / "table2-n20.csv", "--method", "pso-aco", "--seed", 0, "--validate", DATA / "table2-n20-val.csv", "--out", out)
+    assert res.code == 0, res.err
+    doc = json.loads(out.read_text())
+    assert RESULT_KEYS <= set(doc)
+    assert np.array(doc["error_table"]).shape == (6, 4)
+    assert doc["identifiability"]["rank"] == 19 and doc["identifiability"]["n_params"] == 24
+    assert set(doc["validation"]) >= {"n", "mean_mm", "rms_mm", "max_mm"} and doc["validation"]["n"] == 200
+    assert len(doc["history"]) == 200 and doc["history"][-1] == doc["fitness_mm"]
+    assert doc["config"]["particles"] == 200 and "PheromoneStep" in doc["config"]["refine"]
+    assert "calibrated" in res.out
+
+
+def test_calibrate_is_reproducible(cli, tmp_path):
+    docs = []
+    for name in ("a", "b"):
+        assert cli("calibrate", DATA / "table2-n20-noise10um.csv", "--method", "pso", "--out", tmp_path / f"{name}.json", "--quiet").code == 0
+        doc = json.loads((tmp_path / f"{name}.json").read_text())
+        doc.pop("wall_s")
+        docs.append(doc)
+    assert docs[0] == docs[1]
+
+
+def _dataset_variant(tmp_path, transform):
+    ds = read_dataset(DATA / "table2-n20.csv")
+    q, p = transform(ds.q_deg.copy(), ds.points_mm.copy())
+    path = tmp_path / "bad.csv"
+    write_dataset(path, Dataset(q, p))
+    return path
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda t: _dataset_variant(t, lambda q, p: (q, np.where(np.arange(20)[:, None] == 3, np.nan, p))), "finite"),
+        (lambda t: _dataset_variant(t, lambda q, p: (q[:, :5], p)), "joint"),
+        (lambda t: _dataset_variant(t, lambda q, p: (q[:5], p[:5])), "at least 7 poses"),
+        (lambda t: _dataset_variant(t, lambda q, p: (q, p / 1000.0)), "metres"),
+    ],
+)
+def test_bad_calibration_data_gives_one_line_exit_2_and_no_result(cli, tmp_path, make, message):
+    path = make(tmp_path)
+    out = tmp_path / "result.json"
+    res = cli("calibrate", path, "--out", out, "--quiet")
+    assert res.code == 2, res.err
+    assert message in res.err and len(res.err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_missing_column_is_an_input_error(cli, tmp_path):
+    path = tmp_path / "m.csv"
+    path.write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg,x_mm,y_mm\n" + "0,0,0,0,0,0,1,2\n" * 20)
+    res = cli("calibrate", path, "--out", tmp_path / "r.json")
+    assert res.code == 2 and "missing z_mm" in res.err and not (tmp_path / "r.json").exists()
+
+
+def test_unknown_method_fails_before_reading_data(cli, tmp_path):
+    res = cli("calibrate", tmp_path / "nonexistent.csv", "--method", "magic", "--out", tmp_path / "r.json")
+    assert res.code == 2 and "unknown method 'magic'" in res.err
+
+
+def test_joint_angles_outside_the_limits_warn_but_run(cli, tmp_path):
+    path = _dataset_variant(tmp_path, lambda q, p: (np.where(np.arange(20)[:, None] == 0, q + [0, 400, 0, 0, 0, 0], q), p))
+    res = cli("calibrate", path, "--method", "lm", "--out", tmp_path / "r.json")
+    assert res.code == 0 and "outside the robot's limits" in res.err
+    assert (tmp_path / "r.json").exists()
+
+
+def test_run_on_its_defaults_writes_a_complete_run_folder(cli, tmp_path):
+    out = tmp_path / "run"
+    res = cli("run", "--out", out, "--quiet")
+    assert res.code == 0, res.err
+    assert "laser-tracker model" in res.out  # the noise in force is stated
+    assert {"result.json", "measurements.csv", "measurements.json", "validation.csv", "validation.json"} <= {p.name for p in out.iterdir()}
+    doc = json.loads((out / "result.json").read_text())
+    assert doc["method"] == "pso-aco" and doc["validation"]["n"] == 200
+    assert doc["validation"]["truth"]["mean_mm"] < 1.0  # calibrated well below the ~20 mm nominal error
+
+
+def test_run_refuses_a_non_empty_folder(cli, tmp_path):
+    (tmp_path / "x").write_text("")
+    res = cli("run", "--out", tmp_path, "--quiet")
+    assert res.code == 2 and "not empty" in res.err
+
+
+def test_compare_writes_table3_files_with_the_seed_reference(cli, tmp_path):
+    res = cli("compare", "--methods", "pso,pso-aco,lm", "--runs", 2, "--out", tmp_path)
+    assert res.code == 0, res.err
+    md = (tmp_path / "compare.md").read_text()
+    assert "3.12" in md and "5.39" in md and "rank-sum" in md
+    doc = json.loads((tmp_path / "compare.json").read_text())
+    assert [m["method"] for m in doc["methods"]] == ["pso", "pso-aco", "lm"]
+    assert len(doc["ranksums"]) == 3
+    assert (tmp_path / "compare.csv").read_text().startswith("method,runs,fitness_mean")
+
+
+def test_compare_rejects_unknown_methods_before_running(cli, tmp_path):
+    res = cli("compare", "--methods", "pso,nope", "--out", tmp_path)
+    assert res.code == 2 and "nope" in res.err and list(tmp_path.iterdir()) == []

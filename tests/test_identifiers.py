@@ -1,0 +1,79 @@
+"""Every registered identifier on the seed's noise-free Table-2 case, plus method-specific checks."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from calsim.models.dataset import read_dataset
+from calsim.models.error_sets import make_error_table
+from calsim.models.robot import load_robot
+from calsim.optim.metrics import truth_errors
+from calsim.optim.problem import Problem
+from calsim.optim.registry import METHODS, solve
+from calsim.optim.result import StopReason
+from calsim.sim.noise import IsotropicNoise
+from calsim.sim.simulate import simulate
+
+DATA = Path(__file__).resolve().parent.parent / "data"
+
+
+@pytest.fixture(scope="module")
+def table2_problem():
+    return Problem.from_dataset(load_robot("kr10-paper"), read_dataset(DATA / "table2-n20.csv"))
+
+
+@pytest.fixture(scope="module")
+def first_runs(table2_problem):
+    return {name: solve(name, table2_problem, rng=np.random.default_rng(0)) for name in METHODS}
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_same_seed_gives_the_identical_result(name, table2_problem, first_runs):
+    again = solve(name, table2_problem, rng=np.random.default_rng(0))
+    assert np.array_equal(again.x, first_runs[name].x)
+    assert again.fun == first_runs[name].fun and again.nfev == first_runs[name].nfev
+
+
+@pytest.mark.parametrize("name", list(METHODS))
+def test_result_beats_the_zero_error_start_with_right_shapes(name, table2_problem, first_runs):
+    res = first_runs[name]
+    start = float(table2_problem.fitness(np.zeros(table2_problem.n_free)))
+    assert res.fun < 0.5 * start
+    assert res.x.shape == (24,) and res.identified.shape == (24,)
+    # fun is eq. (1) of the returned x, in mm
+    assert res.fun == pytest.approx(float(table2_problem.position_errors(res.x).sum()), rel=1e-9)
+    assert len(res.history.best) == res.nit >= 1
+    assert np.all(np.diff(res.history.best) <= 1e-12)  # best-so-far never rises
+    assert isinstance(res.status, StopReason) and res.nfev > 0
+    if METHODS[name].family in ("swarm", "global"):  # LM is unbounded: its basis absorbs dependent errors
+        assert np.all(res.x >= table2_problem.lower - 1e-12) and np.all(res.x <= table2_problem.upper + 1e-12)
+
+
+def test_lm_reaches_the_noise_floor():
+    # DESIGN.md: N = 20, sigma = 0.01 mm -> held-out mean error 0.012 mm (mean of 10 seeds)
+    robot, table = load_robot("kr10-paper"), make_error_table("table2", 6)
+    means = []
+    for s in range(10):
+        data = simulate(robot, table, 20, noise=IsotropicNoise(0.01), seed=100 + s)
+        held_out = simulate(robot, table, 500, noise=IsotropicNoise(0.0), seed=1000 + s)
+        res = solve("lm", Problem.from_dataset(robot, data), rng=np.random.default_rng(s))
+        means.append(truth_errors(robot, res.x, held_out).mean())
+    assert abs(np.mean(means) / 0.012 - 1) <= 0.10
+
+
+def test_lm_reports_the_non_identifiable_parameters_as_not_identified(first_runs):
+    res = first_runs["lm"]
+    assert res.identified.sum() == 19
+    assert np.all(res.x[~res.identified] == 0.0)
+
+
+def test_pso_aco_with_the_papers_settings_meets_table3(table2_problem):
+    fits = [solve("pso-aco", table2_problem, rng=np.random.default_rng(s)).fun for s in range(6)]
+    assert np.mean(fits) <= 3.12
+
+
+def test_swarm_history_has_pheromone_only_where_the_method_has_one(first_runs):
+    assert first_runs["pso-aco"].history.pheromone is not None
+    assert first_runs["pso"].history.pheromone is None
+    assert first_runs["pso"].history.diversity is not None

@@ -1,0 +1,89 @@
+"""Swarm operators, each checked on its own."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from calsim.optim import operators as op
+
+
+def test_linear_inertia_runs_from_w_max_to_w_min():
+    w = op.LinearInertia(0.8, 0.4)
+    assert w(0, 199) == 0.8 and w(199, 199) == pytest.approx(0.4)
+    values = [w(t, 199) for t in range(200)]
+    assert np.all(np.diff(values) < 0)
+
+
+def test_constant_inertia_is_constant():
+    assert {op.ConstantInertia(0.6)(t, 10) for t in range(11)} == {0.6}
+
+
+def test_pheromone_evaporates_each_iteration():
+    trail = op.PheromoneTrail(initial=1.0, evaporation=0.1)
+    assert trail.update(1.0, 0.0) == pytest.approx(0.9)
+    assert trail.update(0.5, 0.0) == pytest.approx(0.45)
+
+
+def test_pheromone_deposit_follows_the_success_of_perturbed_particles():
+    trail = op.PheromoneTrail(initial=1.0, evaporation=0.1)
+    assert trail.update(0.5, 1.0) == pytest.approx(0.55)
+    assert trail.update(0.5, 0.5) == pytest.approx(0.5)  # fixed point: tau equals the success rate
+
+
+def _state(rng, n=200, dims=24):
+    x = rng.uniform(-1, 1, (n, dims))
+    f = rng.random(n)
+    return SimpleNamespace(x=x, f=f, pbest=x.copy(), pbest_f=f.copy(), gbest=x[np.argmin(f)].copy(), gbest_f=f.min())
+
+
+@pytest.mark.parametrize("perturb", [op.MultiplicativePerturbation(0.2), op.ArchiveSampling(0.2), op.BreedingCrossover(0.2)])
+def test_perturbation_touches_a_fraction_pm_of_distinct_particles(perturb, rng):
+    state = _state(rng)
+    idx, new = perturb.apply(state, 1.0, rng, np.full(24, 2.0))
+    assert len(idx) == 40 and len(set(idx.tolist())) == 40
+    assert new.shape == (40, 24)
+
+
+def test_literal_eq3_only_scales_components_away_from_zero(rng):
+    state = _state(rng)
+    idx, new = op.MultiplicativePerturbation(0.2).apply(state, 0.5, rng, np.full(24, 2.0))
+    ratio = new / state.x[idx]
+    assert np.all(ratio >= 1.0) and np.all(ratio <= 1.5)
+
+
+def test_breeding_children_lie_between_their_parents_without_noise(rng):
+    state = _state(rng)
+    idx, new = op.BreedingCrossover(0.2, sigma=0.0).apply(state, 1.0, rng, np.full(24, 2.0))
+    half = len(idx) // 2
+    p1, p2 = state.x[idx[:half]], state.x[idx[half:]]
+    lo, hi = np.minimum(p1, p2), np.maximum(p1, p2)
+    assert np.all(new[:half] >= lo - 1e-12) and np.all(new[:half] <= hi + 1e-12)
+    np.testing.assert_allclose(new[:half] + new[half:], p1 + p2)  # crossover conserves the pair's sum
+
+
+def test_pheromone_step_shrinks_as_one_over_the_iteration(rng):
+    state = _state(rng)
+    step = op.PheromoneStep(step_size=2.0, tries=50)
+    early = np.abs(step.candidates(state, 1.0, 0, np.random.default_rng(1), None) - state.gbest).mean()
+    late = np.abs(step.candidates(state, 1.0, 99, np.random.default_rng(1), None) - state.gbest).mean()
+    assert late == pytest.approx(early / 100)
+
+
+def test_swarm_positions_respect_the_bounds(rng):
+    from calsim.models.dataset import Dataset
+    from calsim.models.robot import load_robot
+    from calsim.optim.problem import Problem
+    from calsim.optim.registry import PSO_ACO
+    from calsim.optim.swarm import run_swarm
+    from dataclasses import replace
+
+    robot = load_robot()
+    q = rng.uniform(-2, 2, (10, 6))
+    # measurements far outside what the bounded model can reach push particles into the walls
+    data = Dataset(np.degrees(q), rng.normal(size=(10, 3)) * 1000.0)
+    problem = Problem.from_dataset(robot, data)
+    seen = []
+    res = run_swarm(problem, replace(PSO_ACO, particles=30, iterations=20), rng=rng, callback=lambda i, b: seen.append(b))
+    assert len(seen) == 20
+    assert np.all(res.x >= problem.lower) and np.all(res.x <= problem.upper)
