@@ -129,7 +129,47 @@ def bench_identifiers(repeats: int) -> dict:
     return out
 
 
-SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers}
+def bench_recording(repeats: int) -> dict:
+    """``calsim run`` (defaults: pso-aco, 20 + 200 poses) with and without its recording, interleaved."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from .calibrate_cmd import execute_run
+
+    runs = max(3, min(repeats, 9))
+    times = {True: [], False: []}
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in range(runs + 1):
+            for record in (False, True):
+                start = time.perf_counter()
+                execute_run(Path(tmp) / f"{k}-{record}", record=record, quiet=True, echo=False)
+                if k:  # the first round warms caches (numba, imports)
+                    times[record].append(time.perf_counter() - start)
+        size = (Path(tmp) / f"{runs}-True" / "run.rrd").stat().st_size
+        # the command as a user runs it: a fresh process each time
+        cli = {True: [], False: []}
+        for k in range(runs):
+            for record in (False, True):
+                args = [sys.executable, "-m", "calsim.cli.main", "run", "--out", str(Path(tmp) / f"cli{k}-{record}"), "--quiet"]
+                start = time.perf_counter()
+                subprocess.run(args + ([] if record else ["--no-record"]), check=True, capture_output=True)
+                cli[record].append(time.perf_counter() - start)
+    with_rec, without = float(np.median(times[True])), float(np.median(times[False]))
+    cli_with, cli_without = float(np.median(cli[True])), float(np.median(cli[False]))
+    return {
+        "runs": runs,
+        "in_process_with_recording_median_s": with_rec,
+        "in_process_without_recording_median_s": without,
+        "in_process_overhead": with_rec / without - 1.0,
+        "command_with_recording_median_s": cli_with,
+        "command_without_recording_median_s": cli_without,
+        "command_overhead": cli_with / cli_without - 1.0,
+        "rrd_bytes": size,
+    }
+
+
+SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "recording": bench_recording}
 
 
 @app.command()

@@ -32,11 +32,14 @@ def calibrate(
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
+    rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording of the calibration.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar or summary.")] = False,
 ) -> None:
     """Identify the DH errors from a measurement CSV and write result.json."""
     get_method(method)
     check_writable(out)
+    if rrd is not None:
+        check_writable(rrd)
     dataset = read_dataset(data)
     arm = options.robot_with_tool(robot, tool_offset)
     if tool_offset is None and "tool_offset_mm" in dataset.meta:
@@ -44,11 +47,15 @@ def calibrate(
     if dataset.n_joints != arm.n_joints:
         raise InputError(f"{data}: has {dataset.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
     held_out = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
-    _, _, doc = run_calibration(arm, dataset, method, seed, validation=held_out, show_progress=not quiet, extra={"dataset": str(data), "robot": arm.source or arm.name})
+    title = f"calsim calibrate {data.name} --method {method}"
+    _, _, doc = run_calibration(
+        arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
+        extra={"dataset": str(data), "robot": arm.source or arm.name}, rrd=rrd, title=title,
+    )
     write_json(out, doc)
     if not quiet:
-        print_summary(arm, dataset, doc, held_out, f"calsim calibrate {data.name} --method {method}")
-        typer.echo(f"wrote {out}")
+        print_summary(arm, dataset, doc, held_out, title)
+        typer.echo(f"wrote {out}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
 @app.command()
@@ -63,13 +70,25 @@ def run(
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random error set (default: --seed).")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    record: Annotated[bool, typer.Option(help="Write the Rerun recording DIR/run.rrd.")] = True,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
+    execute_run(
+        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=robot, errors=errors, poses=poses,
+        validation_poses=validation_poses, noise_mm=noise_mm, method=method, seed=seed, error_seed=error_seed,
+        tool_offset=tool_offset, record=record, quiet=quiet,
+    )
+
+
+def execute_run(
+    folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
+    method=DEFAULT_METHOD, seed=0, error_seed=None, tool_offset=None, record=True, quiet=False, echo=True,
+) -> dict:
+    """The body of ``calsim run``; returns the result document."""
     get_method(method)
     if poses < 1 or validation_poses < 1:
         raise InputError("--poses and --validation-poses must be at least 1")
-    folder = out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if folder.exists() and any(folder.iterdir()):
         raise InputError(f"run folder {folder} exists and is not empty")
     arm = options.robot_with_tool(robot, tool_offset)
@@ -80,13 +99,23 @@ def run(
     held_out = simulate(arm, table, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta)
     folder.mkdir(parents=True, exist_ok=True)
     noise_text = f"noise: {_describe_noise(noise)}"
-    typer.echo(f"calsim run: {arm.name}, errors {errors}, {poses} poses + {validation_poses} held out, {noise_text}, method {method}, seed {seed}")
-    _, _, doc = run_calibration(arm, ident, method, seed, validation=held_out, show_progress=not quiet, extra={"robot": arm.source or arm.name, "noise": noise.describe()})
+    say = typer.echo if echo else (lambda *_: None)
+    say(f"calsim run: {arm.name}, errors {errors}, {poses} poses + {validation_poses} held out, {noise_text}, method {method}, seed {seed}")
     write_dataset(folder / "measurements.csv", ident)
     write_dataset(folder / "validation.csv", held_out)
+    rrd = folder / "run.rrd" if record else None
+    title = f"calsim run: {arm.name}, errors {errors}, {noise_text}"
+    _, _, doc = run_calibration(
+        arm, ident, method, seed, validation=held_out, show_progress=not quiet,
+        extra={"robot": arm.source or arm.name, "noise": noise.describe()}, rrd=rrd, title=title,
+    )
     write_json(folder / "result.json", doc)
-    print_summary(arm, ident, doc, held_out, f"calsim run ({noise_text})")
-    typer.echo(f"wrote {folder}/result.json, measurements.csv, validation.csv")
+    if echo:
+        print_summary(arm, ident, doc, held_out, f"calsim run ({noise_text})")
+        say(f"wrote {folder}/result.json, measurements.csv, validation.csv" + (", run.rrd" if record else ""))
+        if record:
+            say(f"open the recording with: calsim view {rrd}")
+    return doc
 
 
 def _describe_noise(noise) -> str:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+from contextlib import nullcontext
 from itertools import combinations
 from pathlib import Path
 from typing import Annotated, Optional
@@ -15,7 +16,7 @@ from rich.console import Console
 from rich.table import Table
 from scipy.stats import ranksums
 
-from calsim.models.dataset import atomic_write_texts, read_dataset
+from calsim.models.dataset import atomic_write_texts, check_writable, read_dataset
 from calsim.models.error_sets import make_error_table
 from calsim.models.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT, load_robot
@@ -28,6 +29,7 @@ from calsim.sim.simulate import simulate
 
 from .app import app
 from .pipeline import identify
+from .recording import log_convergence, log_summary, recording
 
 SEED_TABLE3 = {"pso": 5.39, "wpso": 4.02, "bpso": 4.58, "pso-aco": 3.12}  # the seed's "average adaptation"
 DEFAULT_METHODS = "pso,wpso,bpso,pso-aco,lm"
@@ -130,6 +132,7 @@ def compare(
     robot: Annotated[str, typer.Option(help="Preset name or robot TOML file.")] = DEFAULT_ROBOT,
     seed: Annotated[int, typer.Option(help="Seed of the first run; run r uses seed + r.")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="Folder for compare.md / .csv / .json.")] = None,
+    rrd: Annotated[Optional[Path], typer.Option(help="Rerun recording: one convergence series per method and run, the table.")] = None,
 ) -> None:
     """Compare identifiers on the same data: the seed's Table 3, with spread and significance."""
     names = [m.strip() for m in methods.split(",") if m.strip()]
@@ -141,6 +144,8 @@ def compare(
         raise InputError(f"--runs must be at least 1, got {runs}")
     if out is not None and out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder")
+    if rrd is not None:
+        check_writable(rrd)
     arm = load_robot(robot)
     if data is None:
         dataset, validation = seed_case(arm)
@@ -149,8 +154,12 @@ def compare(
         dataset = read_dataset(data, n_joints=arm.n_joints)
         validation = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
         title = f"calsim compare: {data.name}"
-    rows, raw = compare_methods(arm, dataset, validation, names, runs, seed)
-    tests = pairwise_ranksums(raw) if len(names) > 1 and runs > 1 else []
+    with recording(rrd, kind="compare") if rrd is not None else nullcontext() as rec:
+        on_run = None if rec is None else (lambda name, r, res: log_convergence(rec, f"convergence/{name}/run{r + 1}", res))
+        rows, raw = compare_methods(arm, dataset, validation, names, runs, seed, on_run=on_run)
+        tests = pairwise_ranksums(raw) if len(names) > 1 and runs > 1 else []
+        if rec is not None:
+            log_summary(rec, markdown(rows, tests, title))
     console = Console()
     table = Table(title=title)
     for col in ("method", "mean", "std", "best", "worst", "val mean", "wall s", "nfev", "seed T3"):

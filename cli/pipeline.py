@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import sys
+from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,8 @@ from calsim.optim.problem import Problem
 from calsim.optim.registry import get_method
 from calsim.optim.report import check_dataset, result_document
 from calsim.optim.result import Result
+
+from .recording import log_inputs, log_result, recording
 
 console = Console(stderr=True)
 
@@ -60,15 +63,35 @@ def identify(problem: Problem, method: str, seed: int, *, show_progress: bool = 
         return entry.identifier.solve(problem, rng=np.random.default_rng(seed), callback=on_iteration, method=method)
 
 
-def calibrate(robot: Robot, dataset: Dataset, method: str, seed: int, *, validation: Dataset | None, show_progress=True, extra=None):
-    """Check the data, identify, and build the result document. Returns (result, problem, document)."""
+def calibrate(
+    robot: Robot,
+    dataset: Dataset,
+    method: str,
+    seed: int,
+    *,
+    validation: Dataset | None,
+    show_progress=True,
+    extra=None,
+    rrd: Path | None = None,
+    title: str = "calsim calibration",
+):
+    """Check the data, identify, build the result document, optionally record it to ``rrd``.
+
+    Returns (result, problem, document). Data problems are found before the recording opens, so
+    bad input leaves no recording behind.
+    """
     get_method(method)  # unknown method: fail before any work
     problem = Problem.from_dataset(robot, dataset)
     report, warnings = check_dataset(problem, dataset)
     for w in warnings:
         console.print(f"[yellow]calsim: warning: {w}[/yellow]")
-    result = identify(problem, method, seed, show_progress=show_progress)
-    doc = result_document(result, problem, seed=seed, identifiability=report, validation=validation, truth=dataset.true_error_table, extra=extra)
+    with recording(rrd) if rrd is not None else nullcontext() as rec:
+        if rec is not None:
+            log_inputs(rec, robot, dataset)
+        result = identify(problem, method, seed, show_progress=show_progress)
+        doc = result_document(result, problem, seed=seed, identifiability=report, validation=validation, truth=dataset.true_error_table, extra=extra)
+        if rec is not None:
+            log_result(rec, robot, dataset, result, doc, validation, summary_markdown(robot, dataset, doc, validation, title))
     return result, problem, doc
 
 
@@ -88,6 +111,44 @@ def summary_table(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset
             s = error_stats(position_errors(robot, vector, ds))
             table.add_row(name, str(s["n"]), model, f"{s['mean_mm']:.4f}", f"{s['rms_mm']:.4f}", f"{s['max_mm']:.4f}", f"{s['fitness_mm']:.4f}")
     return table
+
+
+def summary_markdown(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str) -> str:
+    """The run's summary document: configuration, before/after table, identifiability report."""
+    x = np.array(doc["error_table"], float).reshape(-1)
+    lines = [f"# {title}", "", f"robot **{robot.name}**, tool offset {list(robot.tool_offset_mm)} mm, method **{doc['method']}**, seed {doc['seed']}", ""]
+    if "noise" in doc:
+        lines += [f"measurement noise: `{doc['noise']}`", ""]
+    lines += ["| set | poses | model | mean mm | rms mm | max mm | eq.(1) mm |", "| --- | --- | --- | --- | --- | --- | --- |"]
+    sets = [("identification", dataset)] + ([("validation", validation)] if validation is not None else [])
+    for name, ds in sets:
+        for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
+            s = error_stats(position_errors(robot, vector, ds))
+            lines.append(f"| {name} | {s['n']} | {model} | {s['mean_mm']:.4f} | {s['rms_mm']:.4f} | {s['max_mm']:.4f} | {s['fitness_mm']:.4f} |")
+    if "validation" in doc and "truth" in doc["validation"]:
+        t = doc["validation"]["truth"]
+        lines += ["", f"validation against the true positions: mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm"]
+    ident = doc["identifiability"]
+    lines += [
+        "",
+        "## Identifiability",
+        "",
+        f"rank {ident['rank']} of {ident['n_params']}; not separately identifiable: {', '.join(ident['dependent']) or 'none'}; "
+        f"unobservable: {', '.join(ident.get('unobservable', [])) or 'none'}",
+        "",
+        "identifiable combinations: " + ("; ".join(f"`{c}`" for c in ident.get("combinations", [])) or "none"),
+        "",
+        f"condition number {ident.get('condition_number')}; observability {ident.get('observability')}",
+        "",
+        "## Configuration",
+        "",
+        "```",
+        json.dumps(doc["config"], indent=2),
+        "```",
+        "",
+        f"nfev {doc['nfev']}, iterations {doc['nit']}, stop: {doc['message']}, wall {doc['wall_s']:.3f} s",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def print_summary(robot, dataset, doc, validation, title, out=None) -> None:

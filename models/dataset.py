@@ -73,6 +73,7 @@ def atomic_write_texts(files: dict[Path, str]) -> None:
     try:
         for path, text in files.items():
             fd, tmp = tempfile.mkstemp(dir=Path(path).parent or ".", prefix=f".{Path(path).name}.", suffix=".tmp")
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file normal permissions
             with os.fdopen(fd, "w", newline="") as fh:
                 fh.write(text)
             temps[path] = tmp
@@ -83,6 +84,12 @@ def atomic_write_texts(files: dict[Path, str]) -> None:
             if os.path.exists(tmp):
                 os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def write_dataset(path: Path, dataset: Dataset) -> None:

@@ -52,7 +52,7 @@ class DifferentialEvolution:
 
         def on_iter(intermediate_result):
             pop_f = intermediate_result.population_energies
-            recorder.record(float(intermediate_result.fun), float(np.mean(pop_f)))
+            recorder.record(float(intermediate_result.fun), float(np.mean(pop_f)), x=problem.full(intermediate_result.x))
 
         sol = differential_evolution(
             func,
@@ -146,7 +146,7 @@ class GeneticAlgorithm:
             child_f = problem.fitness(child)
             nfev += n_child
             x, f = np.concatenate([elite_x, child]), np.concatenate([elite_f, child_f])
-            recorder.record(float(f.min()), float(f.mean()))
+            recorder.record(float(f.min()), float(f.mean()), x=problem.full(x[int(np.argmin(f))]))
         k = int(np.argmin(f))
         return _result(method, problem, x[k], f[k], nfev, self.generations, StopReason.MAX_ITERATIONS, recorder, _cfg(self), start)
 
@@ -181,7 +181,7 @@ class GreyWolf:
             pool_x, pool_f = np.concatenate([leaders, x]), np.concatenate([leaders_f, f])
             order = np.argsort(pool_f, kind="stable")[:3]
             leaders, leaders_f = pool_x[order].copy(), pool_f[order].copy()
-            recorder.record(float(leaders_f[0]), float(f.mean()))
+            recorder.record(float(leaders_f[0]), float(f.mean()), x=problem.full(leaders[0]))
         return _result(method, problem, leaders[0], leaders_f[0], nfev, self.iterations, StopReason.MAX_ITERATIONS, recorder, _cfg(self), start)
 
 

@@ -23,6 +23,7 @@ class History:
     mean: np.ndarray  # mean fitness of the population (or of the trial point for local methods)
     pheromone: np.ndarray | None = None  # pheromone level, where the method has one
     diversity: np.ndarray | None = None  # mean distance of particles to their centroid, in bounds-normalised units
+    best_x: np.ndarray | None = None  # (nit, P) best error vector after each iteration, where the method exposes it
 
     def to_dict(self) -> dict:
         out = {"best": self.best.tolist(), "mean": self.mean.tolist()}
@@ -40,14 +41,14 @@ class HistoryRecorder:
         self.callback = callback
         self.rows: list[tuple] = []
 
-    def record(self, best: float, mean: float, pheromone: float | None = None, diversity: float | None = None):
-        self.rows.append((best, mean, pheromone, diversity))
+    def record(self, best: float, mean: float, pheromone: float | None = None, diversity: float | None = None, x=None):
+        self.rows.append((best, mean, pheromone, diversity, x))
         if self.callback is not None:
             self.callback(len(self.rows), best)
 
     def history(self) -> History:
-        cols = list(zip(*self.rows)) if self.rows else [(), (), (), ()]
-        optional = [np.array(c, float) if c and c[0] is not None else None for c in cols[2:]]
+        cols = list(zip(*self.rows)) if self.rows else [()] * 5
+        optional = [np.array(c, float) if c and all(v is not None for v in c) else None for c in cols[2:]]
         return History(np.array(cols[0], float), np.array(cols[1], float), *optional)
 
 

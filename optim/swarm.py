@@ -100,7 +100,7 @@ def run_swarm(problem: Problem, config: SwarmConfig, *, rng: np.random.Generator
             state.tau = config.pheromone.update(state.tau, success)
 
         diversity = float(np.mean(np.linalg.norm((state.x - state.x.mean(0)) / span, axis=1)))
-        recorder.record(state.gbest_f, float(np.mean(state.f)), state.tau if uses_tau else None, diversity)
+        recorder.record(state.gbest_f, float(np.mean(state.f)), state.tau if uses_tau else None, diversity, problem.full(state.gbest))
 
     return Result(
         method=method,

@@ -1,0 +1,220 @@
+"""Rerun recordings of runs: the whole story of a calibration in one ``.rrd`` file.
+
+Only this module imports rerun. Everything goes through an explicit ``RecordingStream`` (never
+the global one). Entity paths (other tools read them):
+
+    world/robot/{nominal,actual,calibrated}   the arm through its DH frames, on the ``pose`` timeline
+    world/tracker                              the tracker's placement
+    world/measured, world/predicted/{nominal,calibrated}, world/error_arrows/{nominal,calibrated}
+    convergence/<method>/{best,mean,pheromone,diversity}   on the ``iteration`` timeline (seed Fig. 3)
+    errors/{before,after}/{x,y,z,abs}          per identification pose (seed Figs. 4-7), ``pose`` timeline
+    errors/validation/{before,after}/{x,y,z,abs}           per held-out pose, ``validation_pose`` timeline
+    params/<name>/{estimate,truth}             on the ``iteration`` timeline; params/final_error bar chart
+    summary                                    Markdown: configuration, before/after table, identifiability
+
+A recording is written to a hidden temporary file beside its target and renamed when it is
+closed, so a killed process leaves no file at the target path, and a run that fails with an
+exception still leaves a valid recording of what was done, its summary saying so.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from calsim.models import kinematics
+from calsim.models.dataset import Dataset, check_writable
+from calsim.models.error_sets import length_mask, param_names
+from calsim.models.robot import Robot
+from calsim.optim.result import Result
+
+COLORS = {"nominal": [150, 150, 150], "actual": [40, 160, 60], "calibrated": [240, 120, 20]}
+AXIS_MM = 80.0  # length of the drawn frame axes
+APP_ID = "calsim"
+
+
+def blueprint(kind: str = "run") -> rrb.Blueprint:
+    """Open on a 3-D view, convergence, error plots, parameters and the summary."""
+    if kind == "compare":
+        return rrb.Blueprint(
+            rrb.Horizontal(rrb.TimeSeriesView(origin="convergence", name="convergence"), rrb.TextDocumentView(origin="summary", name="summary"), column_shares=[2, 1]),
+            collapse_panels=False,
+        )
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial3DView(origin="world", name="arm and measurements"), rrb.TextDocumentView(origin="summary", name="summary"), row_shares=[3, 2]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(origin="convergence", name="convergence (seed Fig. 3)"),
+                rrb.Tabs(
+                    rrb.TimeSeriesView(origin="errors/before", name="errors before (Figs. 4, 6)"),
+                    rrb.TimeSeriesView(origin="errors/after", name="errors after (Figs. 5, 7)"),
+                    rrb.TimeSeriesView(origin="errors/validation", name="validation errors"),
+                ),
+                rrb.Tabs(
+                    rrb.BarChartView(origin="params/final_error", name="final parameter errors"),
+                    rrb.TimeSeriesView(origin="params", name="parameter estimates"),
+                ),
+            ),
+            column_shares=[1, 1],
+        ),
+        collapse_panels=False,
+    )
+
+
+@contextmanager
+def recording(path: Path, kind: str = "run", recording_id: str | None = None):
+    """Yield a RecordingStream saving to ``path``; see the module docstring for the failure rules."""
+    path = Path(path)
+    check_writable(path)
+    partial = path.with_name(f".{path.name}.partial")
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id or str(uuid.uuid4()), send_properties=False)
+    rec.save(str(partial), default_blueprint=blueprint(kind))
+    try:
+        yield rec
+    except BaseException as exc:
+        rec.log("summary", rr.TextDocument(f"# Run did not finish\n\n{type(exc).__name__}: {exc}\n\nThe recording holds what was done before.", media_type=rr.MediaType.MARKDOWN), static=True)
+        _close(rec, partial, path)
+        raise
+    _close(rec, partial, path)
+
+
+def _close(rec, partial: Path, path: Path) -> None:
+    rec.flush()
+    rec.disconnect()
+    os.replace(partial, path)
+
+
+# ---------------------------------------------------------------- the world
+
+
+def log_arm(rec, entity: str, robot: Robot, x_full: np.ndarray, q: np.ndarray, color) -> None:
+    """The arm as a line strip through its DH frame origins plus frame axes, one row per ``pose`` step."""
+    f = kinematics.frames(robot, x_full, q)  # (N, J+1, 4, 4)
+    n, frames_per_pose = f.shape[0], f.shape[1]
+    target = np.einsum("nij,j->ni", f[:, -1, :3, :3], robot.tool) + f[:, -1, :3, 3]
+    strips = np.concatenate([f[:, :, :3, 3], target[:, None, :]], axis=1)  # (N, J+2, 3)
+    poses = [rr.TimeColumn("pose", sequence=np.arange(n))]
+    rec.send_columns(f"{entity}/links", indexes=poses, columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(n, int)))
+    origins = np.repeat(f[:, :, :3, 3], 3, axis=1).reshape(-1, 3)
+    axes = np.swapaxes(f[:, :, :3, :3], 2, 3).reshape(-1, 3) * AXIS_MM  # x, y, z axis of each frame
+    rec.send_columns(
+        f"{entity}/frames", indexes=poses,
+        columns=rr.Arrows3D.columns(origins=origins, vectors=axes).partition(np.full(n, 3 * frames_per_pose)),
+    )
+    rgb = np.tile([[230, 40, 40], [40, 200, 40], [40, 80, 230]], (frames_per_pose, 1))
+    rec.log(f"{entity}/links", rr.LineStrips3D.from_fields(colors=[color], radii=[6.0]), static=True)
+    rec.log(f"{entity}/frames", rr.Arrows3D.from_fields(colors=rgb, radii=[1.5]), static=True)
+
+
+def arrow_scale(errors_mm: np.ndarray, target_mm: float = 150.0) -> float:
+    """A power of ten that draws the largest error arrow at up to ``target_mm``."""
+    biggest = float(np.max(np.linalg.norm(errors_mm, axis=1), initial=0.0))
+    return 1.0 if biggest <= 0 else float(10.0 ** np.floor(np.log10(target_mm / biggest)))
+
+
+def log_inputs(rec, robot: Robot, dataset: Dataset) -> None:
+    """What is known before identifying: measured points, tracker, nominal (and actual) arm."""
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    rec.log("world/measured", rr.Points3D(dataset.points_mm, radii=[5.0], colors=[[30, 110, 230]]), static=True)
+    tracker = dataset.meta.get("tracker")
+    if tracker:
+        pos = np.asarray(tracker["position_mm"], float)
+        rec.log("world/tracker", rr.Boxes3D(centers=[pos], half_sizes=[[100.0, 100.0, 150.0]], colors=[[60, 60, 70]], labels=["laser tracker"]), static=True)
+    zero = np.zeros(robot.n_params)
+    log_arm(rec, "world/robot/nominal", robot, zero, dataset.q, COLORS["nominal"])
+    _log_predictions(rec, "nominal", robot, zero, dataset)
+    truth = dataset.true_error_table
+    if truth is not None:
+        log_arm(rec, "world/robot/actual", robot, truth.reshape(-1), dataset.q, COLORS["actual"])
+
+
+def _log_predictions(rec, model: str, robot: Robot, x_full: np.ndarray, dataset: Dataset) -> None:
+    predicted = kinematics.positions(robot, x_full, dataset.q)
+    rec.log(f"world/predicted/{model}", rr.Points3D(predicted, radii=[4.0], colors=[COLORS[model]]), static=True)
+    scale = arrow_scale(dataset.points_mm - predicted)
+    rec.log(
+        f"world/error_arrows/{model}",
+        rr.Arrows3D(origins=predicted, vectors=(dataset.points_mm - predicted) * scale, colors=[COLORS[model]], labels=[f"{model} error x{scale:g}"], radii=[2.0]),
+        static=True,
+    )
+
+
+# ---------------------------------------------------------------- series
+
+
+def send_series(rec, entity: str, timeline: str, values: np.ndarray, name: str | None = None) -> None:
+    values = np.asarray(values, float)
+    rec.send_columns(entity, indexes=[rr.TimeColumn(timeline, sequence=np.arange(len(values)))], columns=rr.Scalars.columns(scalars=values))
+    rec.log(entity, rr.SeriesLines(names=name or entity.rsplit("/", 1)[-1]), static=True)
+
+
+def log_convergence(rec, prefix: str, result: Result) -> None:
+    """convergence/<method>/...: best and mean eq.-(1) fitness, pheromone and diversity if present."""
+    h = result.history
+    send_series(rec, f"{prefix}/best", "iteration", h.best, "best eq.(1) mm")
+    send_series(rec, f"{prefix}/mean", "iteration", h.mean, "population mean eq.(1) mm")
+    if h.pheromone is not None:
+        send_series(rec, f"{prefix}/pheromone", "iteration", h.pheromone, "pheromone")
+    if h.diversity is not None:
+        send_series(rec, f"{prefix}/diversity", "iteration", h.diversity, "diversity")
+
+
+def log_errors(rec, prefix: str, timeline: str, robot: Robot, x_full: np.ndarray, dataset: Dataset) -> None:
+    """<prefix>/{before,after}/{x,y,z,abs}: measured minus model per pose, mm."""
+    for stage, vector in (("before", np.zeros_like(x_full)), ("after", x_full)):
+        err = dataset.points_mm - kinematics.positions(robot, vector, dataset.q)
+        for axis, values in zip("xyz", err.T):
+            send_series(rec, f"{prefix}/{stage}/{axis}", timeline, values, f"{stage} {axis} mm")
+        send_series(rec, f"{prefix}/{stage}/abs", timeline, np.linalg.norm(err, axis=1), f"{stage} |error| mm")
+
+
+def log_parameters(rec, robot: Robot, result: Result, truth: np.ndarray | None, dependent: set[str]) -> None:
+    """params/<name>/estimate over iterations (final value only where no trace exists), truth, bar chart.
+
+    The parameters the data cannot identify are named in ``params`` (``not_identifiable``) and
+    their estimate series carry "(not identifiable)" in their label.
+    """
+    names = param_names(robot.n_joints)
+    h = result.history
+    trace = h.best_x if h.best_x is not None else np.tile(result.x, (max(len(h.best), 1), 1))
+    iterations = [rr.TimeColumn("iteration", sequence=np.arange(len(trace)))]
+    mask = length_mask(robot.n_joints)
+    for k, name in enumerate(names):
+        rec.send_columns(f"params/{name}/estimate", indexes=iterations, columns=rr.Scalars.columns(scalars=trace[:, k]))
+        if truth is not None:
+            rec.send_columns(f"params/{name}/truth", indexes=iterations, columns=rr.Scalars.columns(scalars=np.full(len(trace), truth[k])))
+        if name in dependent:
+            rec.log(f"params/{name}/estimate", rr.SeriesLines(names=f"{name} (not identifiable)"), static=True)
+    rec.log("params", rr.AnyValues(not_identifiable=[n for n in names if n in dependent], units=["mm" if m else "rad" for m in mask]), static=True)
+    if truth is not None:
+        error = result.x - truth
+        scaled = np.where(mask, error, error * 1000.0)  # angles in mrad so both fit one chart
+        rec.log("params/final_error", rr.BarChart(scaled), static=True)
+        rec.log("params/final_error_labels", rr.TextDocument(
+            "Bars in parameter order (mm for lengths, mrad for angles): "
+            + ", ".join(f"{k}: {n}{' (not identifiable)' if n in dependent else ''}" for k, n in enumerate(names))
+        ), static=True)
+
+
+def log_summary(rec, markdown: str) -> None:
+    rec.log("summary", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def log_result(rec, robot: Robot, dataset: Dataset, result: Result, doc: dict, validation: Dataset | None, summary_md: str) -> None:
+    """Everything the identification produced; ``log_inputs`` has logged the rest."""
+    dependent = set(doc.get("not_identified", [])) | set(doc["identifiability"].get("dependent", []))
+    log_arm(rec, "world/robot/calibrated", robot, result.x, dataset.q, COLORS["calibrated"])
+    _log_predictions(rec, "calibrated", robot, result.x, dataset)
+    log_convergence(rec, f"convergence/{result.method}", result)
+    log_errors(rec, "errors", "pose", robot, result.x, dataset)
+    if validation is not None:
+        log_errors(rec, "errors/validation", "validation_pose", robot, result.x, validation)
+    truth = dataset.true_error_table
+    log_parameters(rec, robot, result, None if truth is None else truth.reshape(-1), dependent)
+    log_summary(rec, summary_md)
