@@ -11,6 +11,7 @@ import typer
 from calsim.models.dataset import check_writable, read_dataset, write_dataset
 from calsim.models.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
+from calsim.optim.frames import parse_estimate
 from calsim.optim.registry import DEFAULT_METHOD, get_method
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.simulate import simulate
@@ -33,10 +34,14 @@ def calibrate(
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
     rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording of the calibration.")] = None,
+    estimate: Annotated[Optional[str], typer.Option(help="Also identify frames: base (robot base pose in the measurement frame, 6), tool (target offset in the flange, 3), or base,tool.")] = None,
     quiet: Annotated[bool, typer.Option(help="No progress bar or summary.")] = False,
 ) -> None:
     """Identify the DH errors from a measurement CSV and write result.json."""
     get_method(method)
+    blocks = parse_estimate(estimate)
+    if blocks and rrd is not None:
+        raise InputError("--rrd does not record base / tool frame estimates yet; leave out --rrd or --estimate")
     check_writable(out)
     if rrd is not None:
         check_writable(rrd)
@@ -50,7 +55,7 @@ def calibrate(
     title = f"calsim calibrate {data.name} --method {method}"
     _, _, doc = run_calibration(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), "robot": arm.source or arm.name}, rrd=rrd, title=title,
+        extra={"dataset": str(data), "robot": arm.source or arm.name}, rrd=rrd, title=title, estimate=blocks,
     )
     write_json(out, doc)
     if not quiet:

@@ -19,6 +19,7 @@ from calsim.sim.tracker import TrackerPlacement
 
 from . import options
 from .app import app
+from .pose_files import read_poses
 
 RobotOpt = Annotated[str, typer.Option("--robot", help="Preset name or path to a robot TOML file.")]
 ToolOpt = Annotated[Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: robot file).")]
@@ -65,6 +66,7 @@ def simulate(
     tool_offset: ToolOpt = None,
     tracker_pos: Annotated[Optional[str], typer.Option(help="Tracker position in the base frame, 'x,y,z' mm.")] = None,
     margin_deg: Annotated[float, typer.Option(help="Keep sampled joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
+    poses_from: Annotated[Optional[Path], typer.Option("--poses-from", help="Measure the poses of this joint-angle CSV (e.g. from `calsim poses`) instead of random ones.")] = None,
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     check_writable(out)
@@ -76,8 +78,9 @@ def simulate(
         placement = TrackerPlacement(options.parse_vector(tracker_pos, 3, "--tracker-pos"), placement.rpy_deg)
     if poses < 1:
         raise options.InputError(f"--poses must be at least 1, got {poses}")
+    q_deg = read_poses(poses_from, arm.n_joints) if poses_from is not None else None
     dataset = simulate_campaign(
-        arm, table, poses, noise=noise, seed=seed, placement=placement, margin_deg=margin_deg,
+        arm, table, poses if q_deg is None else len(q_deg), noise=noise, seed=seed, placement=placement, margin_deg=margin_deg, q_deg=q_deg,
         extra_meta={"error_set": errors},
     )
     write_dataset(out, dataset)

@@ -13,7 +13,8 @@ import typer
 from calsim.models.dataset import read_dataset, sidecar_path
 from calsim.models.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot
-from calsim.optim.identifiability import IdentifiabilityReport, analyse_robot
+from calsim.optim.frames import FrameModel, parse_estimate
+from calsim.optim.identifiability import IdentifiabilityReport, analyse, analyse_robot
 from calsim.sim.poses import sample_poses
 from calsim.sim.simulate import campaign_rngs
 from calsim.sim.tracker import VirtualTracker
@@ -40,6 +41,7 @@ def identifiability(
     tool_offset: ToolOpt = None,
     from_csv: FromOpt = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the report as JSON.")] = False,
+    estimate: Annotated[Optional[str], typer.Option(help="Also estimate frames: base, tool or base,tool (their parameters join the analysis).")] = None,
 ) -> None:
     """Rank, identifiable basis, dependencies and observability indices of the DH error parameters."""
     if from_csv is not None:
@@ -56,7 +58,13 @@ def identifiability(
         pose_rng, _ = campaign_rngs(seed)  # the same poses `calsim simulate --seed` measures
         q_rad = np.radians(sample_poses(tracker, n, pose_rng))
         source = f"{n} random poses, seed {seed}"
-    report = analyse_robot(arm, q_rad)
+    blocks = parse_estimate(estimate)
+    if blocks:
+        model = FrameModel(base="base" in blocks, tool="tool" in blocks)
+        jac = model.jacobian(arm, np.zeros(arm.n_params + model.n_extra), q_rad) if len(q_rad) else np.zeros((0, 3, arm.n_params + model.n_extra))
+        report = analyse(jac, model.names(arm.n_joints), model.length_mask(arm.n_joints))
+    else:
+        report = analyse_robot(arm, q_rad)
     if as_json:
         typer.echo(json.dumps(report.to_dict(), indent=2))
     else:

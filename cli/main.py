@@ -20,7 +20,7 @@ def fail(message: str) -> None:
 
 def _register_commands() -> None:
     # Command modules attach themselves to `app` on import.
-    from . import bench, calibrate_cmd, compare_cmd, data_commands, identifiability_cmd, view_cmd  # noqa: F401
+    from . import bench, calibrate_cmd, compare_cmd, data_commands, evaluate_cmd, identifiability_cmd, poses_cmd, view_cmd  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -14,11 +14,12 @@ from rich.table import Table
 
 from calsim.models.dataset import Dataset, atomic_write_texts
 from calsim.models.robot import Robot
-from calsim.optim.metrics import error_stats, position_errors
+from calsim.optim.metrics import error_stats
 from calsim.optim.problem import Problem
 from calsim.optim.registry import get_method
 from calsim.optim.report import check_dataset, result_document
 from calsim.optim.result import Result
+from calsim.optim.uncertainty import format_summary
 
 from .recording import log_inputs, log_result, recording
 
@@ -74,6 +75,7 @@ def calibrate(
     extra=None,
     rrd: Path | None = None,
     title: str = "calsim calibration",
+    estimate: tuple[str, ...] = (),
 ):
     """Check the data, identify, build the result document, optionally record it to ``rrd``.
 
@@ -81,7 +83,7 @@ def calibrate(
     bad input leaves no recording behind.
     """
     get_method(method)  # unknown method: fail before any work
-    problem = Problem.from_dataset(robot, dataset)
+    problem = Problem.from_dataset(robot, dataset, estimate=estimate)
     report, warnings = check_dataset(problem, dataset)
     for w in warnings:
         console.print(f"[yellow]calsim: warning: {w}[/yellow]")
@@ -99,32 +101,34 @@ def write_json(path: Path, doc: dict) -> None:
     atomic_write_texts({Path(path): json.dumps(doc, indent=2) + "\n"})
 
 
+def _summary_rows(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, names: tuple[str, str]):
+    """(set, model, stats) rows with the model the document was identified with (estimated frames included)."""
+    problem = Problem.from_dataset(robot, dataset, estimate=tuple(doc.get("frames", {}).get("estimated", ())))
+    x = np.array([doc["parameters"][n] for n in problem.names], float)
+    sets = [(names[0], dataset)] + ([(names[1], validation)] if validation is not None else [])
+    for name, ds in sets:
+        for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
+            yield name, model, error_stats(problem.for_dataset(ds).position_errors(vector))
+
+
 def summary_table(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str) -> Table:
     """Before / after errors (mm) on the identification and validation sets."""
     table = Table(title=title)
     for col in ("set", "poses", "model", "mean mm", "rms mm", "max mm", "eq.(1) mm"):
         table.add_column(col, justify="right")
-    x = np.array(doc["error_table"], float).reshape(-1)
-    sets = [("identify", dataset)] + ([("validate", validation)] if validation is not None else [])
-    for name, ds in sets:
-        for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
-            s = error_stats(position_errors(robot, vector, ds))
-            table.add_row(name, str(s["n"]), model, f"{s['mean_mm']:.4f}", f"{s['rms_mm']:.4f}", f"{s['max_mm']:.4f}", f"{s['fitness_mm']:.4f}")
+    for name, model, s in _summary_rows(robot, dataset, doc, validation, ("identify", "validate")):
+        table.add_row(name, str(s["n"]), model, f"{s['mean_mm']:.4f}", f"{s['rms_mm']:.4f}", f"{s['max_mm']:.4f}", f"{s['fitness_mm']:.4f}")
     return table
 
 
 def summary_markdown(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str) -> str:
     """The run's summary document: configuration, before/after table, identifiability report."""
-    x = np.array(doc["error_table"], float).reshape(-1)
     lines = [f"# {title}", "", f"robot **{robot.name}**, tool offset {list(robot.tool_offset_mm)} mm, method **{doc['method']}**, seed {doc['seed']}", ""]
     if "noise" in doc:
         lines += [f"measurement noise: `{doc['noise']}`", ""]
     lines += ["| set | poses | model | mean mm | rms mm | max mm | eq.(1) mm |", "| --- | --- | --- | --- | --- | --- | --- |"]
-    sets = [("identification", dataset)] + ([("validation", validation)] if validation is not None else [])
-    for name, ds in sets:
-        for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
-            s = error_stats(position_errors(robot, vector, ds))
-            lines.append(f"| {name} | {s['n']} | {model} | {s['mean_mm']:.4f} | {s['rms_mm']:.4f} | {s['max_mm']:.4f} | {s['fitness_mm']:.4f} |")
+    for name, model, s in _summary_rows(robot, dataset, doc, validation, ("identification", "validation")):
+        lines.append(f"| {name} | {s['n']} | {model} | {s['mean_mm']:.4f} | {s['rms_mm']:.4f} | {s['max_mm']:.4f} | {s['fitness_mm']:.4f} |")
     if "validation" in doc and "truth" in doc["validation"]:
         t = doc["validation"]["truth"]
         lines += ["", f"validation against the true positions: mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm"]
@@ -159,6 +163,9 @@ def print_summary(robot, dataset, doc, validation, title, out=None) -> None:
         f"method {doc['method']}  seed {doc['seed']}  nfev {doc['nfev']}  wall {doc['wall_s']:.3f} s  "
         f"rank {ident['rank']}/{ident['n_params']}  not identifiable: {', '.join(ident['dependent']) or 'none'}"
     )
+    uncertainty = format_summary(doc)
+    if uncertainty:
+        con.print(uncertainty, markup=False, highlight=False, soft_wrap=True)  # intervals print as [lo, hi]: not rich markup
     if "validation" in doc and "truth" in doc["validation"]:
         t = doc["validation"]["truth"]
         con.print(f"validation against the true positions (no measurement noise): mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm")

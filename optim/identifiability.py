@@ -312,6 +312,24 @@ def row_space_projector(jacobian: np.ndarray, length_mask: np.ndarray) -> np.nda
     return _projector(_analyse(jacobian, length_mask))
 
 
+def identifiable_quantities(jacobian, names: Sequence[str], length_mask) -> tuple[np.ndarray, list[tuple[str, np.ndarray]]]:
+    """The basis and the L quantities the data determine.
+
+    Returns the basis parameter indices (L,), ascending (the report's ``identifiable``), and one
+    (label, c) per basis parameter b, in the same order, with c (P,) such that the quantity is
+    c @ e: e_b plus the dependent parameters it absorbs, labelled and scaled as in the report
+    ("dd2 + dd3", "dd5 + 160*dalpha5"). An estimator that holds the dependent parameters at zero
+    estimates the quantity c @ e by c @ x.
+    """
+    mask = _check_mask(length_mask, _as_rows(jacobian).shape[1])
+    analysis = _analyse(jacobian, mask)
+    return analysis.basis.copy(), _functionals(analysis, [str(n) for n in names], mask)
+
+
+def _functionals(analysis: _Analysis, names: Sequence[str], mask: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    return [(_label(row, names, mask), _normalised(row, mask)[0]) for row in analysis.coeffs]
+
+
 def _projector(analysis: _Analysis) -> np.ndarray:
     obs = np.flatnonzero(analysis.observed)
     sc = analysis.scale[obs]
@@ -348,9 +366,7 @@ def identifiable_error(estimate, truth, jacobian, length_mask, *, names: Sequenc
     lengths, angles = seen[mask], seen[~mask]
     moved = jac @ delta
     n_points = max(jac.shape[0] / 3.0, 1.0)
-    per_combination = {}
-    for row in analysis.coeffs:
-        per_combination[_label(row, names, mask)] = float(_normalised(row, mask)[0] @ delta)
+    per_combination = {label: float(row @ delta) for label, row in _functionals(analysis, names, mask)}
     return {
         "rms_length_mm": float(np.sqrt(np.mean(lengths**2))) if lengths.size else 0.0,
         "max_length_mm": float(np.max(np.abs(lengths), initial=0.0)),

@@ -8,8 +8,6 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.optimize import least_squares
 
-from calsim.models.error_sets import length_mask
-
 from .identifiability import analyse
 from .problem import Problem
 from .result import History, HistoryRecorder, Result, StopReason
@@ -24,7 +22,7 @@ def identifiable_basis(problem: Problem) -> np.ndarray:
     """
     jac = problem.jacobian(np.zeros(problem.n_params))[:, problem.free]
     names = [n for n, f in zip(problem.names, problem.free) if f]
-    report = analyse(jac, names, length_mask(problem.robot.n_joints)[problem.free])
+    report = analyse(jac, names, problem.length_mask[problem.free])
     mask = np.zeros(problem.n_params, bool)
     mask[np.flatnonzero(problem.free)[report.mask]] = True
     return mask

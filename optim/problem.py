@@ -1,21 +1,25 @@
 """The identification problem: a nominal robot and a dataset, nothing from the simulator.
 
-Parameters are error vectors (P = 4J, DESIGN.md order). An identifier searches only the free
-ones (``free`` mask) inside box bounds; ``full`` puts a free-parameter batch back into the
-P-vector. Every objective is vectorised over batches of shape (K, F).
+Parameters are error vectors: the 4J DH errors (DESIGN.md order), followed by the frame blocks
+of ``frames`` when the base and/or tool frames are estimated too (optim/frames.py). An
+identifier searches only the free ones (``free`` mask) inside box bounds; ``full`` puts a
+free-parameter batch back into the P-vector. Every objective is vectorised over batches of
+shape (K, F).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
-from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, length_mask, param_names
+from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, length_mask
 from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
+
+from .frames import FrameModel, frame_model
 
 
 def default_bounds(n_joints: int, length_mm: float = SEED_LENGTH_MM, angle_rad: float = SEED_ANGLE_RAD):
@@ -32,20 +36,36 @@ class Problem:
     free: np.ndarray  # (P,) bool, parameters the identifier may change
     lower: np.ndarray  # (P,) search bounds
     upper: np.ndarray
+    frames: FrameModel = field(default_factory=FrameModel)  # extra base / tool parameter blocks
 
     @classmethod
-    def from_dataset(cls, robot: Robot, dataset: Dataset, *, bounds=None, free=None) -> Problem:
+    def from_dataset(cls, robot: Robot, dataset: Dataset, *, bounds=None, free=None, estimate: tuple[str, ...] = ()) -> Problem:
+        """``estimate``: frame blocks identified with the DH errors, a subset of ('base', 'tool')."""
         if dataset.n_joints != robot.n_joints:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {robot.name} has {robot.n_joints}")
+        points = np.asarray(dataset.points_mm, float)
+        frames = frame_model(robot, tuple(estimate), dataset.q, points) if estimate else FrameModel()
         lower, upper = default_bounds(robot.n_joints) if bounds is None else (np.asarray(b, float) for b in bounds)
-        free = np.ones(robot.n_params, bool) if free is None else np.asarray(free, bool)
+        if lower.size == robot.n_params and frames.n_extra:
+            lower, upper = frames.bounds(robot.n_joints, lower, upper)
+        n_params = robot.n_params + frames.n_extra
+        free = np.ones(n_params, bool) if free is None else np.asarray(free, bool)
+        if lower.shape != (n_params,) or upper.shape != (n_params,) or free.shape != (n_params,):
+            raise InputError(f"bounds and free mask must have {n_params} entries")
         if not np.all(lower <= 0) or not np.all(upper >= 0) or not np.all(lower < upper):
             raise InputError("search bounds must contain zero (the nominal robot) and have lower < upper")
-        return cls(robot, kinematics.prepare_poses(robot, dataset.q), np.asarray(dataset.points_mm, float), free, lower, upper)
+        return cls(robot, kinematics.prepare_poses(robot, dataset.q), points, free, lower, upper, frames)
+
+    def for_dataset(self, dataset: Dataset) -> Problem:
+        """The same model (robot, frame blocks and their prior registration) on other data, e.g. held-out poses."""
+        if dataset.n_joints != self.robot.n_joints:
+            raise InputError(f"dataset has {dataset.n_joints} joints, robot {self.robot.name} has {self.robot.n_joints}")
+        poses = kinematics.prepare_poses(self.robot, dataset.q)
+        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float))
 
     @property
     def n_params(self) -> int:
-        return self.robot.n_params
+        return self.robot.n_params + self.frames.n_extra
 
     @property
     def n_free(self) -> int:
@@ -53,7 +73,12 @@ class Problem:
 
     @property
     def names(self) -> list[str]:
-        return param_names(self.robot.n_joints)
+        return self.frames.names(self.robot.n_joints)
+
+    @property
+    def length_mask(self) -> np.ndarray:
+        """(P,) True where the parameter is a length in mm, False for angles in rad."""
+        return self.frames.length_mask(self.robot.n_joints)
 
     @property
     def n_poses(self) -> int:
@@ -74,21 +99,49 @@ class Problem:
         out[..., self.free] = x_free
         return out
 
+    def dh_errors(self, x_full: np.ndarray) -> np.ndarray:
+        """(..., 4J) the DH part of full parameter vectors."""
+        return np.asarray(x_full, dtype=float)[..., : self.robot.n_params]
+
+    def predict(self, x_full: np.ndarray) -> np.ndarray:
+        """Predicted measurements, mm: (K, P) -> (K, N, 3), (P,) -> (N, 3)."""
+        x_full = np.asarray(x_full, dtype=float)
+        if not self.frames.n_extra:
+            return kinematics.positions(self.robot, x_full, self.poses)
+        out = self.frames.predict(self.robot, x_full, self.poses)
+        return out[0] if x_full.ndim == 1 else out
+
     def fitness(self, x_free: np.ndarray) -> np.ndarray:
         """Seed eq. (1), mm: (K, F) -> (K,), or (F,) -> float."""
-        return kinematics.distance_sum(self.robot, self.full(x_free), self.poses, self.measured)
+        if not self.frames.n_extra:  # the compiled fused loop
+            return kinematics.distance_sum(self.robot, self.full(x_free), self.poses, self.measured)
+        return np.linalg.norm(self.predict(self.full(x_free)) - self.measured, axis=-1).sum(axis=-1)
 
     def sum_squares(self, x_free: np.ndarray) -> np.ndarray:
         """Sum of squared position errors, mm^2: (K, F) -> (K,)."""
-        return kinematics.squared_sum(self.robot, self.full(x_free), self.poses, self.measured)
+        if not self.frames.n_extra:
+            return kinematics.squared_sum(self.robot, self.full(x_free), self.poses, self.measured)
+        return np.sum((self.predict(self.full(x_free)) - self.measured) ** 2, axis=(-1, -2))
 
     def residuals(self, x_full: np.ndarray) -> np.ndarray:
         """(3N,) predicted minus measured, mm, for one full error vector."""
-        return (kinematics.positions(self.robot, x_full, self.poses) - self.measured).reshape(-1)
+        return (self.predict(x_full) - self.measured).reshape(-1)
 
     def jacobian(self, x_full: np.ndarray) -> np.ndarray:
         """(3N, P) d residuals / d error vector."""
-        return kinematics.jacobian(self.robot, x_full, self.poses.q).reshape(-1, self.n_params)
+        if not self.frames.n_extra:
+            return kinematics.jacobian(self.robot, x_full, self.poses.q).reshape(-1, self.n_params)
+        return self.frames.jacobian(self.robot, x_full, self.poses.q).reshape(-1, self.n_params)
+
+    def jacobian_at(self, q_rad: np.ndarray, x_full: np.ndarray | None = None) -> np.ndarray:
+        """(M, 3, P) Jacobian of this model at other joint configurations q_rad (M, J), at x (default 0)."""
+        x = np.zeros(self.n_params) if x_full is None else np.asarray(x_full, float)
+        q = np.asarray(q_rad, float).reshape(-1, self.robot.n_joints)
+        if len(q) == 0:
+            return np.zeros((0, 3, self.n_params))
+        if not self.frames.n_extra:
+            return kinematics.jacobian(self.robot, x, q)
+        return self.frames.jacobian(self.robot, x, q)
 
     def position_errors(self, x_full: np.ndarray) -> np.ndarray:
         """(N,) |predicted - measured| per pose, mm."""

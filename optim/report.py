@@ -7,15 +7,15 @@ from importlib.metadata import PackageNotFoundError, version
 
 import numpy as np
 
-from calsim.models import kinematics
 from calsim.models.dataset import Dataset
-from calsim.models.error_sets import as_table, length_mask
+from calsim.models.error_sets import as_table
 from calsim.models.exceptions import InputError
 
 from .identifiability import IdentifiabilityReport, analyse, identifiable_error
 from .metrics import error_stats, validation_report
 from .problem import Problem
 from .result import Result
+from .uncertainty import measurement_sigma, parameter_uncertainty
 
 UNITS_RATIO_LIMIT = 0.02  # measured points this much smaller than the model's: metres, not mm
 
@@ -49,8 +49,7 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
             f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
             "its joint conventions and the base frame"
         )
-    mask = length_mask(problem.robot.n_joints)
-    report = analyse(problem.jacobian(zero), problem.names, mask)
+    report = analyse(problem.jacobian(zero), problem.names, problem.length_mask)
     structural = structural_rank(problem)
     if 3 * dataset.n <= structural:
         raise InputError(
@@ -63,12 +62,12 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
 def structural_rank(problem: Problem, n_poses: int = 40) -> int:
     """Rank the arm's geometry allows at all: the Jacobian rank over random joint configurations.
 
-    Kinematics only (no simulator): configurations uniform in the joint limits, fixed seed.
+    Kinematics only (no simulator): configurations uniform in the joint limits, fixed seed; the
+    problem's model, so estimated base / tool frames count.
     """
     limits = problem.robot.limits
     q = np.random.default_rng(0).uniform(limits[:, 0], limits[:, 1], (n_poses, problem.robot.n_joints))
-    jac = kinematics.jacobian(problem.robot, np.zeros(problem.n_params), q)
-    return analyse(jac, problem.names, length_mask(problem.robot.n_joints)).rank
+    return analyse(problem.jacobian_at(q), problem.names, problem.length_mask).rank
 
 
 def result_document(
@@ -81,22 +80,32 @@ def result_document(
     truth: np.ndarray | None = None,
     extra: dict | None = None,
 ) -> dict:
-    """The result.json content (DESIGN.md), JSON-ready."""
+    """The result.json content (DESIGN.md), JSON-ready.
+
+    Beyond DESIGN.md's keys: ``parameters`` (every entry of x by name, frame blocks included),
+    ``frames`` (when base / tool frames were estimated), ``uncertainty`` (optim/uncertainty.py:
+    standard deviations and 95 % intervals of the identifiable quantities, at x on the
+    identifiable basis, for every method) and ``validation.predicted`` (the held-out error that
+    uncertainty predicts, to compare with the validation figures beside it).
+    """
     stats = error_stats(problem.position_errors(result.x))
     identified = result.identified if result.identified is not None else problem.free
+    unc = parameter_uncertainty(problem, result.x)
     doc = {
         "method": result.method,
         "seed": seed,
         "config": result.config,
-        "error_table": as_table(result.x).tolist(),
+        "error_table": as_table(problem.dh_errors(result.x)).tolist(),
         "fitness_mm": stats["fitness_mm"],
         "mean_mm": stats["mean_mm"],
         "rms_mm": stats["rms_mm"],
         "max_mm": stats["max_mm"],
         "n_poses": problem.n_poses,
+        "parameters": dict(zip(problem.names, np.asarray(result.x, float).tolist())),
         "identified": [n for n, k in zip(problem.names, identified) if k],
         "not_identified": [n for n, k in zip(problem.names, identified) if not k],
         "identifiability": identifiability.to_dict(),
+        "uncertainty": unc.to_dict(),
         "history": result.history.best.tolist(),
         "history_mean": result.history.mean.tolist(),
         "nfev": result.nfev,
@@ -106,18 +115,39 @@ def result_document(
         "wall_s": result.wall_s,
         "calsim_version": calsim_version(),
     }
+    if problem.frames.n_extra:
+        doc["frames"] = problem.frames.describe(problem.robot, result.x)
     if result.history.pheromone is not None:
         doc["history_pheromone"] = result.history.pheromone.tolist()
     if result.history.diversity is not None:
         doc["history_diversity"] = result.history.diversity.tolist()
     if validation is not None:
-        doc["validation"] = validation_report(problem.robot, result.x, validation)
-    if truth is not None:
+        doc["validation"] = _validation(problem, result.x, validation, unc)
+    if truth is not None and not problem.frames.n_extra:
+        # with estimated frames the sidecar's DH truth alone does not define the true quantities
         doc["parameter_error"] = identifiable_error(
-            result.x, np.asarray(truth, float).reshape(-1), problem.jacobian(np.zeros(problem.n_params)), length_mask(problem.robot.n_joints)
+            result.x, np.asarray(truth, float).reshape(-1), problem.jacobian(np.zeros(problem.n_params)), problem.length_mask, names=problem.names
         )
     doc.update(extra or {})
     return _json_safe(doc)
+
+
+def _validation(problem: Problem, x: np.ndarray, validation: Dataset, unc) -> dict:
+    """Held-out statistics (metrics.validation_report) with the prediction of the uncertainty beside them."""
+    held_out = problem.for_dataset(validation)
+    if problem.frames.n_extra:
+        stats = error_stats(held_out.position_errors(x))
+        stats.pop("fitness_mm")
+    else:
+        stats = validation_report(problem.robot, x, validation)
+    jac = held_out.jacobian_at(held_out.poses.q, x)
+    noise = measurement_sigma(validation.meta)
+    assumed = unc.sigma_mm if noise is None else noise
+    predicted = unc.predict(jac, noise_mm=assumed)
+    predicted["noise_source"] = "validation sidecar" if noise is not None else "sigma estimated on the identification set"
+    predicted["truth"] = {k: v for k, v in unc.predict(jac).items() if k != "noise_mm"}
+    stats["predicted"] = predicted
+    return stats
 
 
 def _json_safe(value):

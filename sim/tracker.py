@@ -4,6 +4,11 @@ The MuJoCo world holds the actual robot (nominal DH + true errors) and a tracker
 measurement is the target site's position read in the tracker body's frame, plus tracker noise
 in that frame, then expressed in the robot base frame through the tracker placement, which the
 user is assumed to know (as after a base-frame registration).
+
+On a real cell that registration is itself uncertain: ``assumed_placement`` is the placement
+the points are reported through, while the tracker body sits at ``placement`` (the truth). The
+reported points are then the true ones moved by the rigid map ``registration_error(placement,
+assumed)``, which base-frame identification (optim/frames.py) has to recover.
 """
 
 from __future__ import annotations
@@ -56,6 +61,34 @@ class TrackerPlacement:
         return {"position_mm": list(self.position_mm), "rpy_deg": list(self.rpy_deg)}
 
 
+def _matrix_rpy_deg(rot: np.ndarray) -> tuple[float, float, float]:
+    """Inverse of ``_rpy_matrix`` (away from pitch +-90 deg)."""
+    roll = np.arctan2(rot[2, 1], rot[2, 2])
+    pitch = -np.arcsin(np.clip(rot[2, 0], -1.0, 1.0))
+    yaw = np.arctan2(rot[1, 0], rot[0, 0])
+    return tuple(float(v) for v in np.degrees([roll, pitch, yaw]))
+
+
+def perturbed_placement(
+    placement: TrackerPlacement, *, angle_deg: float, offset_mm: float, rng: np.random.Generator
+) -> TrackerPlacement:
+    """The placement turned by ``angle_deg`` about a random axis through the tracker and moved by
+    ``offset_mm`` in a random direction: a true placement for a given assumed one."""
+    axis, shift = rng.standard_normal(3), rng.standard_normal(3)
+    axis, shift = axis / np.linalg.norm(axis), shift / np.linalg.norm(shift)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    a = np.radians(angle_deg)
+    turn = np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * k @ k  # Rodrigues
+    position = np.array(placement.position_mm) + offset_mm * shift
+    return TrackerPlacement(tuple(float(v) for v in position), _matrix_rpy_deg(turn @ placement.rotation))
+
+
+def registration_error(true: TrackerPlacement, assumed: TrackerPlacement) -> tuple[np.ndarray, np.ndarray]:
+    """(R (3, 3), t (3,) mm): points reported through ``assumed`` are R p + t for true base-frame p."""
+    rot = assumed.rotation @ true.rotation.T
+    return rot, np.array(assumed.position_mm) - rot @ np.array(true.position_mm)
+
+
 class VirtualTracker:
     """MuJoCo world of the actual arm plus a tracker; measures the target at joint configurations."""
 
@@ -66,10 +99,14 @@ class VirtualTracker:
         *,
         placement: TrackerPlacement = TrackerPlacement(),
         noise: NoiseModel = IsotropicNoise(0.0),
+        assumed_placement: TrackerPlacement | None = None,
     ):
+        """placement: where the tracker really is; assumed_placement: the placement measurements are
+        reported through (default: the true one, a perfect registration)."""
         self.robot = robot
         self.error_table = np.asarray(error_table, dtype=float).reshape(robot.n_joints, 4)
         self.placement = placement
+        self.assumed_placement = placement if assumed_placement is None else assumed_placement
         self.noise = noise
         spec = build_spec(robot, self.error_table)
         body = spec.worldbody.add_body(
@@ -109,9 +146,10 @@ class VirtualTracker:
         return out / MM
 
     def measure(self, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """(N, 3) measured target positions in the robot base frame, mm, noise included."""
+        """(N, 3) measured target positions in the robot base frame (through the assumed placement), mm,
+        noise included."""
         local = self.target_in_tracker(q)
-        return self.placement.to_base(local + sample_noise(self.noise, local, rng))
+        return self.assumed_placement.to_base(local + sample_noise(self.noise, local, rng))
 
     def in_collision(self, q_row: np.ndarray) -> bool:
         """True if the arm touches itself or the floor at this configuration."""

@@ -1,0 +1,144 @@
+"""``calsim poses-evaluate``, ``frames-evaluate``, ``uncertainty-evaluate``: the measured claims of docs/identification.md.
+
+The experiments themselves are in cli/evaluations.py; these commands parse options, print and
+write the JSON.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from calsim.models.dataset import atomic_write_texts, check_writable
+from calsim.models.exceptions import InputError
+from calsim.models.robot import DEFAULT_ROBOT
+from calsim.optim.frames import parse_estimate
+
+from . import options
+from .app import app
+from .evaluations import evaluate_frames, evaluate_poses, evaluate_uncertainty, tracker_at
+from .poses_cmd import DEFAULT_POOL
+
+
+def _write(out: Path, doc: dict) -> None:
+    atomic_write_texts({out: json.dumps(doc, indent=2, allow_nan=False) + "\n"})
+
+
+def _seed_range(seeds: int, seed: int) -> list[int]:
+    if seeds < 1:
+        raise InputError(f"--seeds must be at least 1, got {seeds}")
+    return list(range(seed, seed + seeds))
+
+
+@app.command("poses-evaluate")
+def poses_evaluate(
+    out: Annotated[Path, typer.Option("--out", help="JSON file for the per-seed and summary figures.")],
+    select: Annotated[int, typer.Option("--select", help="Poses per set.")] = 20,
+    pool_size: Annotated[int, typer.Option("--from", help="Random candidate poses per seed.")] = DEFAULT_POOL,
+    criteria: Annotated[str, typer.Option(help="Comma-separated criteria to compare with random selection.")] = "d,o3,o4,i",
+    seeds: Annotated[int, typer.Option(help="Number of seeded runs (seeds --seed .. --seed + seeds - 1).")] = 10,
+    seed: Annotated[int, typer.Option(help="First seed.")] = 0,
+    noise_mm: Annotated[float, typer.Option(help="Isotropic noise sigma of the identification sets, mm.")] = 0.01,
+    robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses per seed.")] = 500,
+) -> None:
+    """Held-out error of optimal vs random pose sets of the same size, over seeds (LM identification)."""
+    check_writable(out)
+    names = [c.strip() for c in criteria.split(",") if c.strip()]
+    if not names:
+        raise InputError("--criteria needs at least one criterion")
+    if noise_mm < 0 or validation_poses < 1:
+        raise InputError("--noise-mm must be >= 0 and --validation-poses >= 1")
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed, None, None)
+    doc = evaluate_poses(
+        arm, table, select=select, pool_size=pool_size, criteria=names, seeds=_seed_range(seeds, seed), noise_mm=noise_mm,
+        validation_poses=validation_poses, on_seed=lambda r: typer.echo(f"seed {r['seed']}: " + "  ".join(f"{k} {v['held_out_mean_mm']:.4f}" for k, v in r.items() if k != "seed")),
+    )
+    doc["config"] = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "errors": errors, "select": select, "pool": pool_size, "noise_mm": noise_mm, "validation_poses": validation_poses, "identifier": "lm"}
+    _write(out, doc)
+    for name, s in doc["summary"].items():
+        extra = (
+            f"  beats random in {s['wins_over_random']}/{seeds} runs (expected error: {s['expected_wins_over_random']}/{seeds}), median ratio {s['median_ratio_to_random']:.3f}"
+            if "wins_over_random" in s
+            else ""
+        )
+        typer.echo(f"{name:8s} held-out mean error: median {s['median_mm']:.5f} mm (expected {s['expected_median_mm']:.5f}){extra}")
+    typer.echo(f"wrote {out}")
+
+
+@app.command("frames-evaluate")
+def frames_evaluate(
+    out: Annotated[Path, typer.Option("--out", help="JSON file for the per-seed and summary figures.")],
+    poses: Annotated[int, typer.Option(help="Identification poses per seed.")] = 50,
+    seeds: Annotated[int, typer.Option(help="Number of seeded runs.")] = 10,
+    seed: Annotated[int, typer.Option(help="First seed.")] = 0,
+    noise_mm: Annotated[float, typer.Option(help="Isotropic noise sigma, mm.")] = 0.01,
+    distance_mm: Annotated[float, typer.Option(help="Tracker distance from the base, mm.")] = 3000.0,
+    angle_deg: Annotated[float, typer.Option(help="Unknown rotation of the tracker placement, deg.")] = 0.5,
+    offset_mm: Annotated[float, typer.Option(help="Unknown shift of the tracker placement, mm.")] = 1.0,
+    tool_offset: Annotated[str, typer.Option(help="Nominal target offset in the flange 'x,y,z' mm.")] = "30,20,100",
+    tool_error_mm: Annotated[float, typer.Option(help="Unknown error of the target offset, mm.")] = 1.0,
+    robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
+    errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses per seed.")] = 500,
+) -> None:
+    """Base and tool frame identification with a misplaced tracker and an off-axis target."""
+    check_writable(out)
+    if min(noise_mm, angle_deg, offset_mm, tool_error_mm) < 0 or distance_mm <= 0 or poses < 1 or validation_poses < 1:
+        raise InputError("noise, angle, offset and tool error must be >= 0; distance, poses and validation poses positive")
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed, None, None)
+    doc = evaluate_frames(
+        arm, table, n_poses=poses, seeds=_seed_range(seeds, seed), noise_mm=noise_mm, distance_mm=distance_mm,
+        angle_deg=angle_deg, offset_mm=offset_mm, tool_error_mm=tool_error_mm, validation_poses=validation_poses,
+        on_seed=lambda r: typer.echo(f"seed {r['seed']}: DH only {r['dh_only_held_out_mean_mm']:.4f} mm, with base+tool {r['frames_held_out_mean_mm']:.3g} mm, floor {r['floor_mean_mm']:.3g} mm"),
+    )
+    doc["config"] = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "errors": errors, "poses": poses, "noise_mm": noise_mm, "distance_mm": distance_mm, "angle_deg": angle_deg, "offset_mm": offset_mm, "tool_error_mm": tool_error_mm, "validation_poses": validation_poses, "assumed_placement": tracker_at(distance_mm).describe()}
+    _write(out, doc)
+    s = doc["summary"]
+    ratio = "n/a" if s["ratio_to_floor_mean"] is None else f"{s['ratio_to_floor_mean']:.3f}"
+    typer.echo(
+        f"held-out mean error, mean of {seeds} seeds: DH only {s['dh_only_held_out_mean_mm']['mean']:.4g} mm; "
+        f"with base+tool {s['frames_held_out_mean_mm']['mean']:.4g} mm vs floor {s['floor_mean_mm']['mean']:.4g} mm "
+        f"(ratio {ratio}); base axis direction error {s['base_axis_error_rad']['mean']:.2e} rad"
+    )
+    typer.echo(f"wrote {out}")
+
+
+@app.command("uncertainty-evaluate")
+def uncertainty_evaluate(
+    out: Annotated[Path, typer.Option("--out", help="JSON file for the per-combination figures.")],
+    poses: Annotated[int, typer.Option(help="Poses in the (fixed) identification set.")] = 20,
+    reps: Annotated[int, typer.Option(help="Noisy repetitions of the measurement.")] = 200,
+    noise_mm: Annotated[float, typer.Option(help="Isotropic noise sigma, mm.")] = 0.01,
+    seed: Annotated[int, typer.Option(help="Seed of the poses and the noise.")] = 0,
+    robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    estimate: Annotated[Optional[str], typer.Option(help="Also estimate these frames: base, tool, base,tool.")] = None,
+    errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses.")] = 300,
+) -> None:
+    """Predicted uncertainty against the spread of LM estimates over repeated noisy measurements."""
+    check_writable(out)
+    if reps < 2 or noise_mm <= 0 or poses < 1 or validation_poses < 1:
+        raise InputError("--reps must be at least 2, --noise-mm positive, --poses and --validation-poses at least 1")
+    blocks = parse_estimate(estimate)
+    arm = options.robot_with_tool(robot, tool_offset)
+    table = options.error_table(errors, arm, seed, None, None)
+    doc = evaluate_uncertainty(arm, table, n_poses=poses, reps=reps, noise_mm=noise_mm, seed=seed, validation_poses=validation_poses, estimate=blocks)
+    doc["config"] = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "estimate": list(blocks), "errors": errors, "poses": poses, "reps": reps, "noise_mm": noise_mm, "seed": seed, "validation_poses": validation_poses}
+    _write(out, doc)
+    for label, c in doc["combinations"].items():
+        typer.echo(f"{label:40s} observed std {c['observed_std']:.4g}  predicted {c['predicted_std']:.4g}  ratio {c['ratio']:.3f}")
+    typer.echo(
+        f"predicted / observed std: {doc['ratio_min']:.3f} .. {doc['ratio_max']:.3f} over {len(doc['combinations'])} quantities; "
+        f"95 % interval coverage {doc['coverage_95']:.3f}; sigma estimate / true {doc['sigma_ratio']:.3f}; "
+        f"held-out mean {doc['held_out_mean_mm']:.4g} mm, predicted {doc['predicted_held_out_mean_mm']:.4g} mm"
+    )
+    typer.echo(f"wrote {out}")

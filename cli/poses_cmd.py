@@ -1,0 +1,137 @@
+"""``calsim poses``: choose an optimal pose set from a candidate pool and write it as a joint-angle CSV.
+
+The pool is ``--from M`` random collision-free poses (the pose stream ``calsim simulate --seed S``
+uses, so the first k of the pool are exactly the k random poses ``simulate --poses k --seed S``
+would measure) or the poses of a CSV (``--pool``). The selection (optim/pose_selection.py) runs
+on the nominal arm's Jacobian; ``--measure`` also measures the chosen poses with the virtual
+tracker and writes a measurement CSV that ``calsim calibrate`` reads.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Optional
+
+import numpy as np
+import typer
+
+from calsim.models.dataset import Dataset, atomic_write_texts, check_writable, header, sidecar_path
+from calsim.models.exceptions import InputError
+from calsim.models.robot import DEFAULT_ROBOT, Robot
+from calsim.optim.frames import FrameModel, parse_estimate
+from calsim.optim.pose_selection import CRITERIA, Selection, scaled_blocks, criteria, select_poses
+from calsim.sim.poses import DEFAULT_MARGIN_DEG, sample_poses
+from calsim.sim.simulate import campaign_rngs, simulate
+from calsim.sim.tracker import VirtualTracker
+
+from . import options
+from .app import app
+from .pose_files import pose_csv_text, read_poses
+
+DEFAULT_POOL = 2000
+
+
+def candidate_pool(arm: Robot, n: int, seed: int, margin_deg: float = DEFAULT_MARGIN_DEG) -> np.ndarray:
+    """(n, J) random collision-free poses, degrees: the pose stream of ``simulate --seed``.
+
+    Collisions are checked on the nominal arm: the errors move links by a fraction of a mm.
+    """
+    if n < 1:
+        raise InputError(f"--from must be at least 1 candidate pose, got {n}")
+    tracker = VirtualTracker(arm, np.zeros((arm.n_joints, 4)))
+    return sample_poses(tracker, n, campaign_rngs(seed)[0], margin_deg=margin_deg)
+
+
+def pool_jacobian(arm: Robot, q_deg: np.ndarray, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """(M, 3, P) nominal Jacobian of the model with the given frame blocks, its names and length mask."""
+    model = FrameModel(base="base" in estimate, tool="tool" in estimate)
+    jac = model.jacobian(arm, np.zeros(arm.n_params + model.n_extra), np.radians(q_deg))
+    return jac, model.names(arm.n_joints), model.length_mask(arm.n_joints)
+
+
+def choose(arm: Robot, pool_deg: np.ndarray, k: int, criterion: str, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, Selection, dict]:
+    """Selected poses (k, J) degrees, the selection report, and the criteria of the pool's first k poses."""
+    jac, names, mask = pool_jacobian(arm, pool_deg, estimate)
+    sel = select_poses(jac, names, mask, k, criterion=criterion)
+    g, _ = scaled_blocks(jac, names, mask)
+    first = np.einsum("mri,mrj->ij", g[:k], g[:k])
+    baseline = {key: float(v) for key, v in criteria(first, 3 * k).items()}
+    return pool_deg[list(sel.indices)], sel, baseline
+
+
+@app.command("poses")
+def poses(
+    out: Annotated[Path, typer.Option("--out", help="Joint-angle CSV to write (q1_deg..qN_deg), report in <stem>.json.")],
+    select: Annotated[int, typer.Option("--select", help="Number of poses to choose.")] = 20,
+    pool_size: Annotated[Optional[int], typer.Option("--from", help=f"Random candidate poses (default {DEFAULT_POOL}).")] = None,
+    pool: Annotated[Optional[Path], typer.Option("--pool", help="Take the candidates from this joint-angle or measurement CSV.")] = None,
+    criterion: Annotated[str, typer.Option(help="d, o1 (same poses as d), o3, o4 or i (pool-average prediction variance).")] = "d",
+    robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
+    seed: Annotated[int, typer.Option(help="Seed of the random pool (and of --measure's noise).")] = 0,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    estimate: Annotated[Optional[str], typer.Option(help="Choose for a model that also estimates these frames: base, tool, base,tool.")] = None,
+    margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
+    measure: Annotated[Optional[Path], typer.Option(help="Also measure the chosen poses; write this measurement CSV.")] = None,
+    errors: Annotated[str, typer.Option(help="--measure: error set table2, zero or random.")] = "table2",
+    error_seed: Annotated[Optional[int], typer.Option(help="--measure: seed of a random error set (default --seed).")] = None,
+    noise_mm: Annotated[Optional[float], typer.Option(help="--measure: isotropic noise sigma, mm.")] = None,
+    noise_model: Annotated[str, typer.Option(help="--measure: isotropic or tracker.")] = "isotropic",
+) -> None:
+    """Choose an optimal pose set (greedy D-optimal start + Fedorov exchange) from a candidate pool."""
+    if criterion not in CRITERIA:
+        raise InputError(f"unknown criterion {criterion!r}; choose from {', '.join(CRITERIA)}")
+    if pool is not None and pool_size is not None:
+        raise InputError("give either --from N (random candidates) or --pool CSV, not both")
+    blocks = parse_estimate(estimate)
+    arm = options.robot_with_tool(robot, tool_offset)
+    outputs = [out, sidecar_path(out)] + ([measure, sidecar_path(measure)] if measure is not None else [])
+    if len({Path(p).resolve() for p in outputs}) < len(outputs):
+        raise InputError("--out and --measure must name different files (each also gets a .json sidecar)")
+    for path in outputs:
+        check_writable(path)
+    if measure is not None:  # reject bad measurement options before any work
+        table = options.error_table(errors, arm, seed if error_seed is None else error_seed, None, None)
+        noise = options.noise_model(noise_model, noise_mm)
+    if pool is not None:
+        pool_deg, source = read_poses(pool, arm.n_joints), {"file": str(pool)}
+    else:
+        n = DEFAULT_POOL if pool_size is None else pool_size
+        pool_deg, source = candidate_pool(arm, n, seed, margin_deg), {"random": n, "seed": seed, "margin_deg": margin_deg}
+    chosen, sel, baseline = choose(arm, pool_deg, select, criterion, blocks)
+    report = {
+        "robot": arm.source or arm.name,
+        "tool_offset_mm": list(arm.tool_offset_mm),
+        "estimate": list(blocks),
+        "pool": {**source, "n": len(pool_deg)},
+        "selection": sel.to_dict(),
+        "first_k_of_pool": baseline,
+    }
+    files = {out: pose_csv_text(chosen), sidecar_path(out): json.dumps(report, indent=2) + "\n"}
+    if measure is not None:
+        data = simulate(arm, table, len(chosen), noise=noise, seed=seed, q_deg=chosen, extra_meta={"error_set": errors, "poses": str(out)})
+        files.update(_dataset_texts(measure, data))
+    atomic_write_texts(files)
+    typer.echo(_describe(sel, baseline, len(pool_deg)))
+    typer.echo(f"wrote {out} (+ {sidecar_path(out).name})" + (f" and {measure} (+ {sidecar_path(measure).name})" if measure else ""))
+
+
+def _dataset_texts(path: Path, data: Dataset) -> dict[Path, str]:
+    """The measurement CSV and sidecar exactly as models.dataset.write_dataset writes them."""
+    lines = [",".join(header(data.n_joints))]
+    lines += [",".join(repr(float(v)) for v in (*q, *p)) for q, p in zip(data.q_deg, data.points_mm)]
+    return {Path(path): "\n".join(lines) + "\n", sidecar_path(path): json.dumps(data.meta, indent=2) + "\n"}
+
+
+def _describe(sel: Selection, baseline: dict, pool_n: int) -> str:
+    crit = sel.indices_all
+    names = {"d": "log det", "o1": "O1", "o3": "O3", "o4": "O4"}
+    rows = "  ".join(f"{names[k]} {crit[k]:.4g} (first {len(sel.indices)} of pool: {baseline[k]:.4g})" for k in names)
+    lines = [
+        f"selected {len(sel.indices)} of {pool_n} poses by criterion {sel.criterion}: {sel.swaps} exchanges in {sel.passes} passes",
+        f"rank {sel.set_rank} of the pool's {sel.rank} identifiable quantities",
+        rows,
+    ]
+    if sel.not_identifiable:
+        lines.append(f"not identifiable from this pool: {' '.join(sel.not_identifiable)}")
+    return "\n".join(lines)

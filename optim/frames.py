@@ -1,0 +1,219 @@
+"""Base and tool frames as extra parameter blocks of the identification model.
+
+On a real laser tracker neither the robot base pose in the tracker's frame nor the target's
+offset in the flange is known exactly. With ``base`` and/or ``tool`` estimated, the predicted
+measurement of pose q is
+
+    p(q) = R0 (R(r) f(q; dh + e, tool0 + dtool) + t) + t0        (mm)
+
+f: the arm's forward kinematics of the target (models.kinematics), e: the 4J DH errors,
+dtool (3,): correction of the target offset in the flange frame (DH frame J), mm;
+(R0, t0): the prior registration (robot base -> measurement frame), the identity when the data
+are in the robot base frame as the dataset format says, else a rigid fit (``frame_model``);
+(r, t): a small correction of it, applied in the robot base frame, with
+R(r) = Rz(rz) Ry(ry) Rx(rx), r = (rx, ry, rz) rad, t = (x, y, z) mm.
+
+The correction acts in the robot base frame, after the arm, so that at r = 0 a rotation rz is a
+rotation about the base axis z0 exactly as dtheta1 is, and t_z a shift along z0 exactly as dd1
+is: the identifiability analysis finds these two dependencies (and the tool offset's with the
+last link's DH parameters) from the Jacobian columns, whatever R0 is.
+
+The parameter vector is [e (4J), base (6) if estimated, tool (3) if estimated], names
+``da1..ddJ, base_x_mm, base_y_mm, base_z_mm, base_rx_rad, base_ry_rad, base_rz_rad,
+tool_x_mm, tool_y_mm, tool_z_mm``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from calsim.models import kinematics
+from calsim.models.error_sets import length_mask as dh_length_mask
+from calsim.models.error_sets import param_names
+from calsim.models.exceptions import InputError
+from calsim.models.robot import Robot
+
+BLOCKS = ("base", "tool")
+BASE_NAMES = ("base_x_mm", "base_y_mm", "base_z_mm", "base_rx_rad", "base_ry_rad", "base_rz_rad")
+TOOL_NAMES = ("tool_x_mm", "tool_y_mm", "tool_z_mm")
+BASE_LENGTHS = np.array([True, True, True, False, False, False])
+# Search box of the frame corrections for bounded (swarm) identifiers; LM is unbounded.
+BASE_BOUND_MM, BASE_BOUND_RAD, TOOL_BOUND_MM = 50.0, 0.05, 5.0
+# A data-derived prior registration only when the data are this far from the base frame (frame_model).
+PRIOR_MIN_ANGLE_RAD, PRIOR_MIN_SHIFT_MM = 0.05, 100.0
+_SKEW = np.array(  # [e_k]x for k = x, y, z
+    [
+        [[0, 0, 0], [0, 0, -1], [0, 1, 0]],
+        [[0, 0, 1], [0, 0, 0], [-1, 0, 0]],
+        [[0, -1, 0], [1, 0, 0], [0, 0, 0]],
+    ],
+    dtype=float,
+)
+
+
+def parse_estimate(text: str | None) -> tuple[str, ...]:
+    """'base,tool' -> ('base', 'tool'); '' / None / 'none' -> (). Unknown names are an InputError."""
+    if text is None or text.strip().lower() in ("", "none", "dh"):
+        return ()
+    names = tuple(dict.fromkeys(p.strip().lower() for p in text.split(",") if p.strip()))
+    unknown = [n for n in names if n not in BLOCKS]
+    if unknown:
+        raise InputError(f"cannot estimate {', '.join(unknown)}; choose from {', '.join(BLOCKS)} (e.g. --estimate base,tool)")
+    return tuple(b for b in BLOCKS if b in names)
+
+
+def rotation(r: np.ndarray) -> np.ndarray:
+    """Rz(rz) Ry(ry) Rx(rx) for r (..., 3) rad -> (..., 3, 3)."""
+    r = np.asarray(r, dtype=float)
+    cx, sx, cy, sy, cz, sz = np.cos(r[..., 0]), np.sin(r[..., 0]), np.cos(r[..., 1]), np.sin(r[..., 1]), np.cos(r[..., 2]), np.sin(r[..., 2])
+    out = np.empty(r.shape[:-1] + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = cz * cy, cz * sy * sx - sz * cx, cz * sy * cx + sz * sx
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sz * cy, sz * sy * sx + cz * cx, sz * sy * cx - cz * sx
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -sy, cy * sx, cy * cx
+    return out
+
+
+def rotation_angles(rot: np.ndarray) -> np.ndarray:
+    """Inverse of ``rotation`` (away from ry = +-90 deg): (3, 3) -> (rx, ry, rz) rad."""
+    return np.array([np.arctan2(rot[2, 1], rot[2, 2]), -np.arcsin(np.clip(rot[2, 0], -1, 1)), np.arctan2(rot[1, 0], rot[0, 0])])
+
+
+def rigid_fit(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid map target ~ R source + t of two (N, 3) point sets, mm.
+
+    The SVD method of Arun, Huang & Blostein 1987 with Umeyama's 1991 reflection guard. When the
+    points do not span a plane (N < 3, all equal, collinear), the rotation is undetermined and
+    the identity is returned with the centroid shift: a prior, not an estimate.
+    """
+    source, target = np.asarray(source, float), np.asarray(target, float)
+    cs, ct = source.mean(axis=0), target.mean(axis=0)
+    h = (source - cs).T @ (target - ct)
+    u, s, vt = np.linalg.svd(h)
+    if s.size < 2 or s[1] <= 1e-9 * max(s[0], 1e-300):
+        return np.eye(3), ct - cs
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return rot, ct - rot @ cs
+
+
+@dataclass(frozen=True, eq=False)
+class FrameModel:
+    """Which frame blocks are estimated, and the prior registration they correct."""
+
+    base: bool = False  # estimate the robot base pose in the measurement frame (6 parameters)
+    tool: bool = False  # estimate the target offset in the flange frame (3 parameters)
+    prior_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))  # R0, measurement <- base
+    prior_translation_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))  # t0
+
+    @property
+    def estimated(self) -> tuple[str, ...]:
+        return tuple(b for b in BLOCKS if getattr(self, b))
+
+    @property
+    def n_extra(self) -> int:
+        return 6 * self.base + 3 * self.tool
+
+    def names(self, n_joints: int) -> list[str]:
+        return param_names(n_joints) + list(BASE_NAMES) * self.base + list(TOOL_NAMES) * self.tool
+
+    def length_mask(self, n_joints: int) -> np.ndarray:
+        """(P,) True where the parameter is a length in mm."""
+        return np.concatenate([dh_length_mask(n_joints), BASE_LENGTHS[: 6 * self.base], np.ones(3 * self.tool, bool)])
+
+    def bounds(self, n_joints: int, dh_lower: np.ndarray, dh_upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        half = np.concatenate(
+            [np.where(BASE_LENGTHS, BASE_BOUND_MM, BASE_BOUND_RAD)[: 6 * self.base], np.full(3 * self.tool, TOOL_BOUND_MM)]
+        )
+        return np.concatenate([dh_lower, -half]), np.concatenate([dh_upper, half])
+
+    def split(self, x: np.ndarray, n_joints: int):
+        """(..., P) -> DH errors (..., 4J), base (..., 6) or None, tool correction (..., 3) or None."""
+        x = np.asarray(x, dtype=float)
+        k = 4 * n_joints
+        base = x[..., k : k + 6] if self.base else None
+        k += 6 * self.base
+        tool = x[..., k : k + 3] if self.tool else None
+        return x[..., : 4 * n_joints], base, tool
+
+    def predict(self, robot: Robot, x: np.ndarray, poses) -> np.ndarray:
+        """Predicted measurements, mm: x (K, P) -> (K, N, 3); poses a PoseSet or (N, J) rad."""
+        x = np.atleast_2d(x)
+        dh, base, dtool = self.split(x, robot.n_joints)
+        tool = robot.tool if dtool is None else robot.tool + dtool
+        pts = kinematics.positions(robot, dh, poses, tool=tool)
+        if base is not None:
+            pts = np.einsum("kij,knj->kni", rotation(base[:, 3:]), pts) + base[:, None, :3]
+        return pts @ self.prior_rotation.T + self.prior_translation_mm
+
+    def jacobian(self, robot: Robot, x: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """(N, 3, P) derivative of the predicted measurements (mm) by the parameters (mm, rad)."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        q = np.atleast_2d(q)
+        dh, base, dtool = self.split(x, robot.n_joints)
+        tool = robot.tool if dtool is None else robot.tool + dtool
+        blocks = [kinematics.jacobian(robot, dh, q, tool)]  # (N, 3, 4J) in the base frame
+        rot = np.eye(3) if base is None else rotation(base[3:])
+        if base is not None:
+            pts = kinematics.positions(robot, dh, q, tool=tool)  # (N, 3)
+            rx, ry, rz = (rotation(base[3:] * m) for m in np.eye(3))  # elementary rotations
+            # dR/drx = Rz Ry Rx [ex]x, dR/dry = Rz Ry [ey]x Rx, dR/drz = [ez]x Rz Ry Rx
+            d_rot = (rot @ _SKEW[0], rz @ ry @ _SKEW[1] @ rx, _SKEW[2] @ rot)
+            rot_cols = np.stack([pts @ d.T for d in d_rot], axis=2)  # (N, 3, 3)
+            shift = np.broadcast_to(np.eye(3), (len(q), 3, 3))
+            blocks = [rot @ blocks[0], shift, rot_cols]
+        if dtool is not None:
+            flange = kinematics.frames(robot, dh, q)[:, -1, :3, :3]  # (N, 3, 3), base <- flange
+            blocks.append(rot @ flange)
+        return self.prior_rotation @ np.concatenate(blocks, axis=2)
+
+    def describe(self, robot: Robot, x: np.ndarray) -> dict:
+        """JSON-ready estimated frames for result.json (only the estimated blocks)."""
+        _, base, dtool = self.split(np.asarray(x, float).reshape(-1), robot.n_joints)
+        out: dict = {"estimated": list(self.estimated)}
+        if base is not None:
+            rot = self.prior_rotation @ rotation(base[3:])
+            trans = self.prior_rotation @ base[:3] + self.prior_translation_mm
+            out["base"] = {
+                "meaning": "robot base pose in the measurement frame: p_measured = R p_base + t",
+                "rotation": rot.tolist(),
+                "rpy_deg": np.degrees(rotation_angles(rot)).tolist(),
+                "translation_mm": trans.tolist(),
+                "prior_rotation": self.prior_rotation.tolist(),
+                "prior_translation_mm": self.prior_translation_mm.tolist(),
+                "correction": dict(zip(BASE_NAMES, base.tolist())),
+            }
+        if dtool is not None:
+            out["tool"] = {
+                "offset_mm": (robot.tool + dtool).tolist(),
+                "nominal_offset_mm": robot.tool.tolist(),
+                "correction": dict(zip(TOOL_NAMES, dtool.tolist())),
+            }
+        return out
+
+
+def frame_model(robot: Robot, estimate: tuple[str, ...], q_rad: np.ndarray, measured_mm: np.ndarray) -> FrameModel:
+    """The model for the blocks in ``estimate``, with the prior registration the base block corrects.
+
+    The prior is the identity (the data are in the robot base frame, as the dataset format says)
+    unless the rigid fit of the nominal arm's points to the measurements turns by more than
+    PRIOR_MIN_ANGLE_RAD or shifts by more than PRIOR_MIN_SHIFT_MM: data in the tracker's own frame,
+    metres away and at any orientation. Then the fit is the prior, so that the local solver
+    starts within reach. Below the thresholds the identity is kept because a prior computed from
+    the data would make the base parameters' meaning (and their spread) depend on the noise.
+    """
+    base, tool = "base" in estimate, "tool" in estimate
+    if not base:
+        return FrameModel(base=False, tool=tool)
+    q = np.atleast_2d(q_rad)
+    rot, trans = np.eye(3), np.zeros(3)
+    if len(q):
+        nominal = kinematics.positions(robot, np.zeros(robot.n_params), q)
+        fit_rot, fit_trans = rigid_fit(nominal, measured_mm)
+        angle = np.arccos(np.clip((np.trace(fit_rot) - 1) / 2, -1.0, 1.0))
+        centre = nominal.mean(axis=0)
+        shift = np.linalg.norm(fit_rot @ centre + fit_trans - centre)  # how far the fit moves the arm's points
+        if angle > PRIOR_MIN_ANGLE_RAD or shift > PRIOR_MIN_SHIFT_MM:
+            rot, trans = fit_rot, fit_trans
+    return FrameModel(base=True, tool=tool, prior_rotation=rot, prior_translation_mm=trans)
