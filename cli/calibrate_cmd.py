@@ -40,8 +40,6 @@ def calibrate(
     """Identify the DH errors from a measurement CSV and write result.json."""
     get_method(method)
     blocks = parse_estimate(estimate)
-    if blocks and rrd is not None:
-        raise InputError("--rrd does not record base / tool frame estimates yet; leave out --rrd or --estimate")
     check_writable(out)
     if rrd is not None:
         check_writable(rrd)

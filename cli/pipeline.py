@@ -89,11 +89,11 @@ def calibrate(
         console.print(f"[yellow]calsim: warning: {w}[/yellow]")
     with recording(rrd) if rrd is not None else nullcontext() as rec:
         if rec is not None:
-            log_inputs(rec, robot, dataset)
+            log_inputs(rec, problem, dataset)
         result = identify(problem, method, seed, show_progress=show_progress)
         doc = result_document(result, problem, seed=seed, identifiability=report, validation=validation, truth=dataset.true_error_table, extra=extra)
         if rec is not None:
-            log_result(rec, robot, dataset, result, doc, validation, summary_markdown(robot, dataset, doc, validation, title))
+            log_result(rec, problem, dataset, result, doc, validation, summary_markdown(robot, dataset, doc, validation, title))
     return result, problem, doc
 
 

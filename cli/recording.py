@@ -30,8 +30,8 @@ import rerun.blueprint as rrb
 
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset, check_writable
-from calsim.models.error_sets import length_mask, param_names
 from calsim.models.robot import Robot
+from calsim.optim.problem import Problem
 from calsim.optim.result import Result
 
 COLORS = {"nominal": [150, 150, 150], "actual": [40, 160, 60], "calibrated": [240, 120, 20]}
@@ -118,24 +118,25 @@ def arrow_scale(errors_mm: np.ndarray, target_mm: float = 150.0) -> float:
     return 1.0 if biggest <= 0 else float(10.0 ** np.floor(np.log10(target_mm / biggest)))
 
 
-def log_inputs(rec, robot: Robot, dataset: Dataset) -> None:
+def log_inputs(rec, problem: Problem, dataset: Dataset) -> None:
     """What is known before identifying: measured points, tracker, nominal (and actual) arm."""
+    robot = problem.robot
     rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
     rec.log("world/measured", rr.Points3D(dataset.points_mm, radii=[5.0], colors=[[30, 110, 230]]), static=True)
     tracker = dataset.meta.get("tracker")
     if tracker:
         pos = np.asarray(tracker["position_mm"], float)
         rec.log("world/tracker", rr.Boxes3D(centers=[pos], half_sizes=[[100.0, 100.0, 150.0]], colors=[[60, 60, 70]], labels=["laser tracker"]), static=True)
-    zero = np.zeros(robot.n_params)
-    log_arm(rec, "world/robot/nominal", robot, zero, dataset.q, COLORS["nominal"])
-    _log_predictions(rec, "nominal", robot, zero, dataset)
+    zero = np.zeros(problem.n_params)
+    log_arm(rec, "world/robot/nominal", robot, problem.dh_errors(zero), dataset.q, COLORS["nominal"])
+    _log_predictions(rec, "nominal", problem, zero, dataset)
     truth = dataset.true_error_table
     if truth is not None:
         log_arm(rec, "world/robot/actual", robot, truth.reshape(-1), dataset.q, COLORS["actual"])
 
 
-def _log_predictions(rec, model: str, robot: Robot, x_full: np.ndarray, dataset: Dataset) -> None:
-    predicted = kinematics.positions(robot, x_full, dataset.q)
+def _log_predictions(rec, model: str, problem: Problem, x_full: np.ndarray, dataset: Dataset) -> None:
+    predicted = problem.for_dataset(dataset).predict(x_full)
     rec.log(f"world/predicted/{model}", rr.Points3D(predicted, radii=[4.0], colors=[COLORS[model]]), static=True)
     scale = arrow_scale(dataset.points_mm - predicted)
     rec.log(
@@ -165,35 +166,38 @@ def log_convergence(rec, prefix: str, result: Result) -> None:
         send_series(rec, f"{prefix}/diversity", "iteration", h.diversity, "diversity")
 
 
-def log_errors(rec, prefix: str, timeline: str, robot: Robot, x_full: np.ndarray, dataset: Dataset) -> None:
+def log_errors(rec, prefix: str, timeline: str, problem: Problem, x_full: np.ndarray, dataset: Dataset) -> None:
     """<prefix>/{before,after}/{x,y,z,abs}: measured minus model per pose, mm."""
+    on_data = problem.for_dataset(dataset)
     for stage, vector in (("before", np.zeros_like(x_full)), ("after", x_full)):
-        err = dataset.points_mm - kinematics.positions(robot, vector, dataset.q)
+        err = dataset.points_mm - on_data.predict(vector)
         for axis, values in zip("xyz", err.T):
             send_series(rec, f"{prefix}/{stage}/{axis}", timeline, values, f"{stage} {axis} mm")
         send_series(rec, f"{prefix}/{stage}/abs", timeline, np.linalg.norm(err, axis=1), f"{stage} |error| mm")
 
 
-def log_parameters(rec, robot: Robot, result: Result, truth: np.ndarray | None, dependent: set[str]) -> None:
+def log_parameters(rec, problem: Problem, result: Result, truth: np.ndarray | None, dependent: set[str]) -> None:
     """params/<name>/estimate over iterations (final value only where no trace exists), truth, bar chart.
 
     The parameters the data cannot identify are named in ``params`` (``not_identifiable``) and
     their estimate series carry "(not identifiable)" in their label.
     """
-    names = param_names(robot.n_joints)
+    names = problem.names
+    if truth is not None:  # the truth covers the DH errors; estimated frames have none here
+        truth = np.concatenate([truth, np.full(problem.n_params - truth.size, np.nan)])
     h = result.history
     trace = h.best_x if h.best_x is not None else np.tile(result.x, (max(len(h.best), 1), 1))
     iterations = [rr.TimeColumn("iteration", sequence=np.arange(len(trace)))]
-    mask = length_mask(robot.n_joints)
+    mask = problem.length_mask
     for k, name in enumerate(names):
         rec.send_columns(f"params/{name}/estimate", indexes=iterations, columns=rr.Scalars.columns(scalars=trace[:, k]))
-        if truth is not None:
+        if truth is not None and np.isfinite(truth[k]):
             rec.send_columns(f"params/{name}/truth", indexes=iterations, columns=rr.Scalars.columns(scalars=np.full(len(trace), truth[k])))
         if name in dependent:
             rec.log(f"params/{name}/estimate", rr.SeriesLines(names=f"{name} (not identifiable)"), static=True)
     rec.log("params", rr.AnyValues(not_identifiable=[n for n in names if n in dependent], units=["mm" if m else "rad" for m in mask]), static=True)
     if truth is not None:
-        error = result.x - truth
+        error = np.nan_to_num(result.x - truth)
         scaled = np.where(mask, error, error * 1000.0)  # angles in mrad so both fit one chart
         rec.log("params/final_error", rr.BarChart(scaled), static=True)
         rec.log("params/final_error_labels", rr.TextDocument(
@@ -206,15 +210,15 @@ def log_summary(rec, markdown: str) -> None:
     rec.log("summary", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def log_result(rec, robot: Robot, dataset: Dataset, result: Result, doc: dict, validation: Dataset | None, summary_md: str) -> None:
+def log_result(rec, problem: Problem, dataset: Dataset, result: Result, doc: dict, validation: Dataset | None, summary_md: str) -> None:
     """Everything the identification produced; ``log_inputs`` has logged the rest."""
     dependent = set(doc.get("not_identified", [])) | set(doc["identifiability"].get("dependent", []))
-    log_arm(rec, "world/robot/calibrated", robot, result.x, dataset.q, COLORS["calibrated"])
-    _log_predictions(rec, "calibrated", robot, result.x, dataset)
+    log_arm(rec, "world/robot/calibrated", problem.robot, problem.dh_errors(result.x), dataset.q, COLORS["calibrated"])
+    _log_predictions(rec, "calibrated", problem, result.x, dataset)
     log_convergence(rec, f"convergence/{result.method}", result)
-    log_errors(rec, "errors", "pose", robot, result.x, dataset)
+    log_errors(rec, "errors", "pose", problem, result.x, dataset)
     if validation is not None:
-        log_errors(rec, "errors/validation", "validation_pose", robot, result.x, validation)
+        log_errors(rec, "errors/validation", "validation_pose", problem, result.x, validation)
     truth = dataset.true_error_table
-    log_parameters(rec, robot, result, None if truth is None else truth.reshape(-1), dependent)
+    log_parameters(rec, problem, result, None if truth is None else truth.reshape(-1), dependent)
     log_summary(rec, summary_md)

@@ -179,3 +179,16 @@ def test_view_checks_the_file_and_names_the_viewer(cli, run_folder, tmp_path):
     res = cli("view", folder / "run.rrd", "--print-command")
     assert res.code == 0 and res.out.strip().endswith("run.rrd") and "rerun" in res.out
     assert cli("view", tmp_path / "missing.rrd").code == 2
+
+
+def test_recording_of_a_base_and_tool_calibration(cli, tmp_path):
+    data = tmp_path / "m.csv"
+    assert cli("simulate", "--tool-offset", "30,20,100", "--poses", 30, "--noise-mm", 0.01, "--out", data).code == 0
+    rrd = tmp_path / "frames.rrd"
+    res = cli("calibrate", data, "--method", "lm", "--estimate", "base,tool", "--rrd", rrd, "--out", tmp_path / "r.json", "--quiet")
+    assert res.code == 0, res.err
+    entities = read_back(rrd)
+    assert "params/base_rz_rad/estimate" in entities and "params/tool_x_mm/estimate" in entities
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert scalars(entities["errors/after/abs"]).sum() == pytest.approx(doc["fitness_mm"], rel=1e-9)
+    verify(rrd, tmp_path)
