@@ -16,6 +16,7 @@ from calsim.models.dataset import atomic_write_texts, check_writable
 from calsim.models.robot import Robot, load_robot
 
 from .app import app
+from .study_bench import bench_study
 
 
 def median_seconds(fn, repeats: int) -> float:
@@ -169,7 +170,7 @@ def bench_recording(repeats: int) -> dict:
     }
 
 
-SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "recording": bench_recording}
+SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "recording": bench_recording, "study": bench_study}
 
 
 @app.command()
@@ -180,7 +181,9 @@ def bench(
 ) -> None:
     """Measure throughput and wall times; print them and write them to --out."""
     check_writable(out)
-    names = [s for s in only.split(",") if s] or list(SECTIONS)
+    if repeats < 1:
+        raise typer.BadParameter(f"--repeats must be at least 1, got {repeats}")
+    names = [s.strip() for s in only.split(",") if s.strip()] or list(SECTIONS)
     unknown = [s for s in names if s not in SECTIONS]
     if unknown:
         raise typer.BadParameter(f"unknown bench section(s) {', '.join(unknown)}; choose from {', '.join(SECTIONS)}")

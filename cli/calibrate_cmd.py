@@ -10,9 +10,12 @@ import typer
 
 from calsim.models.dataset import check_writable, read_dataset, write_dataset
 from calsim.models.exceptions import InputError
+from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
 from calsim.optim.frames import parse_estimate
+from calsim.optim.problem import Problem
 from calsim.optim.registry import DEFAULT_METHOD, get_method
+from calsim.optim.report import check_dataset
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.simulate import simulate
 
@@ -35,6 +38,8 @@ def calibrate(
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
     rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording of the calibration.")] = None,
     estimate: Annotated[Optional[str], typer.Option(help="Also identify frames: base (robot base pose in the measurement frame, 6), tool (target offset in the flange, 3), or base,tool.")] = None,
+    bound_mm: Annotated[float, typer.Option(help="Search bound on length errors for swarm / global methods, +-mm.")] = SEED_LENGTH_MM,
+    bound_rad: Annotated[float, typer.Option(help="Search bound on angle errors for swarm / global methods, +-rad.")] = SEED_ANGLE_RAD,
     quiet: Annotated[bool, typer.Option(help="No progress bar or summary.")] = False,
 ) -> None:
     """Identify the DH errors from a measurement CSV and write result.json."""
@@ -44,16 +49,13 @@ def calibrate(
     if rrd is not None:
         check_writable(rrd)
     dataset = read_dataset(data)
-    arm = options.robot_with_tool(robot, tool_offset)
-    if tool_offset is None and "tool_offset_mm" in dataset.meta:
-        arm = arm.with_tool(dataset.meta["tool_offset_mm"])
-    if dataset.n_joints != arm.n_joints:
-        raise InputError(f"{data}: has {dataset.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
+    arm = options.robot_for_dataset(robot, tool_offset, dataset, data)
     held_out = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
     title = f"calsim calibrate {data.name} --method {method}"
     _, _, doc = run_calibration(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
         extra={"dataset": str(data), "robot": arm.source or arm.name}, rrd=rrd, title=title, estimate=blocks,
+        bounds=options.search_bounds(arm, bound_mm, bound_rad),
     )
     write_json(out, doc)
     if not quiet:
@@ -72,6 +74,8 @@ def run(
     method: MethodOpt = DEFAULT_METHOD,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random error set (default: --seed).")] = None,
+    error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,
+    error_angle_rad: Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     record: Annotated[bool, typer.Option(help="Write the Rerun recording DIR/run.rrd.")] = True,
     quiet: Annotated[bool, typer.Option(help="No progress bar.")] = False,
@@ -80,26 +84,32 @@ def run(
     execute_run(
         out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=robot, errors=errors, poses=poses,
         validation_poses=validation_poses, noise_mm=noise_mm, method=method, seed=seed, error_seed=error_seed,
-        tool_offset=tool_offset, record=record, quiet=quiet,
+        error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
     )
 
 
 def execute_run(
     folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
-    method=DEFAULT_METHOD, seed=0, error_seed=None, tool_offset=None, record=True, quiet=False, echo=True,
+    method=DEFAULT_METHOD, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
+    record=True, quiet=False, echo=True,
 ) -> dict:
     """The body of ``calsim run``; returns the result document."""
     get_method(method)
     if poses < 1 or validation_poses < 1:
         raise InputError("--poses and --validation-poses must be at least 1")
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"run folder {folder} is a file")
     if folder.exists() and any(folder.iterdir()):
         raise InputError(f"run folder {folder} exists and is not empty")
+    if any(p.exists() and not p.is_dir() for p in folder.parents):
+        raise InputError(f"cannot create run folder {folder}: a parent is a file")
     arm = options.robot_with_tool(robot, tool_offset)
-    table = options.error_table(errors, arm, seed if error_seed is None else error_seed, None, None)
+    table = options.error_table(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
     noise = options.noise_model("tracker", None) if noise_mm is None else options.noise_model("isotropic", noise_mm)
     meta = {"error_set": errors}
     ident = simulate(arm, table, poses, noise=noise, seed=seed, extra_meta=meta)
     held_out = simulate(arm, table, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta)
+    check_dataset(Problem.from_dataset(arm, ident), ident)  # reject before anything is written
     folder.mkdir(parents=True, exist_ok=True)
     noise_text = f"noise: {_describe_noise(noise)}"
     say = typer.echo if echo else (lambda *_: None)

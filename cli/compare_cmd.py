@@ -19,7 +19,7 @@ from scipy.stats import ranksums
 from calsim.models.dataset import atomic_write_texts, check_writable, read_dataset
 from calsim.models.error_sets import make_error_table
 from calsim.models.exceptions import InputError
-from calsim.models.robot import DEFAULT_ROBOT, load_robot
+from calsim.models.robot import DEFAULT_ROBOT
 from calsim.optim.metrics import position_errors, truth_errors
 from calsim.optim.problem import Problem
 from calsim.optim.registry import get_method
@@ -27,6 +27,7 @@ from calsim.optim.report import check_dataset
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.simulate import simulate
 
+from . import options
 from .app import app
 from .pipeline import identify
 from .recording import log_convergence, log_summary, recording
@@ -48,7 +49,6 @@ def seed_case(robot):
 def compare_methods(robot, dataset, validation, names, runs, base_seed, *, show_progress=True, on_run=None):
     """Run each method `runs` times (seeds base_seed .. base_seed + runs - 1). Returns rows and raw results."""
     problem = Problem.from_dataset(robot, dataset)
-    check_dataset(problem, dataset)
     raw = {}
     for name in names:
         raw[name] = []
@@ -68,6 +68,7 @@ def summarise(raw: dict) -> list[dict]:
     for name, runs in raw.items():
         f = np.array([r["result"].fun for r in runs])
         val = [r["val_mean"] for r in runs if r["val_mean"] is not None]
+        truth = [r["truth_mean"] for r in runs if r["truth_mean"] is not None]
         rows.append(
             {
                 "method": name,
@@ -77,6 +78,7 @@ def summarise(raw: dict) -> list[dict]:
                 "fitness_best": float(f.min()),
                 "fitness_worst": float(f.max()),
                 "validation_mean_mm": float(np.mean(val)) if val else None,
+                "validation_truth_mean_mm": float(np.mean(truth)) if truth else None,
                 "wall_s_median": float(np.median([r["result"].wall_s for r in runs])),
                 "nfev_median": int(np.median([r["result"].nfev for r in runs])),
                 "seed_table3": SEED_TABLE3.get(name),
@@ -102,11 +104,11 @@ def _fmt(v, digits=4):
 
 
 def markdown(rows, tests, title) -> str:
-    lines = [f"# {title}", "", "| method | runs | mean eq.(1) mm | std | best | worst | validation mean mm | median wall s | median nfev | seed's Table 3 |", "|" + " --- |" * 10]
+    lines = [f"# {title}", "", "| method | runs | mean eq.(1) mm | std | best | worst | validation mean mm | validation vs truth mm | median wall s | median nfev | seed's Table 3 |", "|" + " --- |" * 11]
     for r in rows:
         lines.append(
             f"| {r['method']} | {r['runs']} | {_fmt(r['fitness_mean'])} | {_fmt(r['fitness_std'])} | {_fmt(r['fitness_best'])} | "
-            f"{_fmt(r['fitness_worst'])} | {_fmt(r['validation_mean_mm'])} | {_fmt(r['wall_s_median'], 3)} | {r['nfev_median']} | {_fmt(r['seed_table3'])} |"
+            f"{_fmt(r['fitness_worst'])} | {_fmt(r['validation_mean_mm'])} | {_fmt(r['validation_truth_mean_mm'])} | {_fmt(r['wall_s_median'], 3)} | {r['nfev_median']} | {_fmt(r['seed_table3'])} |"
         )
     lines += ["", "Pairwise Wilcoxon rank-sum tests on final eq.-(1) fitness (two-sided):", "", "| a | b | statistic | p | lower median |", "| --- | --- | --- | --- | --- |"]
     for t in tests:
@@ -130,6 +132,7 @@ def compare(
     data: Annotated[Optional[Path], typer.Option(help="Measurement CSV (default: the seed's noise-free Table-2 case).")] = None,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out CSV (default with --data: none).")] = None,
     robot: Annotated[str, typer.Option(help="Preset name or robot TOML file.")] = DEFAULT_ROBOT,
+    tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the first run; run r uses seed + r.")] = 0,
     out: Annotated[Optional[Path], typer.Option(help="Folder for compare.md / .csv / .json.")] = None,
     rrd: Annotated[Optional[Path], typer.Option(help="Rerun recording: one convergence series per method and run, the table.")] = None,
@@ -146,14 +149,16 @@ def compare(
         raise InputError(f"--out {out} is a file, not a folder")
     if rrd is not None:
         check_writable(rrd)
-    arm = load_robot(robot)
     if data is None:
+        arm = options.robot_with_tool(robot, tool_offset)
         dataset, validation = seed_case(arm)
         title = "calsim compare: the seed's Table-2 case (20 poses, noise-free)"
     else:
-        dataset = read_dataset(data, n_joints=arm.n_joints)
+        dataset = read_dataset(data)
+        arm = options.robot_for_dataset(robot, tool_offset, dataset, data)
         validation = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
         title = f"calsim compare: {data.name}"
+    check_dataset(Problem.from_dataset(arm, dataset), dataset)  # before any run or recording
     with recording(rrd, kind="compare") if rrd is not None else nullcontext() as rec:
         on_run = None if rec is None else (lambda name, r, res: log_convergence(rec, f"convergence/{name}/run{r + 1}", res))
         rows, raw = compare_methods(arm, dataset, validation, names, runs, seed, on_run=on_run)
@@ -162,13 +167,16 @@ def compare(
             log_summary(rec, markdown(rows, tests, title))
     console = Console()
     table = Table(title=title)
-    for col in ("method", "mean", "std", "best", "worst", "val mean", "wall s", "nfev", "seed T3"):
+    for col in ("method", "mean", "std", "best", "worst", "val mean", "val truth", "wall s", "nfev", "seed T3"):
         table.add_column(col, justify="right")
     for r in rows:
         table.add_row(r["method"], _fmt(r["fitness_mean"]), _fmt(r["fitness_std"]), _fmt(r["fitness_best"]), _fmt(r["fitness_worst"]),
-                      _fmt(r["validation_mean_mm"]), _fmt(r["wall_s_median"], 3), str(r["nfev_median"]), _fmt(r["seed_table3"]))
+                      _fmt(r["validation_mean_mm"]), _fmt(r["validation_truth_mean_mm"]), _fmt(r["wall_s_median"], 3), str(r["nfev_median"]), _fmt(r["seed_table3"]))
     console.print(table)
-    console.print("eq.(1) fitness in mm over the identification poses; val mean: mean position error on held-out poses, mm.")
+    console.print(
+        "eq.(1) fitness in mm over the identification poses; val mean: mean position error on held-out poses, mm; "
+        "val truth: the same against the true positions (simulated data only)."
+    )
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         doc = {"title": title, "runs": runs, "methods": rows, "ranksums": tests}

@@ -92,7 +92,7 @@ def export_mjcf(
     out: Annotated[Path, typer.Option("--out", help="MJCF XML file to write.")],
     robot: RobotOpt = DEFAULT_ROBOT,
     errors: ErrorsOpt = "zero",
-    seed: Annotated[int, typer.Option(help="Seed of a random error set.")] = 0,
+    error_seed: Annotated[int, typer.Option(help="Seed of a random error set.")] = 0,
     error_length_mm: LengthOpt = None,
     error_angle_rad: AngleOpt = None,
     tool_offset: ToolOpt = None,
@@ -103,6 +103,6 @@ def export_mjcf(
     """
     check_writable(out)
     arm = options.robot_with_tool(robot, tool_offset)
-    table = options.error_table(errors, arm, seed, error_length_mm, error_angle_rad)
+    table = options.error_table(errors, arm, error_seed, error_length_mm, error_angle_rad)
     atomic_write_texts({out: build_spec(arm, table).to_xml()})
     typer.echo(f"wrote {out}; view it with: python -m mujoco.viewer --mjcf={out}")

@@ -20,13 +20,13 @@ def fail(message: str) -> None:
 
 def _register_commands() -> None:
     # Command modules attach themselves to `app` on import.
-    from . import bench, calibrate_cmd, compare_cmd, data_commands, evaluate_cmd, identifiability_cmd, poses_cmd, view_cmd  # noqa: F401
+    from . import bench, calibrate_cmd, compare_cmd, data_commands, evaluate_cmd, identifiability_cmd, poses_cmd, study_cmd, view_cmd  # noqa: F401
 
 
 def main(argv: list[str] | None = None) -> None:
     _register_commands()
     try:
-        app(args=argv, standalone_mode=False)
+        code = app(args=argv, standalone_mode=False)  # non-standalone: an Exit or Ctrl-C comes back as a code
     except InputError as exc:
         fail(str(exc))
     except NoArgsIsHelpError as exc:
@@ -41,6 +41,10 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("calsim: interrupted", file=sys.stderr)
         raise SystemExit(130) from None
+    if isinstance(code, int) and code != 0:
+        if code == 130:
+            print("calsim: interrupted", file=sys.stderr)
+        raise SystemExit(code)
 
 
 if __name__ == "__main__":

@@ -76,6 +76,7 @@ def calibrate(
     rrd: Path | None = None,
     title: str = "calsim calibration",
     estimate: tuple[str, ...] = (),
+    bounds=None,
 ):
     """Check the data, identify, build the result document, optionally record it to ``rrd``.
 
@@ -83,7 +84,7 @@ def calibrate(
     bad input leaves no recording behind.
     """
     get_method(method)  # unknown method: fail before any work
-    problem = Problem.from_dataset(robot, dataset, estimate=estimate)
+    problem = Problem.from_dataset(robot, dataset, estimate=estimate, bounds=bounds)
     report, warnings = check_dataset(problem, dataset)
     for w in warnings:
         console.print(f"[yellow]calsim: warning: {w}[/yellow]")
@@ -91,10 +92,26 @@ def calibrate(
         if rec is not None:
             log_inputs(rec, problem, dataset)
         result = identify(problem, method, seed, show_progress=show_progress)
+        _warn_on_bounds(problem, result, method)
         doc = result_document(result, problem, seed=seed, identifiability=report, validation=validation, truth=dataset.true_error_table, extra=extra)
         if rec is not None:
             log_result(rec, problem, dataset, result, doc, validation, summary_markdown(robot, dataset, doc, validation, title))
     return result, problem, doc
+
+
+def _warn_on_bounds(problem: Problem, result: Result, method: str) -> None:
+    """A bounded search that ends on its walls has probably been cut short by them."""
+    if get_method(method).family not in ("swarm", "global"):
+        return
+    free = problem.free
+    span = problem.upper - problem.lower
+    on_wall = free & ((result.x - problem.lower <= 1e-6 * span) | (problem.upper - result.x <= 1e-6 * span))
+    if on_wall.any():
+        names = [n for n, w in zip(problem.names, on_wall) if w]
+        console.print(
+            f"[yellow]calsim: warning: {len(names)} parameters ended on the search bounds ({', '.join(names)}); "
+            "the errors may be larger than the box: widen it with --bound-mm / --bound-rad, or use --method lm[/yellow]"
+        )
 
 
 def write_json(path: Path, doc: dict) -> None:

@@ -102,6 +102,8 @@ def write_dataset(path: Path, dataset: Dataset) -> None:
     if dataset.meta:
         files[sidecar_path(path)] = json.dumps(dataset.meta, indent=2) + "\n"
     atomic_write_texts(files)
+    if not dataset.meta and sidecar_path(path).is_file():
+        os.unlink(sidecar_path(path))  # a stale sidecar would describe other data
 
 
 def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
@@ -110,7 +112,7 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
     if not path.is_file():
         raise InputError(f"no such dataset file: {path}")
     try:
-        with path.open(newline="") as fh:
+        with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
             rows = [row for row in csv.reader(fh) if row]
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise InputError(f"{path}: cannot read ({exc})") from None
@@ -143,6 +145,30 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
     if side.is_file():
         try:
             meta = json.loads(side.read_text())
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise InputError(f"{side}: not valid JSON ({exc})") from None
+        check_sidecar(meta, joints, side)
     return Dataset(values[:, :joints], values[:, joints:], meta)
+
+
+def _numbers(value, shape) -> bool:
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return array.shape == shape and bool(np.all(np.isfinite(array)))
+
+
+def check_sidecar(meta, n_joints: int, where) -> None:
+    """The sidecar fields calsim reads, with the types and shapes it needs."""
+    if not isinstance(meta, dict):
+        raise InputError(f"{where}: must hold a JSON object")
+    if "tool_offset_mm" in meta and not _numbers(meta["tool_offset_mm"], (3,)):
+        raise InputError(f"{where}: tool_offset_mm must be three numbers (mm)")
+    if meta.get("true_error_table") is not None and not _numbers(meta["true_error_table"], (n_joints, 4)):
+        raise InputError(f"{where}: true_error_table must be {n_joints} rows of 4 numbers")
+    tracker = meta.get("tracker")
+    if tracker is not None and not (isinstance(tracker, dict) and _numbers(tracker.get("position_mm"), (3,))):
+        raise InputError(f"{where}: tracker must hold position_mm = three numbers")
+    if "robot" in meta and not isinstance(meta["robot"], str):
+        raise InputError(f"{where}: robot must be a preset name or a path")

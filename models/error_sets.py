@@ -29,6 +29,16 @@ TABLE2 = np.array(
 SEED_LENGTH_MM = 0.25  # the seed's random-error magnitudes, U[-0.25, 0.25] mm
 SEED_ANGLE_RAD = 0.05  # and U[-0.05, 0.05] rad
 ERROR_SET_NAMES = ("table2", "zero", "random")
+ERROR_STREAM = 0x45525253  # tags the random error set's stream ("ERRS")
+
+
+def error_set_rng(seed: int) -> np.random.Generator:
+    """The generator of a seeded random error set.
+
+    Its own stream: the identifiers draw their starting swarm from default_rng(seed) over the
+    same box, and with one shared stream particle 0 would start exactly on the true errors.
+    """
+    return np.random.default_rng(np.random.SeedSequence([seed, ERROR_STREAM]))
 
 
 def param_names(n_joints: int) -> list[str]:
@@ -61,8 +71,8 @@ def make_error_table(
     if name == "random":
         if rng is None:
             raise ValueError("the random error set needs an explicit rng")
-        if length_mm < 0 or angle_rad < 0:
-            raise InputError("random error magnitudes must be non-negative")
+        if not (np.isfinite(length_mm) and np.isfinite(angle_rad) and length_mm >= 0 and angle_rad >= 0):
+            raise InputError("random error magnitudes must be finite and non-negative")
         scale = np.where(LENGTH_COLUMNS, length_mm, angle_rad)
         return rng.uniform(-1.0, 1.0, size=(n_joints, 4)) * scale
     raise InputError(f"unknown error set {name!r}; choose from {', '.join(ERROR_SET_NAMES)}")

@@ -68,10 +68,9 @@ class Robot:
         return np.array(self.tool_offset_mm, dtype=float)
 
     def with_tool(self, offset_mm) -> Robot:
-        offset = tuple(float(v) for v in offset_mm)
-        if len(offset) != 3 or not all(math.isfinite(v) for v in offset):
+        if not (isinstance(offset_mm, (list, tuple, np.ndarray)) and len(offset_mm) == 3 and all(_is_number(v) for v in offset_mm)):
             raise InputError(f"tool offset must be three finite numbers in mm, got {offset_mm!r}")
-        return Robot(self.name, self.joints, offset, self.source)
+        return Robot(self.name, self.joints, tuple(float(v) for v in offset_mm), self.source)
 
     def to_toml(self) -> str:
         lines = [f'name = "{self.name}"', ""]
@@ -118,17 +117,20 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
     if not isinstance(name, str) or not name:
         raise InputError(f"{source}: missing 'name' (a non-empty string)")
     rows = doc.get("joint")
-    if not isinstance(rows, list) or len(rows) < 2:
+    if not isinstance(rows, list) or len(rows) < 2 or not all(isinstance(r, dict) for r in rows):
         raise InputError(f"{source}: needs at least two [[joint]] tables")
     joints = tuple(_parse_joint(row, i + 1, source) for i, row in enumerate(rows))
-    tool = doc.get("tool", {}).get("offset_mm", [0.0, 0.0, 0.0])
+    tool_table = doc.get("tool", {})
+    if not isinstance(tool_table, dict):
+        raise InputError(f"{source}: [tool] must be a table with offset_mm = [x, y, z]")
+    tool = tool_table.get("offset_mm", [0.0, 0.0, 0.0])
     if not (isinstance(tool, list) and len(tool) == 3 and all(_is_number(v) for v in tool)):
         raise InputError(f"{source}: [tool] offset_mm must be a list of three numbers")
     return Robot(name, joints, tuple(float(v) for v in tool), source)
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _parse_joint(row: dict, index: int, source: str) -> Joint:

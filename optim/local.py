@@ -48,7 +48,6 @@ class LevenbergMarquardt:
         basis = identifiable_basis(problem)
         x_full[~basis] = 0.0  # not identifiable: reported as such, never left at a drifted value
         recorder = HistoryRecorder(callback)
-        best = [np.inf]
 
         def residuals(z):
             x = x_full.copy()
@@ -59,8 +58,7 @@ class LevenbergMarquardt:
             x = x_full.copy()
             x[basis] = z
             fit = float(problem.position_errors(x).sum())
-            best[0] = min(best[0], fit)
-            recorder.record(best[0], fit)  # one Jacobian per LM iteration
+            recorder.record(fit, fit)  # one Jacobian per LM iteration; eq. (1) of that iterate
             return problem.jacobian(x)[:, basis]
 
         sol = least_squares(
@@ -69,7 +67,7 @@ class LevenbergMarquardt:
         x_final = x_full.copy()
         x_final[basis] = sol.x
         fun = float(problem.position_errors(x_final).sum())
-        recorder.record(min(best[0], fun), fun)
+        recorder.record(fun, fun)  # the returned iterate (LM minimises squares: eq. (1) need not fall monotonically)
         status = StopReason.CONVERGED if sol.status > 0 else StopReason.MAX_EVALUATIONS
         return Result(
             method=method,
@@ -84,10 +82,6 @@ class LevenbergMarquardt:
             wall_s=time.perf_counter() - start,
         )
 
-    def describe(self) -> dict:
-        return {"identifier": repr(self)}
-
-
 @dataclass(frozen=True)
 class Memetic:
     """A global identifier followed by a local polish started from its answer."""
@@ -99,7 +93,7 @@ class Memetic:
         a = self.first.solve(problem, rng=rng, callback=callback, method=method)
         b = self.second.solve(problem, rng=rng, callback=None, x0=a.x, method=method)
         hist = History(
-            np.concatenate([a.history.best, np.minimum(b.history.best, a.fun)]),
+            np.concatenate([a.history.best, b.history.best]),
             np.concatenate([a.history.mean, b.history.mean]),
         )
         return replace(
@@ -110,6 +104,3 @@ class Memetic:
             config={"first": a.config, "second": b.config},
             wall_s=a.wall_s + b.wall_s,
         )
-
-    def describe(self) -> dict:
-        return {"identifier": repr(self)}

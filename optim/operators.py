@@ -46,8 +46,10 @@ class PheromoneTrail:
 
     Decisions: one scalar trail (the paper writes pheromone(t), no index); initial value
     ``initial``; each iteration it evaporates by ``evaporation`` and the perturbed particles that
-    improved on their previous fitness deposit ``evaporation * success_rate`` — so tau tracks how
-    productive exploration has been lately and stays in [0, initial].
+    improved on their previous fitness deposit ``evaporation * success_rate`` (the seed: "higher
+    fitness particles are used for updating pheromone trails") — so tau tracks how productive
+    exploration has been lately and stays between 0 and max(initial, 1). Without a perturbation
+    step nothing deposits; configurations without one carry no trail (tau = 1).
     """
 
     initial: float = 1.0  # tau(0)
@@ -74,8 +76,9 @@ class PheromoneStep:
     tries: int = 1
 
     def candidates(self, state, tau, t, rng, span):
-        a = rng.integers(0, len(state.pbest), self.tries)
-        b = rng.integers(0, len(state.pbest), self.tries)
+        n = len(state.pbest)
+        a = rng.integers(0, n, self.tries)
+        b = (a + rng.integers(1, n, self.tries)) % n  # a different particle, so dX is never zero by construction
         delta = state.pbest[a] - state.pbest[b]
         return state.gbest + (self.step_size / (t + 1)) * tau * delta
 
@@ -94,7 +97,7 @@ class ArchiveStep:
 
     def candidates(self, state, tau, t, rng, span):
         archive = state.pbest[np.argsort(state.pbest_f, kind="stable")[: self.archive]]
-        sigma = self.xi * np.mean(np.abs(archive - state.gbest), axis=0)
+        sigma = self.xi * np.sum(np.abs(archive - state.gbest), axis=0) / max(len(archive) - 1, 1)
         return state.gbest + tau * sigma * rng.standard_normal((self.tries, state.gbest.size))
 
 
@@ -144,7 +147,8 @@ class ArchiveSampling:
         weights = np.exp(-(ranks**2) / (2 * (self.q * k) ** 2 + 1e-300))
         chosen = order[rng.choice(k, size=len(idx), p=weights / weights.sum())]
         archive = pbest[order]
-        sigma = self.xi * np.mean(np.abs(archive[None, :, :] - pbest[chosen][:, None, :]), axis=1)
+        # sum over the other k - 1 members (the chosen one contributes zero), as Socha & Dorigo write it
+        sigma = self.xi * np.sum(np.abs(archive[None, :, :] - pbest[chosen][:, None, :]), axis=1) / max(k - 1, 1)
         return idx, pbest[chosen] + tau * sigma * rng.standard_normal((len(idx), x.shape[1]))
 
 

@@ -20,7 +20,7 @@ from .swarm import SwarmConfig, run_swarm
 class Swarm:
     config: SwarmConfig
 
-    def solve(self, problem, *, rng, callback=None, method="swarm", x0=None):
+    def solve(self, problem, *, rng, callback=None, method="swarm"):
         return run_swarm(problem, self.config, rng=rng, method=method, callback=callback)
 
 
@@ -48,7 +48,12 @@ _ENTRIES = [
     Method("pso-aco", Swarm(PSO_ACO), "the seed's PSO-ACO, literal: WPSO + eq. 2 pheromone step + eq. 3 multiplicative perturbation", "swarm"),
     Method("pso-aco+", Swarm(PSO_ACO_PLUS), "PSO-ACO with the ACO_R pheromone model for eqs. 2 and 3", "swarm"),
     Method("pso-aco-no-eq2", Swarm(replace(PSO_ACO, refine=None)), "ablation: pso-aco without the global-best move", "swarm"),
-    Method("pso-aco-no-eq3", Swarm(replace(PSO_ACO, perturb=None)), "ablation: pso-aco without the population perturbation", "swarm"),
+    Method(
+        "pso-aco-no-eq3",
+        Swarm(replace(PSO_ACO, perturb=None, pheromone=None)),  # no perturbed particles: nothing deposits, tau = 1
+        "ablation: pso-aco without the population perturbation (and so without a trail: tau = 1)",
+        "swarm",
+    ),
     Method("lm", LevenbergMarquardt(), "Levenberg-Marquardt (scipy MINPACK) on the identifiable parameters", "local"),
     Method("de", DifferentialEvolution(), "differential evolution (scipy, vectorised)", "global"),
     Method("sa", SimulatedAnnealing(), "simulated annealing (scipy dual_annealing, no local search)", "global"),

@@ -89,14 +89,17 @@ def result_document(
     uncertainty predicts, to compare with the validation figures beside it).
     """
     stats = error_stats(problem.position_errors(result.x))
-    identified = result.identified if result.identified is not None else problem.free
+    searched = result.identified if result.identified is not None else problem.free
+    # what the data determine among what the method searched: a swarm moves all 24, but the
+    # dependent ones only drift along directions the measurements cannot see
+    identified = searched & identifiability.mask
     unc = parameter_uncertainty(problem, result.x)
     doc = {
         "method": result.method,
         "seed": seed,
         "config": result.config,
         "error_table": as_table(problem.dh_errors(result.x)).tolist(),
-        "fitness_mm": stats["fitness_mm"],
+        "fitness_mm": float(result.fun),  # the identifier's own eq. (1), so the history ends exactly on it
         "mean_mm": stats["mean_mm"],
         "rms_mm": stats["rms_mm"],
         "max_mm": stats["max_mm"],
@@ -104,6 +107,7 @@ def result_document(
         "parameters": dict(zip(problem.names, np.asarray(result.x, float).tolist())),
         "identified": [n for n, k in zip(problem.names, identified) if k],
         "not_identified": [n for n, k in zip(problem.names, identified) if not k],
+        "searched": [n for n, k in zip(problem.names, searched) if k],
         "identifiability": identifiability.to_dict(),
         "uncertainty": unc.to_dict(),
         "history": result.history.best.tolist(),

@@ -80,13 +80,13 @@ def run_swarm(problem: Problem, config: SwarmConfig, *, rng: np.random.Generator
         nfev += n
         _update_bests(state)
 
-        success = 0.0
+        trials = improved = 0  # perturbed particles, and those that improved: the pheromone deposit
         if config.perturb is not None:
             idx, trial = config.perturb.apply(state, state.tau, rng, span)
             trial = np.clip(trial, lower, upper)
             trial_f = fitness(trial)
             nfev += len(idx)
-            success = float(np.mean(trial_f < state.f[idx])) if len(idx) else 0.0
+            trials, improved = len(idx), int(np.sum(trial_f < state.f[idx]))
             state.x[idx], state.f[idx] = trial, trial_f
             _update_bests(state)
         if config.refine is not None:
@@ -97,7 +97,7 @@ def run_swarm(problem: Problem, config: SwarmConfig, *, rng: np.random.Generator
             if cand_f[k] < state.gbest_f:  # seed: the moved global best replaces it only if better
                 state.gbest, state.gbest_f = cand[k].copy(), float(cand_f[k])
         if config.pheromone is not None:
-            state.tau = config.pheromone.update(state.tau, success)
+            state.tau = config.pheromone.update(state.tau, improved / trials if trials else 0.0)
 
         diversity = float(np.mean(np.linalg.norm((state.x - state.x.mean(0)) / span, axis=1)))
         recorder.record(state.gbest_f, float(np.mean(state.f)), state.tau if uses_tau else None, diversity, problem.full(state.gbest))

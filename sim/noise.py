@@ -20,8 +20,8 @@ class IsotropicNoise:
     sigma_mm: float = 0.0  # per-axis standard deviation
 
     def __post_init__(self):
-        if not (self.sigma_mm >= 0):
-            raise InputError(f"noise sigma must be >= 0 mm, got {self.sigma_mm}")
+        if not (np.isfinite(self.sigma_mm) and self.sigma_mm >= 0):
+            raise InputError(f"noise sigma must be a finite number >= 0 mm, got {self.sigma_mm}")
 
     def sigmas(self, points_tracker_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(radial, transverse) sigma per point, mm."""
@@ -41,8 +41,9 @@ class TrackerNoise:
     radial_b_um_per_m: float = 0.3
 
     def __post_init__(self):
-        if min(self.transverse_a_um, self.transverse_b_um_per_m, self.radial_a_um, self.radial_b_um_per_m) < 0:
-            raise InputError("tracker noise coefficients must be >= 0")
+        values = (self.transverse_a_um, self.transverse_b_um_per_m, self.radial_a_um, self.radial_b_um_per_m)
+        if not all(np.isfinite(v) and v >= 0 for v in values):
+            raise InputError("tracker noise coefficients must be finite and >= 0")
 
     def sigmas(self, points_tracker_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         range_m = np.linalg.norm(points_tracker_mm, axis=1) * 1e-3
@@ -75,11 +76,3 @@ def sample_noise(model: NoiseModel, points_tracker_mm: np.ndarray, rng: np.rando
     u = points_tracker_mm / np.linalg.norm(points_tracker_mm, axis=1, keepdims=True)
     along = np.sum(u * g, axis=1, keepdims=True) * u
     return transverse[:, None] * g + (radial - transverse)[:, None] * along
-
-
-def noise_from_meta(meta: dict | None) -> NoiseModel:
-    """Inverse of ``describe()``."""
-    if not meta or meta.get("model") == "isotropic":
-        return IsotropicNoise((meta or {}).get("sigma_mm", 0.0))
-    fields = {k: v for k, v in meta.items() if k != "model"}
-    return TrackerNoise(**fields)

@@ -7,6 +7,7 @@ import numpy as np
 from calsim.models.dataset import Dataset
 from calsim.models.robot import Robot
 
+from .joint_effects import JointEffects
 from .noise import NoiseModel
 from .poses import DEFAULT_MARGIN_DEG, sample_poses
 from .tracker import TrackerPlacement, VirtualTracker
@@ -29,13 +30,23 @@ def simulate(
     margin_deg: float = DEFAULT_MARGIN_DEG,
     q_deg: np.ndarray | None = None,
     extra_meta: dict | None = None,
+    effects: JointEffects | None = None,
 ) -> Dataset:
-    """Measure ``n_poses`` random collision-free poses (or the given ``q_deg``) of the actual arm."""
+    """Measure ``n_poses`` random collision-free poses (or the given ``q_deg``) of the actual arm.
+
+    With non-geometric ``effects`` the arm is measured where it really is (sagged, behind its
+    backlash) while the dataset records what the encoders report; ``q_deg`` are then the
+    motor-side angles. Without them the recorded angles are exactly those measured at.
+    """
     tracker = VirtualTracker(robot, error_table, placement=placement, noise=noise)
     pose_rng, noise_rng = campaign_rngs(seed)
     if q_deg is None:
         q_deg = sample_poses(tracker, n_poses, pose_rng, margin_deg=margin_deg)
-    points = tracker.measure(np.radians(q_deg), noise_rng)
+    if effects is None or not effects.active:
+        recorded_deg, link_rad = np.asarray(q_deg, dtype=float), np.radians(q_deg)
+    else:
+        recorded_deg, link_rad = effects.realise(robot, error_table, q_deg)
+    points = tracker.measure(link_rad, noise_rng)
     meta = {
         "robot": robot.source or robot.name,
         "tool_offset_mm": list(robot.tool_offset_mm),
@@ -43,6 +54,7 @@ def simulate(
         "seed": seed,
         "tracker": placement.describe(),
         "true_error_table": np.asarray(error_table, dtype=float).reshape(-1, 4).tolist(),
+        **({"joint_effects": effects.describe()} if effects is not None and effects.active else {}),
         **(extra_meta or {}),
     }
-    return Dataset(np.asarray(q_deg, dtype=float), points, meta)
+    return Dataset(recorded_deg, points, meta)

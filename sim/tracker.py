@@ -166,5 +166,5 @@ def _quat(rot: np.ndarray) -> np.ndarray:
 
 def check_margin(robot: Robot, margin_rad: float) -> None:
     span = robot.limits[:, 1] - robot.limits[:, 0]
-    if margin_rad < 0 or np.any(2 * margin_rad >= span):
+    if not np.isfinite(margin_rad) or margin_rad < 0 or np.any(2 * margin_rad >= span):
         raise InputError(f"joint margin {np.degrees(margin_rad):g} deg leaves no room inside some joint range")

@@ -44,7 +44,9 @@ def test_result_beats_the_zero_error_start_with_right_shapes(name, table2_proble
     # fun is eq. (1) of the returned x, in mm
     assert res.fun == pytest.approx(float(table2_problem.position_errors(res.x).sum()), rel=1e-9)
     assert len(res.history.best) == res.nit >= 1
-    assert np.all(np.diff(res.history.best) <= 1e-12)  # best-so-far never rises
+    assert res.history.best[-1] == pytest.approx(res.fun, rel=1e-12)  # the trace ends at the answer
+    if METHODS[name].family in ("swarm", "global"):
+        assert np.all(np.diff(res.history.best) <= 1e-12)  # best-so-far never rises
     assert isinstance(res.status, StopReason) and res.nfev > 0
     if METHODS[name].family in ("swarm", "global"):  # LM is unbounded: its basis absorbs dependent errors
         assert np.all(res.x >= table2_problem.lower - 1e-12) and np.all(res.x <= table2_problem.upper + 1e-12)

@@ -1,0 +1,205 @@
+"""``calsim study``: a grid of calibration runs, parallel and resumable, then its summary.
+
+    calsim study --noise 0,0.02 --poses 10,20 --methods lm,pso --runs 3 --out DIR
+    calsim study --file study.toml --out DIR [--workers N | --dask ADDRESS | --dask local]
+    calsim study --summary DIR
+
+Everything the user can get wrong (the grid, the folder, the Dask address) is checked before the
+folder is created or any run starts. Re-running the same command resumes: finished runs (rows of
+DIR/results.csv) are skipped, a torn last row is redone.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from calsim.models.dataset import atomic_write_texts
+from calsim.models.exceptions import InputError
+
+from .app import app
+from .pipeline import console
+from .study_exec import FAULT_ENV, DaskExecutor, PoolExecutor, StudyError, default_workers
+from .study_results import STUDY_FILE, ResultsFile, check_folder, encode_row, read_study_json
+from .study_spec import build_study, expand, load_study_file
+from .study_summary import summarise_folder
+
+GRID_OPTIONS = ("robots", "tool_offsets", "errors", "noise", "poses", "methods", "compliance", "payload_kg", "encoder_step_deg", "backlash_deg")
+SETTING_OPTIONS = {"runs": "repeats", "seed": "seed", "validation_poses": "validation_poses"}
+
+
+def _split(text: str, sep: str = ",") -> list[str]:
+    return [part.strip() for part in text.split(sep)] if text.strip() else []
+
+
+def study_from_options(values: dict) -> dict:
+    """Study definition from the command-line grid options (comma-separated lists)."""
+    grid = {}
+    for name in GRID_OPTIONS:
+        text = values.get(name)
+        if text is None:
+            continue
+        key = "tool_offsets_mm" if name == "tool_offsets" else name
+        grid[key] = _split(text, ";" if name == "tool_offsets" else ",")  # a tool offset holds commas
+    settings = {SETTING_OPTIONS[k]: v for k, v in values.items() if k in SETTING_OPTIONS and v is not None}
+    return build_study(grid, settings)
+
+
+def _fault_hook():
+    """Test hooks, set by CALSIM_STUDY_FAULT (the durability tests; nothing else sets it).
+
+    ``torn-kill-after:K``: after K rows, write half of the next one and SIGKILL this process;
+    ``interrupt-after:K``: after K rows, send this process SIGINT, as Ctrl-C does.
+    Returns hook(results, row, rows_written) -> True if the row must not be written, or None.
+    """
+    kind, _, count = os.environ.get(FAULT_ENV, "").partition(":")
+    if kind not in ("torn-kill-after", "interrupt-after"):
+        return None
+    limit = int(count)
+
+    def hook(results: ResultsFile, row: dict, written: int) -> bool:
+        if written < limit:
+            return False
+        if kind == "interrupt-after":
+            os.kill(os.getpid(), signal.SIGINT)
+            return False
+        line = encode_row(row)
+        results.write_raw(line[: len(line) // 2])
+        os.kill(os.getpid(), signal.SIGKILL)
+        return True
+
+    return hook
+
+
+def _progress(show: bool) -> Progress:
+    return Progress(
+        TextColumn("study"), BarColumn(), MofNCompleteColumn(), TextColumn("failed {task.fields[failed]}"),
+        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console, disable=not show, transient=True,
+    )
+
+
+def execute_study(study: dict, folder: Path, executor, *, show_progress: bool = False, say=None) -> dict:
+    """Run every unfinished run of ``study`` into ``folder`` (created if new). Returns counts."""
+    say = say or (lambda text: None)
+    runs = expand(study)
+    resumed = check_folder(folder, study)
+    folder.mkdir(parents=True, exist_ok=True)
+    if not resumed:
+        atomic_write_texts({folder / STUDY_FILE: json.dumps(study, indent=2) + "\n"})
+    hook = _fault_hook()
+    with ResultsFile(folder) as results:
+        done, dropped = results.recover()
+        pending = [r for r in runs if r.run_id not in done]
+        finished = len(runs) - len(pending)
+        if dropped:
+            say(f"dropped {dropped} torn or corrupt line(s) of {results.path.name}; those runs are redone")
+        say(f"{len(runs)} runs: {finished} already done, {len(pending)} to run on {executor.describe()}")
+        counts = {"runs": len(runs), "skipped": finished, "ran": 0, "failed": 0}
+        with _progress(show_progress) as bar:
+            task = bar.add_task("study", total=len(runs), completed=finished, failed=0)
+
+            def on_row(row: dict) -> None:
+                if hook is not None and hook(results, row, counts["ran"]):
+                    return
+                results.append(row)
+                counts["ran"] += 1
+                counts["failed"] += row["status"] == "FAILED"
+                bar.update(task, advance=1, failed=counts["failed"])
+
+            try:
+                executor.run(pending, on_row)
+            except KeyboardInterrupt:
+                console.print(f"calsim: interrupted: {finished + counts['ran']} of {len(runs)} runs are in {results.path}; re-run the same command to finish", soft_wrap=True)
+                raise
+    return counts
+
+
+def _print_cells(table: list[dict]) -> None:
+    typer.echo("held-out error, mm (median over repeats [IQR]) against the noise floor:")
+    for c in table:
+        p, q = c["params"], c["val_mean_mm"]
+        med = "-" if q["median"] is None else f"{q['median']:.4g} [{q['q25']:.3g}, {q['q75']:.3g}]"
+        floor = "-" if c["floor_mm"] is None else f"{c['floor_mm']:.3g}"
+        extra = "" if p["compliance"] == "off" else f" compliance {p['compliance']} payload {p['payload_kg']:g} kg"
+        extra += f" encoder {p['encoder_step_deg']:g} deg" if p["encoder_step_deg"] else ""
+        extra += f" backlash {p['backlash_deg']:g} deg" if p["backlash_deg"] else ""
+        typer.echo(f"  {p['method']:10s} noise {p['noise']!s:8s} poses {p['poses']:4d}{extra}: {med}  floor {floor}")
+
+
+def _summarise(folder: Path, study: dict, quiet: bool) -> None:
+    _, table = summarise_folder(folder, total_runs=len(expand(study)))
+    if not quiet:
+        _print_cells(table)
+        typer.echo(f"wrote {folder / 'summary.md'}, {folder / 'summary.rrd'}")
+
+
+@app.command()
+def study(
+    out: Annotated[Optional[Path], typer.Option("--out", help="Study folder (study.json, results.csv, summary.md, summary.rrd).")] = None,
+    file: Annotated[Optional[Path], typer.Option("--file", help="TOML study file, instead of the grid options.")] = None,
+    noise: Annotated[Optional[str], typer.Option(help="Noise: sigmas in mm and/or 'tracker', e.g. 0,0.01,0.02.")] = None,
+    poses: Annotated[Optional[str], typer.Option(help="Identification pose counts, e.g. 10,20,50.")] = None,
+    methods: Annotated[Optional[str], typer.Option(help="Methods (see `calsim methods`), e.g. lm,pso.")] = None,
+    errors: Annotated[Optional[str], typer.Option(help="Error sets: table2, zero, random:SEED[:LENGTH_MM[:ANGLE_RAD]].")] = None,
+    robots: Annotated[Optional[str], typer.Option(help="Robot presets or TOML files.")] = None,
+    tool_offsets: Annotated[Optional[str], typer.Option(help="Tool offsets, ';'-separated: robot;30,20,100 (mm).")] = None,
+    compliance: Annotated[Optional[str], typer.Option(help="Joint compliance: off and/or kr10.")] = None,
+    payload_kg: Annotated[Optional[str], typer.Option(help="Payload on the flange, kg (with compliance on).")] = None,
+    encoder_step_deg: Annotated[Optional[str], typer.Option(help="Encoder quantisation steps, deg (0: exact).")] = None,
+    backlash_deg: Annotated[Optional[str], typer.Option(help="Joint backlash, deg (0: none).")] = None,
+    runs: Annotated[Optional[int], typer.Option(help="Repeats per cell (default 3).")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Study seed; every run's seeds derive from it and its parameters.")] = None,
+    validation_poses: Annotated[Optional[int], typer.Option(help="Held-out poses per run (default 200).")] = None,
+    workers: Annotated[Optional[int], typer.Option(help="Local worker processes (default: one per core).")] = None,
+    dask: Annotated[Optional[str], typer.Option(help="Run on a Dask cluster: a scheduler address, or 'local' for a LocalCluster.")] = None,
+    dask_timeout_s: Annotated[float, typer.Option(help="Seconds to wait for the Dask scheduler and workers.")] = 5.0,
+    summary: Annotated[Optional[Path], typer.Option("--summary", help="Only summarise this study folder.")] = None,
+    quiet: Annotated[bool, typer.Option(help="No progress bar or summary on the terminal.")] = False,
+) -> None:
+    """Run a grid of seeded calibrations (noise x poses x methods x error sets x joint effects), resumably."""
+    values = {k: v for k, v in locals().items() if k in GRID_OPTIONS or k in SETTING_OPTIONS}
+    given = [k for k, v in values.items() if v is not None]
+    if summary is not None:
+        if given or file is not None or out is not None or dask is not None or workers is not None:
+            raise InputError("--summary DIR takes no other study options")
+        _summarise(summary, read_study_json(summary), quiet)
+        return
+    if out is None:
+        raise InputError("--out DIR is required (the study folder)")
+    if file is not None and given:
+        raise InputError(f"give the grid either in --file or as options, not both (got --{given[0].replace('_', '-')})")
+    if file is not None:
+        definition = load_study_file(file)
+    elif not given and (out / STUDY_FILE).is_file():
+        definition = read_study_json(out)  # `calsim study --out DIR` resumes DIR's own study
+    else:
+        definition = study_from_options(values)
+    check_folder(out, definition)
+    if dask is not None:
+        if workers is not None and dask != "local":
+            raise InputError("--workers applies to the local pool and --dask local, not to a remote cluster")
+        executor = DaskExecutor(dask, workers=default_workers() if workers is None else workers, timeout_s=dask_timeout_s)
+    else:
+        executor = PoolExecutor(default_workers() if workers is None else workers)
+    say = (lambda text: None) if quiet else (lambda text: console.print(f"calsim study: {text}", soft_wrap=True))
+    if executor.warning:
+        console.print(f"[yellow]calsim: warning: {executor.warning}[/yellow]", soft_wrap=True)
+    try:
+        counts = execute_study(definition, out, executor, show_progress=not quiet and sys.stderr.isatty(), say=say)
+    except KeyboardInterrupt:
+        raise SystemExit(130) from None  # typer would turn it into a return value main() drops
+    except StudyError as exc:
+        console.print(f"calsim: {exc}; finished runs are kept in {out / 'results.csv'}: re-run the same command to finish", soft_wrap=True)
+        raise SystemExit(1) from None  # not typer.Exit: main() runs typer with standalone_mode=False
+    finally:
+        executor.close()
+    if counts["failed"]:
+        console.print(f"[yellow]calsim: warning: {counts['failed']} run(s) failed; see the error column of {out / 'results.csv'}[/yellow]", soft_wrap=True)
+    _summarise(out, definition, quiet)

@@ -1,0 +1,250 @@
+"""The study folder: DIR/study.json, the definition, and DIR/results.csv, one row per finished run.
+
+study.json is written once; a later invocation into the same folder must define the same study
+(the settings and every axis compare equal) or it is refused, so rows of two different studies
+never mix. results.csv rows are appended, flushed and fsync'd one at a time.
+
+Durability rules. A row is one physical line ending in a newline, written with one ``write``
+call, then flushed and fsync'd before the next run is counted as done. Its last column is a
+CRC-32 of the rest of the line. On resume every line is checked: a last line without its newline
+(the process died mid-write), a line whose checksum or field count is wrong (a torn or
+zero-filled block after a crash) or a second copy of a run is dropped, the file is rewritten
+atomically without it, and those runs are simply run again. Floats are written with ``repr``
+so that reading a row back gives exactly the numbers that were written.
+
+An exclusive lock on DIR/.lock keeps two study processes from appending to one file.
+"""
+
+from __future__ import annotations
+
+import csv
+import fcntl
+import io
+import json
+import os
+import tempfile
+import zlib
+from pathlib import Path
+
+from calsim.models.exceptions import InputError
+
+from .study_spec import AXIS_COLUMNS, AXIS_KEYS, FORMAT
+
+STUDY_FILE = "study.json"
+RESULTS = "results.csv"
+LOCK = ".lock"
+METRICS = (
+    "fitness_mm",  # seed eq. (1) on the identification poses
+    "rms_mm",  # RMS position error on the identification poses
+    "val_mean_mm",  # held-out poses, against the noise-free true positions
+    "val_rms_mm",
+    "val_max_mm",
+    "mismatch_mm",  # held-out mean error of the true DH table itself: the non-geometric part
+    "noise_sigma_mm",  # per-axis equivalent sigma of the noise model at the identification points
+    "param_rms_position_mm",  # identifiable parameter error, first-order effect at the targets
+    "param_rms_length_mm",
+    "param_rms_angle_rad",
+)
+COUNTS = ("nfev", "nit")
+TIMINGS = ("identify_wall_s", "wall_s")  # the only columns allowed to differ between executions
+COLUMNS = ("run_id", *AXIS_COLUMNS, "repeat", "data_seed", "method_seed", "status", *METRICS, *COUNTS, *TIMINGS, "error", "check")
+INT_COLUMNS = {"poses", "repeat", "data_seed", "method_seed", *COUNTS}
+FLOAT_COLUMNS = {"payload_kg", "encoder_step_deg", "backlash_deg", *METRICS, *TIMINGS}
+
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def _csv_line(values) -> str:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue()
+
+
+def _checksum(body: str) -> str:
+    return f"{zlib.crc32(body.encode()):08x}"
+
+
+def encode_row(row: dict) -> str:
+    """One CSV line, newline included; ``row`` holds every column but ``check``."""
+    body = _csv_line([_cell(row.get(c)) for c in COLUMNS[:-1]])[:-1]
+    return f"{body},{_checksum(body)}\n"
+
+
+def decode_line(line: str) -> dict | None:
+    """The row of a complete, intact line (strings), or None if it is torn or corrupt."""
+    if not line.endswith("\n"):
+        return None
+    body, sep, check = line[:-1].rpartition(",")
+    if not sep or _checksum(body) != check:
+        return None
+    fields = next(csv.reader([body]), [])
+    if len(fields) != len(COLUMNS) - 1:
+        return None
+    return dict(zip(COLUMNS[:-1], fields))
+
+
+def typed(row: dict) -> dict:
+    """A decoded row with numbers as numbers (noise stays 'tracker' or becomes a float)."""
+    out = dict(row)
+    for key in INT_COLUMNS:
+        out[key] = int(row[key]) if row.get(key) not in (None, "") else None
+    for key in FLOAT_COLUMNS:
+        out[key] = float(row[key]) if row.get(key) not in (None, "") else None
+    if out.get("noise") not in (None, "", "tracker"):
+        out["noise"] = float(out["noise"])
+    return out
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class ResultsFile:
+    """The results file of one study folder, opened for resuming and appending."""
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self.path = self.folder / RESULTS
+        self._lock = None
+        self._fh = None
+
+    def __enter__(self) -> ResultsFile:
+        self._lock = open(self.folder / LOCK, "a")
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.close()
+            raise InputError(f"{self.folder} is in use by another calsim study process") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fh is not None:
+            self._fh.close()
+        if self._lock is not None:
+            self._lock.close()
+
+    def recover(self) -> tuple[dict[str, dict], int]:
+        """Finished rows by run id, and the number of lines dropped; leaves the file clean and open."""
+        header = _csv_line(COLUMNS)
+        rows: dict[str, dict] = {}
+        dropped = 0
+        if self.path.exists():
+            with open(self.path, newline="") as fh:
+                lines = fh.readlines()
+            if lines and lines[0] != header and not (len(lines) == 1 and header.startswith(lines[0])):
+                raise InputError(f"{self.path}: not a results file of this calsim version (its header differs)")
+            for line in lines[1:]:
+                row = decode_line(line)
+                if row is None or row["run_id"] in rows:
+                    dropped += 1
+                else:
+                    rows[row["run_id"]] = row
+            if dropped or not lines or lines[0] != header:
+                self._rewrite(header, [encode_row(r) for r in rows.values()])
+        else:
+            self._rewrite(header, [])
+        self._fh = open(self.path, "a", newline="")
+        return rows, dropped
+
+    def _rewrite(self, header: str, lines: list[str]) -> None:
+        fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".results.", suffix=".tmp")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp's 0600 would make the results private
+        try:
+            with os.fdopen(fd, "w", newline="") as fh:
+                fh.write(header + "".join(lines))
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        _fsync_dir(self.folder)
+
+    def append(self, row: dict) -> None:
+        self.write_raw(encode_row(row))
+
+    def write_raw(self, text: str) -> None:
+        """Append text as one write, then flush and fsync (``append`` is the normal way in)."""
+        self._fh.write(text)
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+
+def read_results(folder: Path) -> list[dict]:
+    """The intact rows of DIR/results.csv, typed, without locking or repairing the file."""
+    path = Path(folder) / RESULTS
+    if not path.is_file():
+        raise InputError(f"{folder}: no {RESULTS}; is this a study folder?")
+    with open(path, newline="") as fh:
+        lines = fh.readlines()
+    if not lines or lines[0] != _csv_line(COLUMNS):
+        raise InputError(f"{path}: not a results file of this calsim version (its header differs)")
+    seen, out = set(), []
+    for line in lines[1:]:
+        row = decode_line(line)
+        if row is not None and row["run_id"] not in seen:
+            seen.add(row["run_id"])
+            out.append(typed(row))
+    return out
+
+
+def study_differences(stored: dict, wanted: dict) -> list[str]:
+    """Names of the settings and axes in which two study definitions differ."""
+    keys = sorted((set(stored) | set(wanted)) - {"grid"})
+    out = [k for k in keys if stored.get(k) != wanted.get(k)]
+    sg, wg = stored.get("grid", {}), wanted.get("grid", {})
+    out += [k for k in AXIS_KEYS if sg.get(k) != wg.get(k)]
+    return out
+
+
+def read_study_json(folder: Path) -> dict:
+    path = Path(folder) / STUDY_FILE
+    if not path.is_file():
+        raise InputError(f"{folder}: no {STUDY_FILE}; is this a study folder?")
+    try:
+        doc = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(f"{path}: not a study definition of this calsim version")
+    return doc
+
+
+def check_folder(folder: Path, study: dict) -> bool:
+    """True if ``folder`` already holds this study (a resume), False if it is new or empty.
+
+    Raises InputError if it holds a different study, or anything that is not a study.
+    """
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"--out {folder} is a file, not a folder")
+    if not folder.exists() or not any(folder.iterdir()):
+        parent = folder.parent if str(folder.parent) else Path(".")
+        if not folder.exists() and not parent.is_dir():
+            raise InputError(f"cannot create {folder}: folder {parent} does not exist")
+        if not os.access(folder if folder.exists() else parent, os.W_OK):
+            raise InputError(f"cannot write the study folder {folder}: permission denied")
+        return False
+    if not (folder / STUDY_FILE).is_file():
+        raise InputError(f"{folder} exists and is not a study folder (no {STUDY_FILE})")
+    stored = read_study_json(folder)
+    differences = study_differences(stored, study)
+    if differences:
+        raise InputError(
+            f"{folder} holds a different study (it differs in {', '.join(differences)}); "
+            "re-run with the same definition to resume, or choose another --out"
+        )
+    return True

@@ -1,0 +1,121 @@
+"""One study run, start to finish: simulate the campaign, identify, score. A pure function of the Run.
+
+Runs execute in worker processes (a local pool or Dask workers), so everything here is plain
+data in and a plain dict out. Per process, the robot and the held-out set are cached: runs that
+differ only in noise, pose count or method share them, and a cache hit changes nothing but the
+wall time.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import lru_cache
+
+import numpy as np
+
+from calsim.models import kinematics
+from calsim.models.dataset import Dataset
+from calsim.models.error_sets import length_mask
+from calsim.optim.identifiability import identifiable_error
+from calsim.optim.metrics import error_stats, position_errors
+from calsim.optim.problem import Problem
+from calsim.optim.registry import get_method
+from calsim.sim.compliance import Compliance
+from calsim.sim.joint_effects import JointEffects
+from calsim.sim.noise import IsotropicNoise, TrackerNoise
+from calsim.sim.simulate import simulate
+from calsim.sim.tracker import TrackerPlacement
+
+from .study_spec import Run, derived_seed, error_table, noise_model, robot_for
+
+FAILED = "FAILED"
+ERROR_TEXT_LIMIT = 300  # characters of an exception message kept in the results file
+
+
+def effects_of(run: Run) -> JointEffects:
+    model = run.compliance_model
+    compliance = None
+    if model is not None:
+        compliance = Compliance(
+            model["name"],
+            tuple(model["stiffness_nm_per_rad"]),
+            tuple(model["link_mass_kg"]),
+            float(run.param("payload_kg")),
+            tuple(model["payload_com_mm"]),
+        )
+    return JointEffects(float(run.param("encoder_step_deg")), float(run.param("backlash_deg")), compliance)
+
+
+@lru_cache(maxsize=16)
+def _robot(robot_name: str, tool: str):
+    return robot_for(robot_name, tool)
+
+
+@lru_cache(maxsize=16)
+def _held_out(robot_name: str, tool: str, errors: str, effects: JointEffects, seed: int, n: int, margin_deg: float) -> Dataset:
+    """Noise-free held-out campaign: points are where the arm really is, angles what it records."""
+    robot = _robot(robot_name, tool)
+    return simulate(robot, error_table(errors, robot), n, noise=IsotropicNoise(0.0), seed=seed, margin_deg=margin_deg, effects=effects)
+
+
+def equivalent_sigma_mm(noise, points_base_mm: np.ndarray) -> float:
+    """Per-axis isotropic sigma with the same mean variance as the noise model at these points, mm."""
+    if isinstance(noise, IsotropicNoise):
+        return noise.sigma_mm
+    assert isinstance(noise, TrackerNoise)
+    radial, transverse = noise.sigmas(TrackerPlacement().to_tracker(points_base_mm))
+    return float(np.sqrt(np.mean((radial**2 + 2.0 * transverse**2) / 3.0)))
+
+
+def _measure_and_identify(run: Run) -> dict:
+    robot_name, tool, errors = run.param("robot"), run.param("tool_offset_mm"), run.param("errors")
+    robot = _robot(robot_name, tool)
+    table = error_table(errors, robot)
+    truth = table.reshape(-1)
+    effects = effects_of(run)
+    noise = noise_model(run.param("noise"))
+    ident = simulate(robot, table, int(run.param("poses")), noise=noise, seed=run.data_seed, margin_deg=run.margin_deg, effects=effects)
+    held_out = _held_out(robot_name, tool, errors, effects, derived_seed(run.data_seed, "validation"), run.validation_poses, run.margin_deg)
+    problem = Problem.from_dataset(robot, ident)
+    method = run.param("method")
+    result = get_method(method).identifier.solve(problem, rng=np.random.default_rng(run.method_seed), method=method)
+    ident_stats = error_stats(problem.position_errors(result.x))
+    val = error_stats(position_errors(robot, result.x, held_out))
+    # what a perfect geometric calibration would still miss: the non-geometric part alone
+    mismatch = np.linalg.norm(kinematics.positions(robot, truth, held_out.q) - held_out.points_mm, axis=1)
+    param = identifiable_error(result.x, truth, problem.jacobian(np.zeros(problem.n_params)), length_mask(robot.n_joints))
+    return {
+        "status": result.status.name,
+        "fitness_mm": result.fun,
+        "rms_mm": ident_stats["rms_mm"],
+        "val_mean_mm": val["mean_mm"],
+        "val_rms_mm": val["rms_mm"],
+        "val_max_mm": val["max_mm"],
+        "mismatch_mm": float(mismatch.mean()),
+        "noise_sigma_mm": equivalent_sigma_mm(noise, ident.points_mm),
+        "param_rms_position_mm": param["rms_position_mm"],
+        "param_rms_length_mm": param["rms_length_mm"],
+        "param_rms_angle_rad": param["rms_angle_rad"],
+        "nfev": result.nfev,
+        "nit": result.nit,
+        "identify_wall_s": result.wall_s,
+    }
+
+
+def execute_run(run: Run) -> dict:
+    """The results row of one run (columns of ``study_results.COLUMNS`` but the checksum).
+
+    An exception inside the run (a pose request the arm cannot meet, a solver failure) becomes
+    a row with status FAILED and the message: it is as reproducible as a result, and one bad
+    cell must not stop a study of thousands of runs.
+    """
+    start = time.perf_counter()
+    row = {"run_id": run.run_id, **dict(run.params), "repeat": run.repeat, "data_seed": run.data_seed, "method_seed": run.method_seed}
+    try:
+        row.update(_measure_and_identify(run))
+        row["error"] = ""
+    except Exception as exc:  # noqa: BLE001 - recorded in the row, see the docstring
+        row["status"] = FAILED
+        row["error"] = " ".join(f"{type(exc).__name__}: {exc}".split())[:ERROR_TEXT_LIMIT]
+    row["wall_s"] = time.perf_counter() - start
+    return row

@@ -1,0 +1,367 @@
+"""A study: the grid of runs (axes × repeats), read from options or a TOML file, checked up front.
+
+Every axis value has one canonical form, a string or a number, used in ``study.json``, in the
+results CSV and in the hashes that name and seed each run:
+
+    robot             preset name or robot file path          "kr10-paper"
+    tool_offset_mm    "robot" (the robot file's) or "x,y,z"   "30.0,20.0,100.0"
+    errors            table2 | zero | random:SEED:LEN_MM:ANG_RAD   "random:1:0.25:0.001"
+    noise             isotropic sigma in mm, or "tracker"    0.01
+    poses             identification pose count              20
+    method            a name from optim.registry.METHODS     "lm"
+    compliance        off | a preset (kr10) | a custom table's name
+    payload_kg        payload on the flange (used when compliance is on)
+    encoder_step_deg  encoder resolution of the recorded angles, 0: exact
+    backlash_deg      transmission dead band, 0: none
+
+Seeds are derived from the parameters, never from the order of execution (see ``seeds``): the
+data of a run (poses, noise draws, held-out poses) depend on the robot, tool, error set, repeat
+and study seed only, so cells that differ in noise, pose count, method or joint effects are
+paired (common random numbers); the identifier's seed depends on every parameter.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from calsim.models.error_sets import ERROR_SET_NAMES, SEED_ANGLE_RAD, SEED_LENGTH_MM, make_error_table
+from calsim.models.exceptions import InputError
+from calsim.models.robot import Robot, load_robot
+from calsim.optim.identifiability import analyse_robot
+from calsim.optim.registry import METHODS
+from calsim.sim.compliance import PRESETS, Compliance
+from calsim.sim.noise import IsotropicNoise, NoiseModel, TrackerNoise
+from calsim.sim.tracker import check_margin
+
+FORMAT = 1  # version of study.json
+# (key in the file's [grid] table, column in results.csv, default values)
+AXES = (
+    ("robots", "robot", ["kr10-paper"]),
+    ("tool_offsets_mm", "tool_offset_mm", ["robot"]),
+    ("errors", "errors", ["table2"]),
+    ("noise", "noise", [0.01]),
+    ("poses", "poses", [20]),
+    ("methods", "method", ["lm"]),
+    ("compliance", "compliance", ["off"]),
+    ("payload_kg", "payload_kg", [10.0]),
+    ("encoder_step_deg", "encoder_step_deg", [0.0]),
+    ("backlash_deg", "backlash_deg", [0.0]),
+)
+AXIS_KEYS = tuple(a[0] for a in AXES)
+AXIS_COLUMNS = tuple(a[1] for a in AXES)
+SETTINGS = {"seed": 0, "repeats": 3, "validation_poses": 200, "margin_deg": 5.0}
+STRUCTURE_POSES = 40  # random configurations used to find how many poses a robot needs at least
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a study: a pure function of these fields (``study_runner.execute_run``)."""
+
+    params: tuple[tuple[str, object], ...]  # (column, canonical value) for every axis
+    repeat: int
+    run_id: str  # hash of params + repeat: names the run in results.csv
+    data_seed: int  # poses, noise and held-out poses
+    method_seed: int  # the identifier's rng
+    validation_poses: int
+    margin_deg: float
+    compliance_model: dict | None  # Compliance.describe() without the payload, or None for "off"
+
+    def param(self, column: str):
+        return dict(self.params)[column]
+
+
+def _hash_int(*parts) -> int:
+    """63-bit integer from the canonical JSON of ``parts`` (a seed or an id, stable across runs)."""
+    digest = hashlib.sha256(json.dumps(parts, sort_keys=True, separators=(",", ":")).encode()).digest()
+    return int.from_bytes(digest[:8], "little") >> 1
+
+
+def derived_seed(seed: int, label: str) -> int:
+    """An independent seed for a named sub-stream of a run (e.g. its held-out poses)."""
+    return _hash_int(label, seed)
+
+
+def seeds(params: dict, repeat: int, study_seed: int) -> tuple[int, int]:
+    """(data seed, method seed) of a run."""
+    scenario = [params["robot"], params["tool_offset_mm"], params["errors"]]
+    data = _hash_int("data", study_seed, scenario, repeat)
+    method = _hash_int("method", study_seed, [[c, params[c]] for c in AXIS_COLUMNS], repeat)
+    return data, method
+
+
+def run_id(params: dict, repeat: int) -> str:
+    return f"{_hash_int('run', [[c, params[c]] for c in AXIS_COLUMNS], repeat):016x}"
+
+
+# ---- canonical values -------------------------------------------------------------------------
+
+
+def _number(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        try:
+            value = float(str(value).strip())
+        except ValueError:
+            raise InputError(f"{what}: {value!r} is not a number") from None
+    value = float(value)
+    if not math.isfinite(value):
+        raise InputError(f"{what}: {value} is not a finite number")
+    return value
+
+
+def _non_negative(value, what: str) -> float:
+    value = _number(value, what)
+    if value < 0:
+        raise InputError(f"{what} must be >= 0, got {value:g}")
+    return value
+
+
+def canonical_tool(value) -> str:
+    if isinstance(value, str) and value.strip() == "robot":
+        return "robot"
+    parts = value.split(",") if isinstance(value, str) else value
+    if not isinstance(parts, (list, tuple)) or len(parts) != 3:
+        raise InputError(f"tool offset must be 'robot' or three numbers x,y,z in mm, got {value!r}")
+    return ",".join(repr(_number(v, "tool offset")) for v in parts)
+
+
+def canonical_errors(value) -> list[str]:
+    """One error-set entry -> canonical strings (a table with ``seeds`` gives several)."""
+    if isinstance(value, dict):
+        unknown = set(value) - {"set", "seed", "seeds", "length_mm", "angle_rad"}
+        if unknown:
+            raise InputError(f"error set: unknown key(s) {', '.join(sorted(unknown))}")
+        name = value.get("set")
+        if name != "random":
+            if set(value) != {"set"}:
+                raise InputError(f"error set {name!r} takes no seed or magnitudes")
+            return canonical_errors(name)
+        seed_list = value.get("seeds", [value.get("seed", 0)])
+        if not isinstance(seed_list, list) or not seed_list:
+            raise InputError("error set random: 'seeds' must be a non-empty list of integers")
+        length = value.get("length_mm", SEED_LENGTH_MM)
+        angle = value.get("angle_rad", SEED_ANGLE_RAD)
+        return [canonical_errors(f"random:{s}:{length}:{angle}")[0] for s in seed_list]
+    if not isinstance(value, str):
+        raise InputError(f"error set must be a name or a table, got {value!r}")
+    name, *rest = value.strip().split(":")
+    if name not in ERROR_SET_NAMES:
+        raise InputError(f"unknown error set {name!r}; choose from {', '.join(ERROR_SET_NAMES)}")
+    if name != "random":
+        if rest:
+            raise InputError(f"error set {name!r} takes no parameters, got {value!r}")
+        return [name]
+    if len(rest) > 3:
+        raise InputError(f"error set random takes random:SEED[:LENGTH_MM[:ANGLE_RAD]], got {value!r}")
+    try:
+        seed = int(rest[0]) if rest else 0
+    except ValueError:
+        raise InputError(f"error set random: seed must be an integer, got {rest[0]!r}") from None
+    length = _non_negative(rest[1] if len(rest) > 1 else SEED_LENGTH_MM, "random error length bound (mm)")
+    angle = _non_negative(rest[2] if len(rest) > 2 else SEED_ANGLE_RAD, "random error angle bound (rad)")
+    return [f"random:{seed}:{length!r}:{angle!r}"]
+
+
+def canonical_noise(value):
+    if isinstance(value, str) and value.strip() == "tracker":
+        return "tracker"
+    return _non_negative(value, "noise sigma (mm)")
+
+
+def canonical_poses(value) -> int:
+    number = _number(value, "pose count")
+    if number != int(number) or number < 1:
+        raise InputError(f"pose count must be a positive integer, got {value!r}")
+    return int(number)
+
+
+def canonical_method(value) -> str:
+    name = str(value).strip()
+    if name not in METHODS:
+        raise InputError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
+    return name
+
+
+def canonical_compliance(value, custom: dict) -> str:
+    """'off', a preset name, or a custom table {name, stiffness_nm_per_rad, link_mass_kg[, payload_com_mm]}."""
+    if isinstance(value, dict):
+        unknown = set(value) - {"name", "stiffness_nm_per_rad", "link_mass_kg", "payload_com_mm"}
+        if unknown:
+            raise InputError(f"compliance table: unknown key(s) {', '.join(sorted(unknown))}")
+        name = value.get("name")
+        if not isinstance(name, str) or not name or name == "off" or name in PRESETS:
+            raise InputError("a custom compliance table needs a 'name' that is not 'off' or a preset name")
+        lists = {key: value.get(key, default) for key, default in (("stiffness_nm_per_rad", []), ("link_mass_kg", []), ("payload_com_mm", [0.0, 0.0, 100.0]))}
+        if not all(isinstance(v, list) for v in lists.values()) or not lists["stiffness_nm_per_rad"]:
+            raise InputError(f"compliance {name!r}: needs lists stiffness_nm_per_rad and link_mass_kg, one number per joint")
+        numbers = {key: tuple(_number(v, f"compliance {name!r}: {key}") for v in vals) for key, vals in lists.items()}
+        model = Compliance(name, numbers["stiffness_nm_per_rad"], numbers["link_mass_kg"], 0.0, numbers["payload_com_mm"])
+        custom[name] = model.describe()
+        return name
+    name = str(value).strip()
+    if name != "off" and name not in PRESETS and name not in custom:
+        raise InputError(f"unknown compliance {name!r}; choose from off, {', '.join(PRESETS)} or give a table")
+    return name
+
+
+def compliance_model(name: str, custom: dict) -> dict | None:
+    if name == "off":
+        return None
+    return custom[name] if name in custom else PRESETS[name].describe()
+
+
+# ---- the study ------------------------------------------------------------------------------
+
+
+def _canonical_axis(key: str, values, custom: dict) -> list:
+    if not isinstance(values, list):
+        values = [values]
+    if not values:
+        raise InputError(f"study axis '{key}' is empty")
+    out = []
+    for v in values:
+        if key == "robots":
+            load_robot(str(v))  # unknown robot: fail now
+            out.append(str(v))
+        elif key == "tool_offsets_mm":
+            out.append(canonical_tool(v))
+        elif key == "errors":
+            out.extend(canonical_errors(v))
+        elif key == "noise":
+            out.append(canonical_noise(v))
+        elif key == "poses":
+            out.append(canonical_poses(v))
+        elif key == "methods":
+            out.append(canonical_method(v))
+        elif key == "compliance":
+            out.append(canonical_compliance(v, custom))
+        else:
+            out.append(_non_negative(v, key))
+    repeated = sorted({str(v) for v in out if out.count(v) > 1})
+    if repeated:
+        raise InputError(f"study axis '{key}' lists {', '.join(repeated)} more than once")
+    return out
+
+
+def build_study(grid: dict, settings: dict, source: str = "options") -> dict:
+    """Canonical study definition (the content of study.json) from raw axis values and settings.
+
+    Raises InputError, before any run, on an unknown key, method, robot or error set, an empty
+    axis, a negative noise, mass, step or count, or a pose count too small to identify anything.
+    """
+    unknown = set(grid) - set(AXIS_KEYS)
+    if unknown:
+        raise InputError(f"{source}: unknown study axis {', '.join(sorted(unknown))}; axes are {', '.join(AXIS_KEYS)}")
+    unknown = set(settings) - set(SETTINGS)
+    if unknown:
+        raise InputError(f"{source}: unknown setting {', '.join(sorted(unknown))}; settings are {', '.join(SETTINGS)}")
+    custom: dict = {}
+    axes = {key: _canonical_axis(key, grid.get(key, default), custom) for key, _, default in AXES}
+    merged = {**SETTINGS, **settings}
+    for key in ("seed", "repeats", "validation_poses"):
+        value = merged[key]
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{source}: '{key}' must be an integer, got {value!r}")
+    if merged["repeats"] < 1 or merged["validation_poses"] < 1:
+        raise InputError(f"{source}: 'repeats' and 'validation_poses' must be at least 1")
+    merged["margin_deg"] = _non_negative(merged["margin_deg"], "margin_deg")
+    study = {"format": FORMAT, **merged, "grid": axes, "compliance_models": custom}
+    _check_combinations(study)
+    return study
+
+
+def _check_combinations(study: dict) -> None:
+    """Checks that need two axes at once: joint counts, and enough poses for the identifiable rank."""
+    grid = study["grid"]
+    models = {name: compliance_model(name, study["compliance_models"]) for name in grid["compliance"]}
+    for robot_name, tool in itertools.product(grid["robots"], grid["tool_offsets_mm"]):
+        robot = robot_for(robot_name, tool)
+        for errors in grid["errors"]:
+            error_table(errors, robot)
+        for name, model in models.items():
+            if model is not None and len(model["stiffness_nm_per_rad"]) != robot.n_joints:
+                raise InputError(f"compliance {name!r} describes {len(model['stiffness_nm_per_rad'])} joints, robot {robot.name} has {robot.n_joints}")
+        check_margin(robot, math.radians(study["margin_deg"]))
+        limits = robot.limits
+        q = np.random.default_rng(0).uniform(limits[:, 0], limits[:, 1], (STRUCTURE_POSES, robot.n_joints))
+        rank = analyse_robot(robot, q).rank
+        too_few = [n for n in grid["poses"] if 3 * n <= rank]
+        if too_few:
+            raise InputError(
+                f"pose count {too_few[0]} gives {3 * too_few[0]} equations for the {rank} parameters robot {robot.name} "
+                f"can identify; use at least {rank // 3 + 1} poses"
+            )
+
+
+def robot_for(robot_name: str, tool: str) -> Robot:
+    robot = load_robot(robot_name)
+    return robot if tool == "robot" else robot.with_tool([float(v) for v in tool.split(",")])
+
+
+def error_table(errors: str, robot: Robot) -> np.ndarray:
+    """(J, 4) error table of a canonical error-set value."""
+    name, *rest = errors.split(":")
+    if name != "random":
+        return make_error_table(name, robot.n_joints)
+    rng = np.random.default_rng(int(rest[0]))
+    return make_error_table("random", robot.n_joints, rng=rng, length_mm=float(rest[1]), angle_rad=float(rest[2]))
+
+
+def noise_model(noise) -> NoiseModel:
+    return TrackerNoise() if noise == "tracker" else IsotropicNoise(float(noise))
+
+
+def load_study_file(path: Path) -> dict:
+    """Study definition from a TOML file: top-level settings and a [grid] table of axes."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"no such study file: {path}")
+    try:
+        doc = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not valid TOML ({' '.join(str(exc).split())})") from None
+    grid = doc.pop("grid", {})
+    if not isinstance(grid, dict):
+        raise InputError(f"{path}: [grid] must be a table of axes")
+    return build_study(grid, doc, source=str(path))
+
+
+def expand(study: dict) -> list[Run]:
+    """Every run of the study, repeat outermost (so a partial study covers every cell early).
+
+    A payload only loads a compliant arm: with compliance off the payload axis collapses to one
+    cell, recorded as payload_kg = 0, instead of repeating the same experiment per payload.
+    """
+    grid = study["grid"]
+    runs = []
+    seen = set()
+    for repeat in range(study["repeats"]):
+        for values in itertools.product(*(grid[key] for key in AXIS_KEYS)):
+            params = dict(zip(AXIS_COLUMNS, values))
+            if params["compliance"] == "off":
+                params["payload_kg"] = 0.0
+            key = (repeat, tuple(params.values()))
+            if key in seen:
+                continue
+            seen.add(key)
+            data_seed, method_seed = seeds(params, repeat, study["seed"])
+            runs.append(
+                Run(
+                    params=tuple(params.items()),
+                    repeat=repeat,
+                    run_id=run_id(params, repeat),
+                    data_seed=data_seed,
+                    method_seed=method_seed,
+                    validation_poses=study["validation_poses"],
+                    margin_deg=study["margin_deg"],
+                    compliance_model=compliance_model(params["compliance"], study["compliance_models"]),
+                )
+            )
+    return runs

@@ -1,0 +1,234 @@
+"""The summary of a study folder: per-cell medians and IQRs, curves against the noise floor.
+
+A cell is one combination of axis values; its runs are the repeats. The figure of merit is the
+held-out error: the mean over the held-out poses of |calibrated model - true position| (noise
+free), in mm. The reference noise floor is DESIGN.md's measured Gauss-Newton floor scaled by
+sigma and pose count, floor(sigma, N) = 0.012 mm * (sigma / 0.01 mm) * sqrt(20 / N), with sigma
+the per-axis equivalent sigma of the noise model (exact for isotropic noise). It is measured for
+kr10-paper with the target at the flange centre; the scaling is approximate (DESIGN.md gives
+0.0057 mm at N = 50 where the formula gives 0.0076).
+
+Writes DIR/summary.md and DIR/summary.json; the Rerun recording is ``study_recording``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from calsim.models.dataset import atomic_write_texts
+
+from .study_results import read_results, read_study_json
+from .study_spec import AXIS_COLUMNS, AXIS_KEYS
+
+FLOOR_MM, FLOOR_SIGMA_MM, FLOOR_POSES = 0.012, 0.01, 20  # DESIGN.md: N = 20, sigma = 0.01 -> 0.012 mm
+CORE = ("method", "noise", "poses")  # the axes the curves run along or split by
+SCENARIO_AXES = tuple(c for c in AXIS_COLUMNS if c not in CORE)
+STATS = ("val_mean_mm", "val_max_mm", "fitness_mm", "param_rms_position_mm", "mismatch_mm", "noise_sigma_mm", "wall_s", "nfev")
+NO_EFFECTS = {"compliance": "off", "payload_kg": 0.0, "encoder_step_deg": 0.0, "backlash_deg": 0.0}
+
+
+def noise_floor_mm(sigma_mm: float, poses: int) -> float:
+    return FLOOR_MM * (sigma_mm / FLOOR_SIGMA_MM) * math.sqrt(FLOOR_POSES / poses)
+
+
+def _quartiles(values) -> dict:
+    v = np.asarray([x for x in values if x is not None], float)
+    if v.size == 0:
+        return {"median": None, "q25": None, "q75": None}
+    q25, med, q75 = np.percentile(v, [25, 50, 75])
+    return {"median": float(med), "q25": float(q25), "q75": float(q75)}
+
+
+def has_effects(params: dict) -> bool:
+    return any(params[k] != v for k, v in NO_EFFECTS.items())
+
+
+def cells(study: dict, rows: list[dict]) -> list[dict]:
+    """Per cell, in grid order: its axis values, run counts and quartiles of every statistic."""
+    order = {col: {v: i for i, v in enumerate(study["grid"][key])} for key, col in zip(AXIS_KEYS, AXIS_COLUMNS)}
+    order["payload_kg"].setdefault(0.0, -1)  # cells with compliance off carry payload 0 (study_spec.expand)
+    groups: dict[tuple, list[dict]] = {}
+    for row in rows:
+        key = tuple(row[c] for c in AXIS_COLUMNS)
+        if all(k in order[c] for k, c in zip(key, AXIS_COLUMNS)):  # rows of this study only
+            groups.setdefault(key, []).append(row)
+    out = []
+    for key in sorted(groups, key=lambda k: tuple(order[c][v] for v, c in zip(k, AXIS_COLUMNS))):
+        runs = groups[key]
+        ok = [r for r in runs if r["status"] != "FAILED"]
+        cell = {"params": dict(zip(AXIS_COLUMNS, key)), "runs": len(runs), "failed": len(runs) - len(ok)}
+        cell.update({stat: _quartiles(r[stat] for r in ok) for stat in STATS})
+        sigma = cell["noise_sigma_mm"]["median"]
+        cell["floor_mm"] = None if sigma is None else noise_floor_mm(sigma, cell["params"]["poses"])
+        out.append(cell)
+    return out
+
+
+def varying_scenario_axes(study: dict) -> list[str]:
+    return [col for key, col in zip(AXIS_KEYS, AXIS_COLUMNS) if col in SCENARIO_AXES and len(study["grid"][key]) > 1]
+
+
+def scenario_of(params: dict, varying: list[str]) -> tuple:
+    return tuple((c, params[c]) for c in varying)
+
+
+def curves(study: dict, table: list[dict]) -> dict:
+    """{"vs_noise": {(scenario, poses): {method: [(sigma, cell)]}}, "vs_poses": {(scenario, noise): {method: [(N, cell)]}}}.
+
+    Tracker-noise cells have no sigma on the noise axis and appear only in the cell table.
+    """
+    varying = varying_scenario_axes(study)
+    vs_noise: dict = {}
+    vs_poses: dict = {}
+    for cell in table:
+        p = cell["params"]
+        scen = scenario_of(p, varying)
+        if p["noise"] != "tracker":
+            vs_noise.setdefault((scen, p["poses"]), {}).setdefault(p["method"], []).append((p["noise"], cell))
+        vs_poses.setdefault((scen, p["noise"]), {}).setdefault(p["method"], []).append((p["poses"], cell))
+    for group in (vs_noise, vs_poses):
+        for methods in group.values():
+            for points in methods.values():
+                points.sort(key=lambda xc: xc[0])
+    return {"vs_noise": vs_noise, "vs_poses": vs_poses}
+
+
+def effect_comparisons(table: list[dict]) -> list[dict]:
+    """Cells with non-geometric effects on, against the same cell with them off and the floor."""
+    by_params = {tuple(c["params"][k] for k in AXIS_COLUMNS): c for c in table}
+    out = []
+    for cell in table:
+        p = cell["params"]
+        if not has_effects(p) or cell["val_mean_mm"]["median"] is None:
+            continue
+        base = by_params.get(tuple({**p, **NO_EFFECTS}[k] for k in AXIS_COLUMNS))
+        on = cell["val_mean_mm"]["median"]
+        off = None if base is None else base["val_mean_mm"]["median"]
+        out.append(
+            {
+                "params": p,
+                "on_mm": on,
+                "off_mm": off,
+                "floor_mm": cell["floor_mm"],
+                "excess_over_floor_mm": None if cell["floor_mm"] is None else on - cell["floor_mm"],
+                "excess_over_off_mm": None if off is None else on - off,
+                "mismatch_mm": cell["mismatch_mm"]["median"],
+            }
+        )
+    return out
+
+
+def _fmt(v, digits=3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _iqr(q: dict, digits=3) -> str:
+    if q["median"] is None:
+        return "-"
+    return f"{_fmt(q['median'], digits)} [{_fmt(q['q25'], digits)}, {_fmt(q['q75'], digits)}]"
+
+
+def _label(scenario: tuple) -> str:
+    return ", ".join(f"{k} {_fmt(v)}" for k, v in scenario) or "all"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> list[str]:
+    return ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head), *("| " + " | ".join(r) + " |" for r in rows)]
+
+
+def _cell_rows(table: list[dict], varying: list[str]) -> list[str]:
+    head = [*varying, "method", "noise", "poses", "runs", "held-out mean mm", "held-out max mm", "floor mm", "ratio",
+            "param error mm", "mismatch mm", "median wall s"]
+    rows = []
+    for c in table:
+        p, med, floor = c["params"], c["val_mean_mm"]["median"], c["floor_mm"]
+        runs = f"{c['runs'] - c['failed']}" + (f" ({c['failed']} failed)" if c["failed"] else "")
+        rows.append([*(_fmt(p[v]) for v in varying), p["method"], _fmt(p["noise"]), str(p["poses"]), runs,
+                     _iqr(c["val_mean_mm"]), _iqr(c["val_max_mm"]), _fmt(floor), _fmt(med / floor if med is not None and floor else None),
+                     _fmt(c["param_rms_position_mm"]["median"]), _fmt(c["mismatch_mm"]["median"]), _fmt(c["wall_s"]["median"])])
+    return _table(head, rows)
+
+
+def _curve_sections(study: dict, table: list[dict]) -> list[str]:
+    """One table per curve family: methods side by side along sigma or N, with the floor."""
+    lines = []
+    cv = curves(study, table)
+    for kind, axis, fixed_name, what in (("vs_noise", "sigma mm", "poses", "noise"), ("vs_poses", "poses", "noise", "pose count")):
+        for (scen, fixed), methods in cv[kind].items():
+            xs = sorted({x for points in methods.values() for x, _ in points})
+            if len(xs) < 2:  # a single point is no curve; the cell table has it
+                continue
+            rows = []
+            for x in xs:
+                at = [dict(points).get(x) for points in methods.values()]
+                floor = next((c["floor_mm"] for c in at if c is not None), None)
+                rows.append([_fmt(x), _fmt(floor), *(_iqr(c["val_mean_mm"]) if c else "-" for c in at)])
+            lines += ["", f"## Held-out error vs {what} ({fixed_name} {_fmt(fixed)}; {_label(scen)})", ""]
+            lines += _table([axis, "floor mm", *methods], rows)
+    return lines
+
+
+def _effect_section(table: list[dict]) -> list[str]:
+    effects = effect_comparisons(table)
+    if not effects:
+        return []
+    head = ["compliance", "payload kg", "encoder step deg", "backlash deg", "method", "noise", "poses", "effects on",
+            "effects off", "floor", "excess over floor", "on / floor", "mismatch before calibration"]
+    rows = []
+    for e in effects:
+        p = e["params"]
+        rows.append([p["compliance"], _fmt(p["payload_kg"]), _fmt(p["encoder_step_deg"]), _fmt(p["backlash_deg"]), p["method"],
+                     _fmt(p["noise"]), str(p["poses"]), _fmt(e["on_mm"]), _fmt(e["off_mm"]), _fmt(e["floor_mm"]),
+                     _fmt(e["excess_over_floor_mm"]), _fmt(e["on_mm"] / e["floor_mm"] if e["floor_mm"] else None), _fmt(e["mismatch_mm"])])
+    intro = ("How far the geometric-only calibration stays above the noise floor when the arm sags, has backlash or "
+             "quantised encoders (held-out mean error, medians over repeats, mm).")
+    return ["", "## Non-geometric effects", "", intro, "", *_table(head, rows)]
+
+
+def markdown(study: dict, table: list[dict], total_runs: int, title: str) -> str:
+    done = sum(c["runs"] for c in table)
+    failed = sum(c["failed"] for c in table)
+    lines = [
+        f"# {title}",
+        "",
+        f"{done} of {total_runs} runs finished, {failed} failed. Study seed {study['seed']}, {study['repeats']} repeats, "
+        f"{study['validation_poses']} held-out poses per run.",
+        "",
+        "Held-out error: mean over the held-out poses of |calibrated model - true position| (noise-free truth), mm; "
+        "median over the repeats [interquartile range]. Floor: 0.012 mm x (sigma / 0.01 mm) x sqrt(20 / N) "
+        "(DESIGN.md, Gauss-Newton on kr10-paper, flange centre), sigma the per-axis equivalent sigma of the noise model. "
+        "Mismatch: the held-out error of the true DH table itself, the part no geometric calibration can remove.",
+        "",
+        "## Cells",
+        "",
+        *_cell_rows(table, varying_scenario_axes(study)),
+        *_curve_sections(study, table),
+        *_effect_section(table),
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def summarise_folder(folder: Path, *, total_runs: int, title: str | None = None) -> tuple[dict, list[dict]]:
+    """Write DIR/summary.md, summary.json and summary.rrd; return (study, cell table)."""
+    from .study_recording import write_recording
+
+    folder = Path(folder)
+    study = read_study_json(folder)
+    table = cells(study, read_results(folder))
+    doc = {"study": study, "total_runs": total_runs, "cells": table, "effects": effect_comparisons(table)}
+    atomic_write_texts(
+        {
+            folder / "summary.md": markdown(study, table, total_runs, title or f"calsim study: {folder.name}"),
+            folder / "summary.json": json.dumps(doc, indent=2) + "\n",
+        }
+    )
+    write_recording(folder / "summary.rrd", study, curves(study, table))
+    return study, table
