@@ -6,11 +6,13 @@ import math
 from pathlib import Path
 from typing import Annotated, Optional
 
+import numpy as np
 import typer
 from rich.console import Console
 from rich.table import Table
 
 from calsim.models.dataset import atomic_write_texts, check_writable, write_dataset
+from calsim.models.exceptions import InputError
 from calsim.models.mjcf import build_spec
 from calsim.models.robot import DEFAULT_ROBOT, load_robot, preset_names
 from calsim.sim.poses import DEFAULT_MARGIN_DEG
@@ -77,8 +79,12 @@ def simulate(
     if tracker_pos is not None:
         placement = TrackerPlacement(options.parse_vector(tracker_pos, 3, "--tracker-pos"), placement.rpy_deg)
     if poses < 1:
-        raise options.InputError(f"--poses must be at least 1, got {poses}")
+        raise InputError(f"--poses must be at least 1, got {poses}")
     q_deg = read_poses(poses_from, arm.n_joints) if poses_from is not None else None
+    if q_deg is not None:
+        outside = np.any((np.radians(q_deg) < arm.limits[:, 0]) | (np.radians(q_deg) > arm.limits[:, 1]), axis=1)
+        if outside.any():
+            raise InputError(f"{poses_from}: {int(outside.sum())} poses lie outside the joint limits of {arm.name} (first: row {int(np.argmax(outside)) + 1})")
     dataset = simulate_campaign(
         arm, table, poses if q_deg is None else len(q_deg), noise=noise, seed=seed, placement=placement, margin_deg=margin_deg, q_deg=q_deg,
         extra_meta={"error_set": errors},

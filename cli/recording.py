@@ -186,13 +186,17 @@ def log_parameters(rec, problem: Problem, result: Result, truth: np.ndarray | No
     if truth is not None:  # the truth covers the DH errors; estimated frames have none here
         truth = np.concatenate([truth, np.full(problem.n_params - truth.size, np.nan)])
     h = result.history
-    trace = h.best_x if h.best_x is not None else np.tile(result.x, (max(len(h.best), 1), 1))
-    iterations = [rr.TimeColumn("iteration", sequence=np.arange(len(trace)))]
+    if h.best_x is not None:
+        trace, steps = h.best_x, np.arange(len(h.best_x))
+    else:  # no per-iteration trace (SA): only the answer, at the last iteration, not a fake flat line
+        trace, steps = result.x[None, :], np.array([max(len(h.best) - 1, 0)])
+    iterations = [rr.TimeColumn("iteration", sequence=steps)]
     mask = problem.length_mask
     for k, name in enumerate(names):
         rec.send_columns(f"params/{name}/estimate", indexes=iterations, columns=rr.Scalars.columns(scalars=trace[:, k]))
         if truth is not None and np.isfinite(truth[k]):
-            rec.send_columns(f"params/{name}/truth", indexes=iterations, columns=rr.Scalars.columns(scalars=np.full(len(trace), truth[k])))
+            ends = [rr.TimeColumn("iteration", sequence=[0, max(len(h.best) - 1, 0)])]  # a constant: two points draw it
+            rec.send_columns(f"params/{name}/truth", indexes=ends, columns=rr.Scalars.columns(scalars=[truth[k], truth[k]]))
         if name in dependent:
             rec.log(f"params/{name}/estimate", rr.SeriesLines(names=f"{name} (not identifiable)"), static=True)
     rec.log("params", rr.AnyValues(not_identifiable=[n for n in names if n in dependent], units=["mm" if m else "rad" for m in mask]), static=True)

@@ -58,7 +58,7 @@ class LevenbergMarquardt:
             x = x_full.copy()
             x[basis] = z
             fit = float(problem.position_errors(x).sum())
-            recorder.record(fit, fit)  # one Jacobian per LM iteration; eq. (1) of that iterate
+            recorder.record(fit, fit, x=x)  # one Jacobian per LM iteration; eq. (1) of that iterate
             return problem.jacobian(x)[:, basis]
 
         sol = least_squares(
@@ -67,7 +67,7 @@ class LevenbergMarquardt:
         x_final = x_full.copy()
         x_final[basis] = sol.x
         fun = float(problem.position_errors(x_final).sum())
-        recorder.record(fun, fun)  # the returned iterate (LM minimises squares: eq. (1) need not fall monotonically)
+        recorder.record(fun, fun, x=x_final)  # the returned iterate (LM minimises squares: eq. (1) need not fall monotonically)
         status = StopReason.CONVERGED if sol.status > 0 else StopReason.MAX_EVALUATIONS
         return Result(
             method=method,
@@ -92,9 +92,11 @@ class Memetic:
     def solve(self, problem: Problem, *, rng, callback=None, method="memetic") -> Result:
         a = self.first.solve(problem, rng=rng, callback=callback, method=method)
         b = self.second.solve(problem, rng=rng, callback=None, x0=a.x, method=method)
+        traces = (a.history.best_x, b.history.best_x)
         hist = History(
             np.concatenate([a.history.best, b.history.best]),
             np.concatenate([a.history.mean, b.history.mean]),
+            best_x=np.concatenate(traces) if all(t is not None for t in traces) else None,
         )
         return replace(
             b,

@@ -100,3 +100,10 @@ def test_shipped_datasets_are_reproduced_by_their_commands(cli, tmp_path, name, 
     assert cli("simulate", "--errors", "table2", "--poses", poses, "--noise-mm", noise, "--seed", seed, "--out", out).code == 0
     assert out.read_bytes() == (data / f"{name}.csv").read_bytes()
     assert json.loads(out.with_suffix(".json").read_text()) == json.loads((data / f"{name}.json").read_text())
+
+
+def test_simulate_refuses_given_poses_outside_the_joint_limits(cli, tmp_path):
+    poses = tmp_path / "p.csv"
+    poses.write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg\n0,-90,90,0,0,0\n0,100,0,0,0,0\n")  # A2 = 100 > 35
+    res = cli("simulate", "--poses-from", poses, "--out", tmp_path / "m.csv")
+    assert res.code == 2 and "outside the joint limits" in res.err and not (tmp_path / "m.csv").exists()

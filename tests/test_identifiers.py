@@ -79,3 +79,9 @@ def test_swarm_history_has_pheromone_only_where_the_method_has_one(first_runs):
     assert first_runs["pso-aco"].history.pheromone is not None
     assert first_runs["pso"].history.pheromone is None
     assert first_runs["pso"].history.diversity is not None
+
+
+def test_lm_trace_holds_its_iterates_ending_at_the_answer(first_runs):
+    res = first_runs["lm"]
+    assert res.history.best_x.shape == (res.nit, 24)
+    assert np.array_equal(res.history.best_x[-1], res.x)
