@@ -93,11 +93,18 @@ def _close(rec, partial: Path, path: Path) -> None:
 # ---------------------------------------------------------------- the world
 
 
-def log_arm(rec, entity: str, robot: Robot, x_full: np.ndarray, q: np.ndarray, color) -> None:
-    """The arm as a line strip through its DH frame origins plus frame axes, one row per ``pose`` step."""
+def log_arm(rec, entity: str, robot: Robot, x_full: np.ndarray, q: np.ndarray, color, placement=None) -> None:
+    """The arm as a line strip through its DH frame origins plus frame axes, one row per ``pose`` step.
+
+    x_full: (4J,) DH errors; placement: (R, t, tool) putting the base frame into the measurement
+    frame and the target in the flange (estimated frames), default identity and the robot's tool.
+    """
     f = kinematics.frames(robot, x_full, q)  # (N, J+1, 4, 4)
+    rot, shift, tool = placement if placement is not None else (np.eye(3), np.zeros(3), robot.tool)
+    f[..., :3, :3] = rot @ f[..., :3, :3]
+    f[..., :3, 3] = f[..., :3, 3] @ rot.T + shift
     n, frames_per_pose = f.shape[0], f.shape[1]
-    target = np.einsum("nij,j->ni", f[:, -1, :3, :3], robot.tool) + f[:, -1, :3, 3]
+    target = np.einsum("nij,j->ni", f[:, -1, :3, :3], tool) + f[:, -1, :3, 3]
     strips = np.concatenate([f[:, :, :3, 3], target[:, None, :]], axis=1)  # (N, J+2, 3)
     poses = [rr.TimeColumn("pose", sequence=np.arange(n))]
     rec.send_columns(f"{entity}/links", indexes=poses, columns=rr.LineStrips3D.columns(strips=list(strips)).partition(np.ones(n, int)))
@@ -128,7 +135,7 @@ def log_inputs(rec, problem: Problem, dataset: Dataset) -> None:
         pos = np.asarray(tracker["position_mm"], float)
         rec.log("world/tracker", rr.Boxes3D(centers=[pos], half_sizes=[[100.0, 100.0, 150.0]], colors=[[60, 60, 70]], labels=["laser tracker"]), static=True)
     zero = np.zeros(problem.n_params)
-    log_arm(rec, "world/robot/nominal", robot, problem.dh_errors(zero), dataset.q, COLORS["nominal"])
+    log_arm(rec, "world/robot/nominal", robot, problem.dh_errors(zero), dataset.q, COLORS["nominal"], problem.frames.placement(robot, zero))
     _log_predictions(rec, "nominal", problem, zero, dataset)
     truth = dataset.true_error_table
     if truth is not None:
@@ -217,7 +224,10 @@ def log_summary(rec, markdown: str) -> None:
 def log_result(rec, problem: Problem, dataset: Dataset, result: Result, doc: dict, validation: Dataset | None, summary_md: str) -> None:
     """Everything the identification produced; ``log_inputs`` has logged the rest."""
     dependent = set(doc.get("not_identified", [])) | set(doc["identifiability"].get("dependent", []))
-    log_arm(rec, "world/robot/calibrated", problem.robot, problem.dh_errors(result.x), dataset.q, COLORS["calibrated"])
+    log_arm(
+        rec, "world/robot/calibrated", problem.robot, problem.dh_errors(result.x), dataset.q, COLORS["calibrated"],
+        problem.frames.placement(problem.robot, result.x),
+    )
     _log_predictions(rec, "calibrated", problem, result.x, dataset)
     log_convergence(rec, f"convergence/{result.method}", result)
     log_errors(rec, "errors", "pose", problem, result.x, dataset)

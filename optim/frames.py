@@ -137,6 +137,13 @@ class FrameModel:
         tool = x[..., k : k + 3] if self.tool else None
         return x[..., : 4 * n_joints], base, tool
 
+    def placement(self, robot: Robot, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For one parameter vector: (R, t) measurement <- base, and the target in the flange (3,), mm."""
+        _, base, dtool = self.split(np.asarray(x, dtype=float).reshape(-1), robot.n_joints)
+        rot, shift = (np.eye(3), np.zeros(3)) if base is None else (rotation(base[3:]), base[:3])
+        tool = robot.tool if dtool is None else robot.tool + dtool
+        return self.prior_rotation @ rot, self.prior_rotation @ shift + self.prior_translation_mm, tool
+
     def predict(self, robot: Robot, x: np.ndarray, poses) -> np.ndarray:
         """Predicted measurements, mm: x (K, P) -> (K, N, 3); poses a PoseSet or (N, J) rad."""
         x = np.atleast_2d(x)

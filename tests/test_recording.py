@@ -191,4 +191,12 @@ def test_recording_of_a_base_and_tool_calibration(cli, tmp_path):
     assert "params/base_rz_rad/estimate" in entities and "params/tool_x_mm/estimate" in entities
     doc = json.loads((tmp_path / "r.json").read_text())
     assert scalars(entities["errors/after/abs"]).sum() == pytest.approx(doc["fitness_mm"], rel=1e-9)
+    # the drawn arm ends where the calibrated model puts the target
+    rows = sorted(
+        (pose, strips[0]) for static, cols in entities["world/robot/calibrated/links"] if not static
+        for pose, strips in zip(cols["pose"], cols["LineStrips3D:strips"])
+    )
+    predicted = entities["world/predicted/calibrated"][0][1]["Points3D:positions"][0]
+    ends = np.array([strip[-1] for _, strip in rows])
+    assert np.abs(ends - np.array(predicted)).max() < 1e-6
     verify(rrd, tmp_path)
