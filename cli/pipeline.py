@@ -26,19 +26,6 @@ from .recording import log_inputs, log_result, recording
 console = Console(stderr=True)
 
 
-def expected_iterations(identifier) -> int | None:
-    """Iteration budget of an identifier, for the progress bar (None: unknown, e.g. LM)."""
-    for attr in ("config", "first"):
-        if hasattr(identifier, attr) and not isinstance(getattr(identifier, attr), dict):
-            return expected_iterations(getattr(identifier, attr))
-    for attr in ("iterations", "maxiter", "generations"):
-        if hasattr(identifier, attr):
-            return int(getattr(identifier, attr))
-    if hasattr(identifier, "maxfun"):
-        return int(identifier.maxfun) // 200
-    return None
-
-
 def progress_bar(show: bool) -> Progress:
     return Progress(
         TextColumn("{task.description}"),
@@ -54,7 +41,7 @@ def progress_bar(show: bool) -> Progress:
 
 def identify(problem: Problem, method: str, seed: int, *, show_progress: bool = True, label: str | None = None) -> Result:
     entry = get_method(method)
-    total = expected_iterations(entry.identifier)
+    total = entry.identifier.planned_iterations
     with progress_bar(show_progress and sys.stderr.isatty()) as bar:
         task = bar.add_task(label or method, total=total, best=float("nan"))
 

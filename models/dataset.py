@@ -106,11 +106,15 @@ def write_dataset(path: Path, dataset: Dataset) -> None:
         os.unlink(sidecar_path(path))  # a stale sidecar would describe other data
 
 
-def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
-    """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content."""
+def read_number_table(path: Path, what: str = "file") -> tuple[list[str], np.ndarray]:
+    """A CSV of finite numbers under one header line: (column names, (rows, columns) values).
+
+    Bad content (unreadable, empty, ragged, non-numeric, NaN or inf) is an InputError naming the
+    line and column.
+    """
     path = Path(path)
     if not path.is_file():
-        raise InputError(f"no such dataset file: {path}")
+        raise InputError(f"no such {what}: {path}")
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
             rows = [row for row in csv.reader(fh) if row]
@@ -119,13 +123,6 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
     if not rows:
         raise InputError(f"{path}: empty file")
     names = [h.strip() for h in rows[0]]
-    joints = sum(1 for h in names if h.startswith("q"))
-    if names != header(joints):
-        missing = [h for h in header(joints) if h not in names]
-        detail = f"missing {', '.join(missing)}" if missing else f"got {','.join(names)}"
-        raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm ({detail})")
-    if n_joints is not None and joints != n_joints:
-        raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     if len(rows) < 2:
         raise InputError(f"{path}: no data rows")
     values = np.empty((len(rows) - 1, len(names)))
@@ -140,6 +137,20 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
             if not math.isfinite(value):
                 raise InputError(f"{path}: line {r + 2}, column {names[c]}: {cell.strip()} is not a finite number")
             values[r, c] = value
+    return names, values
+
+
+def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
+    """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content."""
+    path = Path(path)
+    names, values = read_number_table(path, "dataset file")
+    joints = sum(1 for h in names if h.startswith("q"))
+    if names != header(joints):
+        missing = [h for h in header(joints) if h not in names]
+        detail = f"missing {', '.join(missing)}" if missing else f"got {','.join(names)}"
+        raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm ({detail})")
+    if n_joints is not None and joints != n_joints:
+        raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     meta = {}
     side = sidecar_path(path)
     if side.is_file():

@@ -41,6 +41,10 @@ class DifferentialEvolution:
     recombination: float = 0.7
     strategy: str = "best1bin"
 
+    @property
+    def planned_iterations(self) -> int:
+        return self.maxiter
+
     def solve(self, problem: Problem, *, rng, callback=None, method="de") -> Result:
         start = time.perf_counter()
         recorder = HistoryRecorder(callback)
@@ -80,6 +84,10 @@ class SimulatedAnnealing:
     maxfun: int = 40_000
     initial_temp: float = 5230.0
     visit: float = 2.62
+
+    @property
+    def planned_iterations(self) -> int:
+        return self.maxfun // 200  # one history row per 200 evaluations
 
     def solve(self, problem: Problem, *, rng, callback=None, method="sa") -> Result:
         start = time.perf_counter()
@@ -121,6 +129,10 @@ class GeneticAlgorithm:
     mutation_sigma: float = 0.05  # fraction of the bounds range
     elite: int = 2
 
+    @property
+    def planned_iterations(self) -> int:
+        return self.generations
+
     def solve(self, problem: Problem, *, rng, callback=None, method="ga") -> Result:
         start = time.perf_counter()
         lower, upper = problem.free_lower, problem.free_upper
@@ -157,6 +169,10 @@ class GreyWolf:
 
     wolves: int = 200
     iterations: int = 200
+
+    @property
+    def planned_iterations(self) -> int:
+        return self.iterations
 
     def solve(self, problem: Problem, *, rng, callback=None, method="gwo") -> Result:
         start = time.perf_counter()

@@ -41,6 +41,7 @@ class LevenbergMarquardt:
     xtol: float = 1e-12
     ftol: float = 1e-12
     max_nfev: int = 200
+    planned_iterations = None  # LM stops when it converges
 
     def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm") -> Result:
         start = time.perf_counter()
@@ -88,6 +89,10 @@ class Memetic:
 
     first: object
     second: object
+
+    @property
+    def planned_iterations(self):
+        return self.first.planned_iterations
 
     def solve(self, problem: Problem, *, rng, callback=None, method="memetic") -> Result:
         a = self.first.solve(problem, rng=rng, callback=callback, method=method)

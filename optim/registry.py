@@ -1,7 +1,8 @@
 """The one table of identification methods: name -> configured identifier.
 
 The CLI, ``compare``, studies and the tests all read METHODS; a method is tested the moment it
-is registered here. Every identifier has ``solve(problem, *, rng, callback=None, method=name)``.
+is registered here. Every identifier has ``solve(problem, *, rng, callback=None, method=name)`` and
+``planned_iterations`` (history rows it will produce, None if unknown in advance).
 """
 
 from __future__ import annotations
@@ -19,6 +20,10 @@ from .swarm import SwarmConfig, run_swarm
 @dataclass(frozen=True)
 class Swarm:
     config: SwarmConfig
+
+    @property
+    def planned_iterations(self) -> int:
+        return self.config.iterations
 
     def solve(self, problem, *, rng, callback=None, method="swarm"):
         return run_swarm(problem, self.config, rng=rng, method=method, callback=callback)

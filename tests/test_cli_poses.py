@@ -89,7 +89,7 @@ def test_bad_input_gives_one_line_exit_2_and_no_files(cli, tmp_path, args, messa
 
 @pytest.mark.parametrize(
     "text, message",
-    [("q1_deg,q3_deg\n1,2\n", "header"), ("q1_deg,q2_deg\n1,x\n", "not a number"), ("q1_deg,q2_deg\n1,nan\n", "finite"), ("q1_deg,q2_deg\n", "no poses"), ("q1_deg,q2_deg\n1\n", "fields")],
+    [("q1_deg,q3_deg\n1,2\n", "header"), ("q1_deg,q2_deg\n1,x\n", "not a number"), ("q1_deg,q2_deg\n1,nan\n", "finite"), ("q1_deg,q2_deg\n", "no data rows"), ("q1_deg,q2_deg\n1\n", "fields")],
 )
 def test_pose_files_reject_bad_content(tmp_path, text, message):
     path = tmp_path / "p.csv"

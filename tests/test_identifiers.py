@@ -85,3 +85,8 @@ def test_lm_trace_holds_its_iterates_ending_at_the_answer(first_runs):
     res = first_runs["lm"]
     assert res.history.best_x.shape == (res.nit, 24)
     assert np.array_equal(res.history.best_x[-1], res.x)
+
+
+@pytest.mark.parametrize("name", [n for n, m in METHODS.items() if m.family == "swarm" or n in ("de", "ga", "gwo")])
+def test_planned_iterations_match_the_history_rows(name, first_runs):
+    assert METHODS[name].identifier.planned_iterations == first_runs[name].nit == len(first_runs[name].history.best)
