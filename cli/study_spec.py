@@ -220,30 +220,26 @@ def compliance_model(name: str, custom: dict) -> dict | None:
 # ---- the study ------------------------------------------------------------------------------
 
 
+def _known_robot(value) -> str:
+    load_robot(str(value))  # unknown robot: fail now
+    return str(value)
+
+
 def _canonical_axis(key: str, values, custom: dict) -> list:
     if not isinstance(values, list):
         values = [values]
     if not values:
         raise InputError(f"study axis '{key}' is empty")
-    out = []
-    for v in values:
-        if key == "robots":
-            load_robot(str(v))  # unknown robot: fail now
-            out.append(str(v))
-        elif key == "tool_offsets_mm":
-            out.append(canonical_tool(v))
-        elif key == "errors":
-            out.extend(canonical_errors(v))
-        elif key == "noise":
-            out.append(canonical_noise(v))
-        elif key == "poses":
-            out.append(canonical_poses(v))
-        elif key == "methods":
-            out.append(canonical_method(v))
-        elif key == "compliance":
-            out.append(canonical_compliance(v, custom))
-        else:
-            out.append(_non_negative(v, key))
+    canonical = {
+        "robots": lambda v: [_known_robot(v)],
+        "tool_offsets_mm": lambda v: [canonical_tool(v)],
+        "errors": canonical_errors,  # one entry may expand to several error sets
+        "noise": lambda v: [canonical_noise(v)],
+        "poses": lambda v: [canonical_poses(v)],
+        "methods": lambda v: [canonical_method(v)],
+        "compliance": lambda v: [canonical_compliance(v, custom)],
+    }.get(key, lambda v: [_non_negative(v, key)])
+    out = [c for v in values for c in canonical(v)]
     repeated = sorted({str(v) for v in out if out.count(v) > 1})
     if repeated:
         raise InputError(f"study axis '{key}' lists {', '.join(repeated)} more than once")

@@ -22,7 +22,7 @@ def link_name(i: int) -> str:
     return f"link{i}"
 
 
-def _rotation_to_quat(rot: np.ndarray) -> np.ndarray:
+def rotation_to_quat(rot: np.ndarray) -> np.ndarray:
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).reshape(-1))
     return quat  # wxyz
@@ -57,7 +57,7 @@ def build_spec(robot: Robot, error_table: np.ndarray | None = None) -> mujoco.Mj
         a, alpha, theta, d = dh[i, 0] * MM, dh[i, 1], dh[i, 2], dh[i, 3] * MM
         t0 = _link_static_transform(a, alpha, theta, d)
         rot, pos = t0[:3, :3], t0[:3, 3]
-        body = parent.add_body(name=link_name(i + 1), pos=pos, quat=_rotation_to_quat(rot))
+        body = parent.add_body(name=link_name(i + 1), pos=pos, quat=rotation_to_quat(rot))
         joint_pos = -rot.T @ pos  # o_{i-1} in this body's frame
         z_prev = rot.T @ np.array([0.0, 0.0, 1.0])
         body.add_joint(

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from calsim.models.exceptions import InputError
-from calsim.models.mjcf import MM, TARGET_SITE, build_spec
+from calsim.models.mjcf import MM, TARGET_SITE, build_spec, rotation_to_quat
 from calsim.models.robot import Robot
 
 from .noise import IsotropicNoise, NoiseModel, sample_noise
@@ -112,7 +112,7 @@ class VirtualTracker:
         body = spec.worldbody.add_body(
             name=TRACKER_BODY,
             pos=np.array(placement.position_mm) * MM,
-            quat=_quat(placement.rotation),
+            quat=rotation_to_quat(placement.rotation),
         )
         body.add_geom(
             type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.15], contype=0, conaffinity=0, rgba=[0.2, 0.2, 0.25, 1]
@@ -156,12 +156,6 @@ class VirtualTracker:
         self.data.qpos[: self.robot.n_joints] = q_row
         mujoco.mj_fwdPosition(self.model, self.data)
         return self.data.ncon > 0
-
-
-def _quat(rot: np.ndarray) -> np.ndarray:
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rot).reshape(-1))
-    return quat
 
 
 def check_margin(robot: Robot, margin_rad: float) -> None:
