@@ -47,6 +47,8 @@ class Joint:
     sign: int = 1  # theta = theta_offset + sign * q
     mass_kg: float | None = None  # mass of the link this joint moves (models/masses.py); None: unknown
     com_mm: tuple[float, float, float] | None = None  # its centre of mass in DH frame i; None: the default
+    kind: str = "revolute"  # "revolute" (q turns theta, rad) or "prismatic" (q slides d, mm)
+    name: str = ""  # the joint's own name (a URDF joint name), "" when the file gives none
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,16 @@ class Robot:
     @property
     def has_masses(self) -> bool:
         return all(j.mass_kg is not None for j in self.joints)
+
+    @cached_property
+    def prismatic(self) -> np.ndarray:
+        """(J,) bool: True where the joint variable is a length (mm) sliding d, not an angle."""
+        return _frozen(np.array([j.kind == "prismatic" for j in self.joints], dtype=bool))
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """(J,) the joints' own names, ``q1``, ``q2``, ... where the file gives none."""
+        return tuple(j.name or f"q{i + 1}" for i, j in enumerate(self.joints))
 
     @property
     def n_joints(self) -> int:
