@@ -1,51 +1,305 @@
-"""The calibrated robot: the nominal DH table with the identified errors folded in.
+"""The calibrated robot: every identification model's result as one arm, and its robot TOML.
 
-A calibration reports errors (result.json ``error_table``, docs/design.md order and units); the
-calibrated arm is the robot whose DH table is nominal + errors, so its plain forward kinematics
-(errors zero) are the calibration's predictions. Written as a robot TOML any ``--robot`` option
-loads; parameters the data could not identify keep the value the result reports for them (zero
-for least squares) and are named in the file's header.
+A calibration of any model (dh, dh-hayati, joint-frames, each optionally +compliance, with the
+base / tool frames estimated or not) is written in the world's convention (models/world.py,
+docs/world.md):
+
+    target(q) = E(b) · prod_i [ DH_i(nominal_i + ddh_i, q_link_i) · E(p_i) ] · [tool; 1]
+    q_link = q - c ⊙ g(q)        (+compliance only; g from the *nominal* geometry and the assumed masses)
+
+b: the robot's frame 0 in the measurement frame (the estimated base block composed with the
+model's own base error); p_i: per-frame placements (Hayati's beta is p_i = (0, 0, 0, 0, beta, 0),
+joint-frames' p_i are its own); c: compliance, urad per N m. ``CalibratedArm`` holds these
+terms and evaluates them; its positions are the calibration's predictions exactly.
+
+Robot TOML (docs/workflow.md "from measurements to an accurate robot"): the ``[[joint]]`` rows are
+the calibrated DH table (nominal + ddh), so any DH reader gets the DH part; what a DH table cannot
+hold goes in an optional ``[calibration]`` table, written only when needed:
+
+    [calibration]
+    model = "joint-frames+compliance"          # what was identified (information)
+    dh_errors = [[da_mm, dalpha_deg, dtheta_deg, dd_mm], ...]   # already in the rows; rows - these = nominal
+    base_placement = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg] # E(b)
+    frame_placements = [[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], ...]   # E(p_i), one per joint
+    compliance_urad_per_nm = [c_1, ..., c_J]   # 0: rigid
+    link_mass_kg = [...]; link_com_mm = [[...], ...]; payload_kg = ...; payload_com_mm = [...]
+    not_determined = ["dd3", ...]              # directions the data did not determine (held at nominal)
+
+Numbers are ``repr`` floats, so a file reads back to the same arm to rounding (1e-12 mm).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+import json
+import math
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .exceptions import InputError
 from .robot import Joint, Robot
 
+C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmodels/compliance.py
+_BLOCK_KEYS = (
+    "model", "dh_errors", "base_placement", "frame_placements", "compliance_urad_per_nm",
+    "link_mass_kg", "link_com_mm", "payload_kg", "payload_com_mm", "not_determined",
+)
+
+
+@dataclass(frozen=True, eq=False)
+class CalibratedArm:
+    """The identified arm in the world's convention (module docstring); lengths mm, angles rad."""
+
+    nominal: Robot  # the identifier's nominal robot, its tool the calibrated target (DH frame J)
+    dh_errors: np.ndarray  # (J, 4) da mm, dalpha rad, dtheta rad, dd mm
+    base: np.ndarray = None  # (6,) E(b): frame 0 in the measurement frame
+    placements: np.ndarray = None  # (J, 6) E(p_i)
+    compliance_urad_per_nm: np.ndarray | None = None  # (J,) c, or None: rigid
+    masses: object | None = None  # models.masses.MassModel the compliance's g uses
+    model: str = "dh"
+    not_determined: tuple[str, ...] = ()
+    name: str = ""
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction, base frame (masses.py)
+
+    def __post_init__(self):
+        j = self.nominal.n_joints
+        set_ = object.__setattr__
+        set_(self, "dh_errors", _array(self.dh_errors, (j, 4), "dh_errors"))
+        set_(self, "base", _array(np.zeros(6) if self.base is None else self.base, (6,), "base"))
+        set_(self, "placements", _array(np.zeros((j, 6)) if self.placements is None else self.placements, (j, 6), "placements"))
+        if self.compliance_urad_per_nm is not None:
+            set_(self, "compliance_urad_per_nm", _array(self.compliance_urad_per_nm, (j,), "compliance"))
+            if self.masses is None:
+                raise InputError("a compliance needs the mass model its gravity torques were computed with")
+        if not self.name:
+            set_(self, "name", f"{self.nominal.name}-calibrated")
+
+    @property
+    def n_joints(self) -> int:
+        return self.nominal.n_joints
+
+    @property
+    def has_compliance(self) -> bool:
+        return self.compliance_urad_per_nm is not None and bool(np.any(self.compliance_urad_per_nm))
+
+    @property
+    def is_dh_table(self) -> bool:
+        """True when the arm is exactly its calibrated DH table (no base, placements or compliance)."""
+        return not (self.base.any() or self.placements.any() or self.has_compliance)
+
+    def world(self):
+        """The geometric arm as a models.world.World (no compliance)."""
+        from .world import World
+
+        return World(self.nominal, self.dh_errors, self.base, self.placements)
+
+    def rigid(self) -> CalibratedArm:
+        """The same geometry without the compliance term."""
+        return replace(self, compliance_urad_per_nm=None, model=self.model.split("+")[0])
+
+    def link_angles(self, q_rad) -> np.ndarray:
+        """(N, J) link-side angles q - c ⊙ g(q), rad (q itself for a rigid arm)."""
+        q = np.atleast_2d(np.asarray(q_rad, dtype=float))
+        if not self.has_compliance:
+            return q
+        from .masses import gravity_torque
+
+        return q - C_UNIT * self.compliance_urad_per_nm * gravity_torque(self.nominal, self.masses, q)
+
+    def frames(self, q_rad) -> np.ndarray:
+        """(N, J+1, 4, 4) frames 0..J in the measurement frame, mm (J: the flange, DH frame J · E(p_J))."""
+        return self.world().frames(self.link_angles(q_rad))
+
+    def positions(self, q_rad) -> np.ndarray:
+        """(N, 3) target positions, mm, at joint angles q_rad (N, J) rad: the calibration's predictions."""
+        flange = self.frames(q_rad)[:, -1]
+        return flange[:, :3, :3] @ self.nominal.tool + flange[:, :3, 3]
+
+    def calibrated_rows(self) -> Robot:
+        """The robot whose DH table is nominal + dh_errors (ranges, signs, masses, tool kept)."""
+        dh = self.nominal.dh + self.dh_errors
+        joints = tuple(
+            replace(j, a_mm=float(r[0]), alpha_rad=float(r[1]), theta_offset_rad=float(r[2]), d_mm=float(r[3]))
+            for j, r in zip(self.nominal.joints, dh)
+        )
+        return replace(self.nominal, name=self.name, joints=joints, calibration=None)
+
+    def describe(self) -> dict:
+        """JSON-ready terms (result.json ``calibrated_arm``; ``arm_from_description`` reads it back)."""
+        out = {
+            "format": ARM_FORMAT,
+            "convention": "E(b) prod_i [DH_i(nominal_i + dh_errors_i, q_link_i) E(p_i)] tool; q_link = q - 1e-6 c g(q)",
+            "model": self.model,
+            "robot_name": self.nominal.name,
+            "name": self.name,
+            "tool_offset_mm": self.nominal.tool.tolist(),
+            "dh_errors": self.dh_errors.tolist(),
+            "base": self.base.tolist(),
+            "placements": self.placements.tolist(),
+            "not_determined": list(self.not_determined),
+        }
+        if self.compliance_urad_per_nm is not None:
+            out["compliance_urad_per_nm"] = self.compliance_urad_per_nm.tolist()
+            out["masses"] = self.masses.describe()
+        return out
+
+
+ARM_FORMAT = 1  # version of result.json's ``calibrated_arm``; another version is refused
+
+
+def arm_from_description(nominal: Robot, doc, where: str = "result.json") -> CalibratedArm:
+    """Inverse of ``CalibratedArm.describe`` for the nominal robot it was identified on."""
+    from .masses import MassModel
+
+    if not isinstance(doc, dict):
+        raise InputError(f"{where}: has no calibrated_arm (written by calsim calibrate / run of this version)")
+    if doc.get("format") != ARM_FORMAT:
+        raise InputError(f"{where}: calibrated_arm format {doc.get('format')!r}, this calsim reads format {ARM_FORMAT}")
+    if doc.get("robot_name") != nominal.name:
+        raise InputError(f"{where}: was identified on robot {doc.get('robot_name')!r}, not {nominal.name!r}")
+    try:
+        masses = None
+        if "masses" in doc:
+            m = doc["masses"]
+            masses = MassModel(tuple(m["link_mass_kg"]), tuple(tuple(c) for c in m["link_com_mm"]), float(m["payload_kg"]), tuple(m["payload_com_mm"]))
+        return CalibratedArm(
+            nominal.with_tool(doc["tool_offset_mm"]), np.asarray(doc["dh_errors"], float), np.asarray(doc["base"], float),
+            np.asarray(doc["placements"], float),
+            None if "compliance_urad_per_nm" not in doc else np.asarray(doc["compliance_urad_per_nm"], float),
+            masses, str(doc.get("model", "dh")), tuple(doc.get("not_determined", ())), str(doc.get("name", "")),
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(f"{where}: calibrated_arm is incomplete or malformed ({exc})") from None
+
+
+def _array(values, shape, what) -> np.ndarray:
+    try:
+        out = np.array(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"calibrated arm: {what} must be numbers") from None
+    if out.shape != shape or not np.all(np.isfinite(out)):
+        raise InputError(f"calibrated arm: {what} must be {' x '.join(map(str, shape))} finite numbers, got shape {out.shape}")
+    out.flags.writeable = False
+    return out
+
+
+# ---- the robot TOML ------------------------------------------------------------------------
+
+
+def _num(v) -> str:
+    return repr(float(v))
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(_num(v) for v in values) + "]"
+
+
+def _deg_placement(p) -> list[float]:
+    p = np.asarray(p, float)
+    return [*p[:3], *np.degrees(p[3:])]
+
 
 def calibrated_robot(nominal: Robot, error_table, tool_offset_mm=None) -> Robot:
-    """nominal + error_table ((J, 4): da mm, dalpha rad, dtheta rad, dd mm) as a Robot.
-
-    tool_offset_mm: (3,) the target in DH frame J when the calibration estimated it (default
-    the nominal robot's). Joint ranges and signs are the nominal ones.
-    """
+    """nominal + error_table ((J, 4): da mm, dalpha rad, dtheta rad, dd mm) as a plain Robot (a DH table)."""
     table = np.asarray(error_table, dtype=float)
     if table.shape != (nominal.n_joints, 4) or not np.all(np.isfinite(table)):
         raise InputError(f"error table must be {nominal.n_joints} rows of 4 finite numbers for robot {nominal.name}, got shape {table.shape}")
-    dh = nominal.dh + table
-    joints = tuple(
-        Joint(
-            a_mm=float(row[0]), alpha_rad=float(row[1]), theta_offset_rad=float(row[2]), d_mm=float(row[3]),
-            min_rad=j.min_rad, max_rad=j.max_rad, sign=j.sign,
+    arm = nominal if tool_offset_mm is None else nominal.with_tool(tool_offset_mm)
+    return CalibratedArm(arm, table).calibrated_rows()
+
+
+def arm_toml(arm: CalibratedArm, notes=()) -> str:
+    """The robot file of ``arm``: calibrated DH rows, plus a [calibration] table when the rows are not all of it."""
+    header = [
+        f"# Calibrated {arm.nominal.name} ({arm.model}): nominal robot ({arm.nominal.source or arm.nominal.name}) + identified terms.",
+        "# Load it with --robot FILE; with its [calibration] table its forward kinematics are the calibration's predictions.",
+    ]
+    if arm.not_determined:
+        header.append(
+            "# Not determined by the data (exported at the minimum-norm solution: nominal along these directions): "
+            + ", ".join(arm.not_determined)
         )
-        for j, row in zip(nominal.joints, dh)
-    )
-    robot = replace(nominal, name=f"{nominal.name}-calibrated", joints=joints)
-    return robot if tool_offset_mm is None else robot.with_tool(tool_offset_mm)
+    header += [f"# {line}" for line in notes]
+    text = "\n".join(header) + "\n" + arm.calibrated_rows().to_toml()
+    if arm.is_dh_table:
+        return text
+    lines = ["", "[calibration]", f"model = {json.dumps(arm.model)}"]
+    lines.append("dh_errors = [" + ", ".join(_vector([r[0], math.degrees(r[1]), math.degrees(r[2]), r[3]]) for r in arm.dh_errors) + "]")
+    lines.append(f"base_placement = {_vector(_deg_placement(arm.base))}")
+    lines.append("frame_placements = [" + ", ".join(_vector(_deg_placement(p)) for p in arm.placements) + "]")
+    if arm.compliance_urad_per_nm is not None:
+        m = arm.masses
+        lines += [
+            f"compliance_urad_per_nm = {_vector(arm.compliance_urad_per_nm)}",
+            f"link_mass_kg = {_vector(m.link_mass_kg)}",
+            "link_com_mm = [" + ", ".join(_vector(c) for c in m.link_com_mm) + "]",
+            f"payload_kg = {_num(m.payload_kg)}",
+            f"payload_com_mm = {_vector(m.payload_com_mm)}",
+        ]
+    lines.append(f"not_determined = {json.dumps(list(arm.not_determined))}")
+    return text + "\n".join(lines) + "\n"
 
 
 def calibrated_toml(nominal: Robot, error_table, *, not_identified=(), tool_offset_mm=None, notes=()) -> str:
-    """The calibrated robot file, with a header saying where it came from and what it does not hold."""
-    robot = calibrated_robot(nominal, error_table, tool_offset_mm)
-    header = [
-        f"# Calibrated {nominal.name}: nominal DH table ({nominal.source or nominal.name}) + identified errors.",
-        "# Load it with --robot FILE; its forward kinematics are the calibration's predictions.",
-    ]
-    if not_identified:
-        header.append("# Not identifiable from the data, held at the value the result reports: " + ", ".join(not_identified))
-    header += [f"# {line}" for line in notes]
-    return "\n".join(header) + "\n" + robot.to_toml()
+    """The robot file of a DH error table (the ``dh`` model's result)."""
+    arm = nominal if tool_offset_mm is None else nominal.with_tool(tool_offset_mm)
+    return arm_toml(CalibratedArm(arm, np.asarray(error_table, float), not_determined=tuple(not_identified)), notes)
+
+
+def parse_block(table, rows: Robot, source: str) -> dict:
+    """Check a robot file's [calibration] table against its rows; returns the terms in rad (JSON-like dict)."""
+    if not isinstance(table, dict):
+        raise InputError(f"{source}: [calibration] must be a table")
+    unknown = set(table) - set(_BLOCK_KEYS)
+    if unknown:
+        raise InputError(f"{source}: unknown key(s) in [calibration]: {', '.join(sorted(unknown))}")
+    j = rows.n_joints
+
+    def matrix(key, shape, default):
+        value = table.get(key, default)
+        try:
+            out = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{source}: [calibration] {key} must be numbers") from None
+        if out.shape != shape or not np.all(np.isfinite(out)):
+            raise InputError(f"{source}: [calibration] {key} must be {' x '.join(map(str, shape))} finite numbers")
+        return out
+
+    dh = matrix("dh_errors", (j, 4), np.zeros((j, 4)))
+    dh[:, 1:3] = np.radians(dh[:, 1:3])
+    base = matrix("base_placement", (6,), np.zeros(6))
+    places = matrix("frame_placements", (j, 6), np.zeros((j, 6)))
+    base[3:], places[:, 3:] = np.radians(base[3:]), np.radians(places[:, 3:])
+    out = {"model": str(table.get("model", "dh")), "dh_errors": dh, "base": base, "placements": places,
+           "not_determined": tuple(str(v) for v in table.get("not_determined", ()))}
+    if "compliance_urad_per_nm" in table:
+        out["compliance"] = matrix("compliance_urad_per_nm", (j,), None)
+        out["link_mass_kg"] = matrix("link_mass_kg", (j,), None)
+        out["link_com_mm"] = matrix("link_com_mm", (j, 3), None)
+        out["payload_kg"] = float(matrix("payload_kg", (), 0.0))
+        out["payload_com_mm"] = matrix("payload_com_mm", (3,), [0.0, 0.0, 0.0])
+    return out
+
+
+def arm_of_robot(robot: Robot) -> CalibratedArm:
+    """The arm a robot file describes: its DH table, plus its [calibration] table's terms when it has one."""
+    block = robot.calibration
+    if block is None:
+        return CalibratedArm(replace(robot, calibration=None), np.zeros((robot.n_joints, 4)), name=robot.name)
+    from .masses import MassModel
+
+    nominal_dh = robot.dh - block["dh_errors"]  # the rows are nominal + dh_errors; g uses the nominal geometry
+    joints = tuple(
+        replace(j, a_mm=float(r[0]), alpha_rad=float(r[1]), theta_offset_rad=float(r[2]), d_mm=float(r[3]))
+        for j, r in zip(robot.joints, nominal_dh)
+    )
+    nominal = replace(robot, joints=joints, calibration=None, name=robot.name.removesuffix("-calibrated"))
+    masses = None
+    if "compliance" in block:
+        masses = MassModel(tuple(block["link_mass_kg"].tolist()), tuple(tuple(c) for c in block["link_com_mm"].tolist()),
+                           block["payload_kg"], tuple(block["payload_com_mm"].tolist()))
+    return CalibratedArm(nominal, block["dh_errors"], block["base"], block["placements"], block.get("compliance"), masses,
+                         block["model"], block["not_determined"], robot.name)
+
+
+__all__ = ["ARM_FORMAT", "CalibratedArm", "arm_from_description", "arm_of_robot", "arm_toml", "calibrated_robot", "calibrated_toml", "parse_block"]

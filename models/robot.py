@@ -29,7 +29,7 @@ DEFAULT_ROBOT = "kr10-paper"
 PRESET_DIR = Path(__file__).parent / "presets"
 _JOINT_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_deg", "max_deg")
 _OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm")
-_TOP_KEYS = ("name", "joint", "tool", "convention")
+_TOP_KEYS = ("name", "joint", "tool", "convention", "calibration")
 CONVENTIONS = ("standard", "modified")
 MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
 MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
@@ -59,6 +59,7 @@ class Robot:
     source: str = field(default="", compare=False)  # preset name or file path it came from
     flange_rotation: tuple[tuple[float, ...], ...] | None = None  # R: p_dh = R p_flange (manufacturer's flange frame), or None
     convention: str = "standard"  # "standard" or "modified" (Craig) DH, see the module docstring
+    calibration: dict | None = field(default=None, compare=False, repr=False)  # a calibrated file's [calibration] terms (models/calibrated.py)
 
     @property
     def modified(self) -> bool:
@@ -209,9 +210,14 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
     robot = Robot(name, joints, (0.0, 0.0, 0.0), source, flange_rotation=_parse_flange_rotation(tool_table, source), convention=convention)
     frame = _tool_frame(tool_table, source)  # its messages name the source already
     try:
-        return robot.with_tool(tool, frame)
+        robot = robot.with_tool(tool, frame)
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
+    if "calibration" in doc:  # a calibrated robot's extra terms (models/calibrated.py); imported here: it imports this module
+        from .calibrated import parse_block
+
+        robot = replace(robot, calibration=parse_block(doc["calibration"], robot, source))
+    return robot
 
 
 # ---- the target's frame: [tool] frame / flange_rotation -------------------------------------

@@ -1,77 +1,125 @@
-"""URDF text of a DH arm (nominal, or with an error table folded in) for ROS users.
+"""URDF text of a calibrated arm (models/calibrated.py) or a nominal DH arm, for ROS users.
 
-Link ``link_i`` is DH frame i-1 turned by joint i: joint i has no origin offset of its own
-beyond the previous link's static transform, so the chain is
+Every joint's link transform is split around its rotation, L_i(q) = A_i · Rz(s_i q) · B_i
+(standard DH: A_i = I, B_i = Rz(theta_off) Tz(d) Tx(a) Rx(alpha); modified DH: A_i = Rx(alpha)
+Tx(a) Rz(theta_off), B_i = Tz(d)), so the world's chain E(b) prod_i [L_i(q_i) E(p_i)] tool is
 
-    base_link --joint_1(axis s_1 z)--> link_1 --joint_2(origin = S_1, axis s_2 z)--> link_2 ...
-    link_J --fixed(origin = S_J)--> flange (DH frame J) --fixed(tool offset)--> target
+    world --fixed(E(b))--> base_link --joint_1(origin A_1, axis s_1 z)--> link_1
+          --joint_2(origin B_1 E(p_1) A_2)--> link_2 ... link_J --fixed(B_J E(p_J))--> flange
+          --fixed(tool offset)--> tool0 (the calibrated target point, flange orientation)
 
-with ``S_i = Rz(theta_off_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, the DH link transform at q = 0. Since
-``Rz(theta_off + s q) Tz(d) Tx(a) Rx(alpha) = Rz(s q) S``, the URDF chain at joint angles q is
-the DH chain exactly. Origins are written in metres, angles in rad, as ``repr`` of floats.
-S has no pitch (it is Rz Rx), so its URDF roll/pitch/yaw are exact.
+exactly: the estimated base is the fixed joint from ``world``, Hayati's beta and joint-frames'
+placements sit in the joint origins. Origins in metres, angles in rad, as ``repr`` of floats;
+roll / pitch / yaw are those of models/transforms.py (URDF's R = Rz(yaw) Ry(pitch) Rx(roll)).
+A compliance is not expressible in URDF: ``urdf_text`` refuses an arm that has one.
 """
 
 from __future__ import annotations
 
-import math
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .calibrated import CalibratedArm, arm_of_robot
 from .exceptions import InputError
 from .robot import Robot
+from .transforms import placement, rotation_angles
 
 MM = 1e-3  # metres per millimetre (URDF lengths are metres)
+# URDF requires effort and velocity limits; a kinematic model knows neither. Placeholders of the
+# right order for a 10 kg-class arm (documented in docs/workflow.md), never 0 (which planners read as "cannot move").
+VELOCITY_RAD_S = 3.0
+EFFORT_NM = 1000.0
+LINK_RADIUS_M = (0.075, 0.065, 0.06, 0.05, 0.045, 0.035, 0.03)  # as models/mjcf.py
 
 
-def _static_link(a_mm: float, alpha: float, theta: float, d_mm: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-    """(xyz m, rpy rad) of Rz(theta) Tz(d) Tx(a) Rx(alpha): translation (a cos, a sin, d), rpy (alpha, 0, theta)."""
-    xyz = (a_mm * math.cos(theta) * MM, a_mm * math.sin(theta) * MM, d_mm * MM)
-    return xyz, (alpha, 0.0, theta)
+def xml_attr(text: str) -> str:
+    """A quoted, escaped XML attribute value (the one helper every XML exporter uses)."""
+    return quoteattr(str(text))
 
 
-def _origin(xyz, rpy) -> str:
+def _split_link(robot: Robot, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) 4x4, mm: the parts of link ``row`` (a, alpha, theta_off, d) before and after its rotation."""
+    a, alpha, theta, d = row
+    rz = placement([0, 0, 0, 0, 0, theta])
+    tz, tx, rx = placement([0, 0, d, 0, 0, 0]), placement([a, 0, 0, 0, 0, 0]), placement([0, 0, 0, alpha, 0, 0])
+    if robot.modified:
+        return rx @ tx @ rz, tz
+    return np.eye(4), rz @ tz @ tx @ rx
+
+
+def _origin(t: np.ndarray) -> str:
+    xyz = t[:3, 3] * MM
+    rpy = rotation_angles(t[:3, :3])
     return f'<origin xyz="{" ".join(repr(float(v)) for v in xyz)}" rpy="{" ".join(repr(float(v)) for v in rpy)}"/>'
 
 
-def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str:
-    """The arm as URDF; error_table (J, 4) in docs/design.md order is added to the nominal table.
+def _visual(radius: float, rgba: str) -> list[str]:
+    return [
+        "    <visual>",
+        f'      <geometry><cylinder radius="{radius!r}" length="{2.5 * radius!r}"/></geometry>',
+        f'      <material name="calsim_orange"><color rgba="{rgba}"/></material>',
+        "    </visual>",
+    ]
 
-    Joint limits are the robot's ranges (rad); effort and velocity, which URDF requires and a
-    kinematic model does not know, are written as 0.
-    """
-    table = np.zeros((robot.n_joints, 4)) if error_table is None else np.asarray(error_table, dtype=float)
-    if table.shape != (robot.n_joints, 4):
-        raise InputError(f"error table must be {robot.n_joints} rows of 4 numbers for robot {robot.name}")
-    dh = robot.dh + table
-    lines = ['<?xml version="1.0"?>', f'<robot name="{name or robot.name}">', '  <link name="base_link"/>']
-    parent, origin = "base_link", ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+def _link(name: str, radius: float | None = None) -> list[str]:
+    if radius is None:
+        return [f"  <link name={xml_attr(name)}/>"]
+    return [f"  <link name={xml_attr(name)}>", *_visual(radius, "0.95 0.45 0.1 1"), "  </link>"]
+
+
+def _fixed(name: str, parent: str, child: str, t: np.ndarray) -> list[str]:
+    return [
+        f'  <joint name={xml_attr(name)} type="fixed">',
+        f"    <parent link={xml_attr(parent)}/>",
+        f"    <child link={xml_attr(child)}/>",
+        f"    {_origin(t)}",
+        "  </joint>",
+    ]
+
+
+def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
+    """The calibrated arm as URDF (module docstring); joint limits are the nominal robot's ranges."""
+    if arm.has_compliance:
+        raise InputError(f"URDF cannot express the joint compliance of model {arm.model!r}; export it with --export-mjcf (joint stiffness) or calibrated.toml")
+    robot = arm.nominal
+    dh = robot.dh + arm.dh_errors
+    radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints + 1)]
+    lines = ['<?xml version="1.0"?>', f"<robot name={xml_attr(name or arm.name)}>", *_link("world"), *_link("base_link", radii[0])]
+    lines += _fixed("world_to_base", "world", "base_link", placement(arm.base))
+    parent, after = "base_link", np.eye(4)  # after: B_{i-1} E(p_{i-1}), what follows the previous rotation
     for i, joint in enumerate(robot.joints):
+        before, behind = _split_link(robot, dh[i])
         child = f"link_{i + 1}"
+        lines += _link(child, radii[i])
         lines += [
-            f'  <link name="{child}"/>',
-            f'  <joint name="joint_{i + 1}" type="revolute">',
-            f'    <parent link="{parent}"/>',
-            f'    <child link="{child}"/>',
-            f"    {_origin(*origin)}",
+            f'  <joint name={xml_attr(joint.name or f"joint_{i + 1}")} type="revolute">',
+            f"    <parent link={xml_attr(parent)}/>",
+            f"    <child link={xml_attr(child)}/>",
+            f"    {_origin(after @ before)}",
             f'    <axis xyz="0 0 {joint.sign}"/>',
-            f'    <limit lower="{joint.min_rad!r}" upper="{joint.max_rad!r}" effort="0" velocity="0"/>',
+            f'    <limit lower="{joint.min_rad!r}" upper="{joint.max_rad!r}" effort="{EFFORT_NM!r}" velocity="{VELOCITY_RAD_S!r}"/>',
             "  </joint>",
         ]
-        parent, origin = child, _static_link(dh[i, 0], dh[i, 1], dh[i, 2], dh[i, 3])
-    lines += [
-        '  <link name="flange"/>',  # DH frame J
-        '  <joint name="flange_fixed" type="fixed">',
-        f'    <parent link="{parent}"/>',
-        '    <child link="flange"/>',
-        f"    {_origin(*origin)}",
-        "  </joint>",
-        '  <link name="target"/>',  # the measured point (SMR), in DH frame J
-        '  <joint name="target_fixed" type="fixed">',
-        '    <parent link="flange"/>',
-        '    <child link="target"/>',
-        f"    {_origin(robot.tool * MM, (0.0, 0.0, 0.0))}",
-        "  </joint>",
-        "</robot>",
-    ]
+        parent, after = child, behind @ placement(arm.placements[i])
+    lines += _link("flange") + _fixed("flange_fixed", parent, "flange", after)  # DH frame J with its placement
+    tool = np.eye(4)
+    tool[:3, 3] = robot.tool
+    lines += _link("tool0") + _fixed("tool0_fixed", "flange", "tool0", tool)  # the calibrated target point
+    lines.append("</robot>")
     return "\n".join(lines) + "\n"
+
+
+def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str:
+    """A robot file's arm (its [calibration] terms included) as URDF, error_table (J, 4) added to its DH table."""
+    arm = arm_of_robot(robot)
+    if error_table is not None:
+        table = np.asarray(error_table, dtype=float)
+        if table.shape != (robot.n_joints, 4):
+            raise InputError(f"error table must be {robot.n_joints} rows of 4 numbers for robot {robot.name}")
+        arm = CalibratedArm(arm.nominal, arm.dh_errors + table, arm.base, arm.placements, arm.compliance_urad_per_nm, arm.masses, arm.model, arm.not_determined, arm.name)
+    return arm_urdf(arm, name=name or robot.name)
+
+
+__all__ = ["EFFORT_NM", "VELOCITY_RAD_S", "arm_urdf", "urdf_text", "xml_attr"]

@@ -14,6 +14,8 @@ the measured target. Shapes and units, for every model:
     default_bounds(length_mm=None, angle_rad=None) -> (lower (P,), upper (P,))
     names (P,), length_mask (P,) bool (True: mm; the identifiability column groups), units (P,)
     describe() -> JSON-ready dict for result.json; error_table(x) -> (J, 4) or None
+    world_terms(x) -> {"dh_errors": (J, 4), "base": (6,), "placements": (J, 6)}: the arm x
+        describes in the world's convention (models/world.py), exactly; the exports build on it
 
 x = 0 is always the nominal robot. ``positions`` and ``jacobian`` are independent code paths,
 so the tests hold one against central differences of the other.
@@ -70,6 +72,10 @@ class ModelBase:
 
     def error_table(self, x) -> np.ndarray | None:
         return None
+
+    def world_terms(self, x) -> dict:
+        """The geometric arm of x as World terms (models/world.py): dh_errors (J, 4), base (6,), placements (J, 6)."""
+        raise NotImplementedError(f"model {self.name!r} does not say how its arm is written in the world's convention")
 
     def describe(self) -> dict:
         lower, upper = self.default_bounds()

@@ -140,6 +140,15 @@ class CompliantModel(ModelBase):
     def error_table(self, x):
         return self.geometric.error_table(self._geo(x))
 
+    def world_terms(self, x) -> dict:
+        return self.geometric.world_terms(self._geo(x))
+
+    def compliance(self, x) -> np.ndarray:
+        """(J,) c_i, urad per N m, 0 on the joints without a compliance parameter."""
+        c = np.zeros(self.robot.n_joints)
+        c[list(self.joints)] = np.asarray(x, dtype=float).reshape(-1)[self.n_geometric :]
+        return c
+
     def describe(self) -> dict:
         out = super().describe()
         out["geometric"] = self.geometric.describe()

@@ -85,6 +85,10 @@ class DHModel(ModelBase):
     def error_table(self, x):
         return np.asarray(x, dtype=float).reshape(-1)[: self.robot.n_params].reshape(-1, 4)
 
+    def world_terms(self, x) -> dict:
+        j = self.robot.n_joints
+        return {"dh_errors": self.error_table(x).copy(), "base": np.zeros(6), "placements": np.zeros((j, 6))}
+
 
 def parallel_links(robot: Robot) -> tuple[int, ...]:
     """0-based links i (i < J - 1) whose axes i and i+1 are nominally parallel (1-based: joints i+1, i+2)."""
@@ -179,6 +183,13 @@ class HayatiModel(ModelBase):
         for i in self.links:
             jac[:, :, i, 3] = screw_columns(y_axis[:, i : i + 1], o_cur[:, i : i + 1], target)[:, :, 0]
         return jac.reshape(n, 3, 4 * j)
+
+    def world_terms(self, x) -> dict:
+        """Ry(beta_i) ends link i: the placement E(0, 0, 0, 0, beta_i, 0) of frame i, exactly."""
+        dh, beta = self._split(np.atleast_2d(np.asarray(x, dtype=float)))
+        placements = np.zeros((self.robot.n_joints, 6))
+        placements[:, 4] = beta[0]
+        return {"dh_errors": dh[0].reshape(-1, 4), "base": np.zeros(6), "placements": placements}
 
     def describe(self) -> dict:
         out = super().describe()

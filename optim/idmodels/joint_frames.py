@@ -138,3 +138,8 @@ class JointFramesModel(ModelBase):
         for r in range(3):
             jac[:, :, :, 3 + r] = screw_columns(axes[:, :, 3 + r], origin, target)
         return jac.reshape(n, 3, 6 * (j + 1))
+
+    def world_terms(self, x) -> dict:
+        """(b, p_1..p_J) are the world's base and placements (the shared convention, module docstring)."""
+        places = np.asarray(x, dtype=float).reshape(self.robot.n_joints + 1, 6)
+        return {"dh_errors": np.zeros((self.robot.n_joints, 4)), "base": places[0].copy(), "placements": places[1:].copy()}

@@ -1,0 +1,82 @@
+"""The calibrated arm (models/calibrated.py) as MJCF that measures like the calibration.
+
+The geometry is ``mjcf.build_spec`` of the arm's World (base, DH errors, placements: exact,
+docs/world.md), named after the calibration. ``spec.to_xml()`` keeps about six significant
+digits (docs/design.md), so every body / joint / site placement is rewritten afterwards with
+``repr`` floats: the file's kinematics equal the calibration's to rounding (tests: 1e-9 mm).
+
+A compliance (model +compliance) becomes what MuJoCo can express: joint ``stiffness`` k_i = 1e6 /
+c_i N m/rad on the joints with c_i > 0 (joints with c_i = 0 carry no spring: rigid, held by
+their servo), the assumed masses the gravity torques were identified with (link i's mass at its
+centre of mass, the payload on the flange), and ``option gravity`` along the robot base frame's
+-z in the measurement frame. Set ``qpos_spring`` to the commanded angles and MuJoCo's static
+equilibrium is the sagged arm. That equilibrium is the exact one, k (q - q_cmd) + g(q) = 0 with
+g on the calibrated geometry, where the calibration uses its first-order form with g on the
+nominal geometry (optim/idmodels/compliance.py): the two agree to second order in the sag
+(measured in the tests; docs/workflow.md).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import mujoco
+import numpy as np
+
+from .calibrated import C_UNIT, CalibratedArm
+from .masses import GRAVITY
+from .mjcf import MM, build_spec, link_name
+from .transforms import placement
+
+PAYLOAD_BODY = "payload"
+
+
+def arm_spec(arm: CalibratedArm) -> mujoco.MjSpec:
+    """MjSpec of the calibrated arm in the measurement frame, compliance included (module docstring)."""
+    spec = build_spec(arm.world())
+    spec.modelname = arm.name
+    if arm.compliance_urad_per_nm is None:
+        return spec
+    spec.option.gravity = GRAVITY * np.asarray(arm.gravity, float)
+    masses = arm.masses
+    for i in range(arm.n_joints):
+        body = spec.body(link_name(i + 1))
+        body.mass = float(masses.link_mass_kg[i])
+        inv = np.linalg.inv(placement(arm.placements[i]))  # com is in DH frame i; the body frame is DH frame i · E(p_i)
+        body.ipos = (inv[:3, :3] @ np.asarray(masses.link_com_mm[i], float) + inv[:3, 3]) * MM
+        c = arm.compliance_urad_per_nm[i]
+        if c > 0:
+            spec.joint(f"q{i + 1}").stiffness = 1.0 / (c * C_UNIT)
+    if masses.payload_kg > 0:
+        inv = np.linalg.inv(placement(arm.placements[-1]))
+        payload = spec.body(link_name(arm.n_joints)).add_body(name=PAYLOAD_BODY, pos=[0.0, 0.0, 0.0])
+        payload.explicitinertial = True
+        payload.mass = float(masses.payload_kg)
+        payload.ipos = (inv[:3, :3] @ np.asarray(masses.payload_com_mm, float) + inv[:3, 3]) * MM
+        payload.inertia = [1e-6, 1e-6, 1e-6]  # statics only
+    return spec
+
+
+def _text(values) -> str:
+    return " ".join(repr(float(v)) for v in np.asarray(values, float).reshape(-1))
+
+
+def full_precision_xml(spec: mujoco.MjSpec) -> str:
+    """``spec.to_xml()`` with every named body's pos / quat, joint's pos / axis and site's pos in ``repr`` floats."""
+    root = ET.fromstring(spec.to_xml())
+    fields = {"body": ("pos", "quat"), "joint": ("pos", "axis"), "site": ("pos",)}
+    lookup = {"body": spec.body, "joint": spec.joint, "site": spec.site}
+    for tag, attributes in fields.items():
+        for element in root.iter(tag):
+            name = element.get("name")
+            item = lookup[tag](name) if name else None
+            if item is None:
+                continue
+            for attribute in attributes:
+                element.set(attribute, _text(getattr(item, attribute)))
+    return ET.tostring(root, encoding="unicode") + "\n"
+
+
+def arm_xml(arm: CalibratedArm) -> str:
+    """The MJCF text of ``arm`` at full precision."""
+    return full_precision_xml(arm_spec(arm))
