@@ -24,9 +24,9 @@ from .defaults import DEFAULT_BUDGET, DEFAULT_METHOD, DEFAULT_MODEL, QUIET_HELP
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
 MethodOpt = Annotated[str, typer.Option(help="Identification method (see `calsim methods`).")]
 BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global method (default 40000 = the seed's 200 x 200), or 'paper': its configured iterations whatever they cost.")]
-MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (for viewing).")]
+MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (full precision; compliance as joint stiffness).")]
 RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]
-UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF.")]
+UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF (world -> base_link ... tool0; no compliance).")]
 ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`).")]
 
 
@@ -62,7 +62,7 @@ def calibrate(
     from calsim.optim.idmodels import get_model
     from calsim.optim.registry import get_method, robust_variant
 
-    from .exports import calibrated_path, calibration_files, exportable
+    from .exports import calibrated_path, calibration_files, check_export_formats
     from .output import calibrate_and_record, print_summary, write_json
 
     method = robust_variant(method) if robust else get_method(method).name
@@ -75,8 +75,7 @@ def calibrate(
     dataset = in_millimetres(read_dataset(data), units)
     arm = options.robot_for_dataset(robot, tool_offset, dataset, data, tool_frame)
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
-    if (export_mjcf or export_urdf) and not exportable(spec.name):
-        raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
+    check_export_formats(spec.name, export_urdf)
     joints = _joint_list(compliance_joints)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     held_out = in_millimetres(read_dataset(validate, n_joints=arm.n_joints), units) if validate is not None else None
@@ -89,7 +88,7 @@ def calibrate(
         bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations,
     )
     doc, problem = cal.document, cal.problem
-    files = calibration_files(arm, doc, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
+    files = calibration_files(cal, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
     write_json(out, doc, files)
     if not quiet:
         print_summary(arm, dataset, doc, held_out, title, problem=problem)
@@ -175,7 +174,7 @@ def execute_run(
     from calsim.optim.report import check_dataset
     from calsim.sim.campaign import simulate
 
-    from .exports import exportable
+    from .exports import check_export_formats
 
     method = robust_variant(method) if robust else get_method(method).name
     spec = get_model(model)
@@ -188,8 +187,7 @@ def execute_run(
     outputs.check_outputs(own + exports, options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
-    if (export_mjcf or export_urdf) and not exportable(spec.name):
-        raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
+    check_export_formats(spec.name, export_urdf)
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
@@ -237,7 +235,7 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
         bounds=model.default_bounds(None, None), model=model,
     )
     doc = cal.document
-    files = calibration_files(arm, doc, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
+    files = calibration_files(cal, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
     write_json(folder / "result.json", doc, files)
     if echo:
         if not quiet:
@@ -245,7 +243,7 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
         robot_file = ", calibrated.toml" if files else ""
         say(f"wrote {folder}/result.json{robot_file}, measurements.csv (+ .json), validation.csv (+ .json)" + (", run.rrd" if record else "")
             + "".join(f", {p}" for p in (export_mjcf, export_urdf) if p is not None)
-            + ("" if files else f"; the calibrated {model.name} model is in result.json (no robot file: it is not a DH table)"))
+            + ("" if files else f"; the calibrated {model.name} model is in result.json (no robot file: a target plate has no single tool)"))
         if record:
             say(f"open the recording with: calsim view {rrd}")
     return doc

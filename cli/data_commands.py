@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -123,7 +124,7 @@ def export_mjcf(
     looking at, not for measuring.
     """
     options.check_ranges(locals())
-    from .exports import calibration_files, read_result, robot_for_result, viewing_xml  # MuJoCo: imported when the command runs
+    from .exports import arm_for_result, arm_mjcf, read_result, robot_for_result, viewing_xml  # MuJoCo: imported when the command runs
 
     inputs = options.robot_inputs(robot) + ([("--from", from_result)] if from_result is not None else [])
     outputs.check_outputs([("--out", out)], inputs)
@@ -131,10 +132,10 @@ def export_mjcf(
         if errors is not None:
             raise InputError("give --errors or --from, not both")
         doc = read_result(from_result)
-        arm = robot_for_result(doc, robot, from_result)
+        calibrated = arm_for_result(doc, robot_for_result(doc, robot, from_result), from_result)
         if tool_offset is not None:
-            arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"))
-        files = calibration_files(arm, doc, toml=None, mjcf=out)
+            calibrated = replace(calibrated, nominal=calibrated.nominal.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset")))
+        files = {out: arm_mjcf(calibrated)}
     else:
         arm = options.robot_with_tool(robot or DEFAULT_ROBOT, tool_offset)
         world = options.error_world(errors or "zero", arm, error_seed, error_length_mm, error_angle_rad)

@@ -1,4 +1,4 @@
-"""The calibrated arm as files: robot TOML beside result.json, MJCF and URDF on request."""
+"""The calibrated arm as files: robot TOML beside result.json, MJCF and URDF on request (every model)."""
 
 from __future__ import annotations
 
@@ -7,12 +7,11 @@ from pathlib import Path
 import numpy as np
 
 from calsim.models.dataset import read_json_file
-from calsim.models.calibrated import calibrated_robot, calibrated_toml
+from calsim.models.calibrated import CalibratedArm, arm_from_description, arm_toml
 from calsim.models.exceptions import InputError
 from calsim.models.mjcf_view import viewing_spec
 from calsim.models.world import World
 from calsim.models.robot import Robot, load_robot
-from calsim.models.urdf import urdf_text
 
 
 def calibrated_path(result_json: Path) -> Path:
@@ -31,41 +30,52 @@ def viewing_xml(world: World) -> str:
 
 
 def exportable(doc_or_model: dict | str) -> bool:
-    """True when a result (or a model name) is a DH error table a robot file can hold."""
-    if isinstance(doc_or_model, dict):
-        return "error_table" in doc_or_model
-    return doc_or_model.split("+")[0] == "dh"
+    """True: every identification model's result is exported (models/calibrated.py)."""
+    return True
 
 
-def _tool(doc: dict):
-    """The identified target offset (DH frame J, mm) when the calibration estimated one (a plate of several has none)."""
-    tool = doc.get("frames", {}).get("tool")
-    return None if tool is None else tool.get("offset_mm")
+def check_export_formats(model_name: str, urdf) -> None:
+    """A compliance term URDF cannot express is refused before any work (one line, never dropped)."""
+    if urdf is not None and model_name.endswith("+compliance"):
+        raise InputError(f"--export-urdf: URDF cannot express the joint compliance of model {model_name!r}; use --export-mjcf (joint stiffness) or the calibrated.toml")
 
 
-def calibration_files(nominal: Robot, doc: dict, *, toml: Path | None, mjcf: Path | None = None, urdf: Path | None = None) -> dict[Path, str]:
-    """Texts of the calibrated robot TOML / MJCF / URDF for a result document, keyed by path.
+def calibrated_arm_of(calibration):
+    """(arm, minimum-norm info) the calibration exports: its minimum-norm solution (optim/exported.py)."""
+    from calsim.optim.exported import exported_arm
 
-    Written for the models whose result is a DH error table (dh, dh+compliance; the compliance
-    is not part of a robot file); the others' results stay in result.json (``exportable``)."""
-    if not exportable(doc):
-        return {}
-    table = np.asarray(doc["error_table"], float)
-    tool = _tool(doc)
-    notes = []
-    if "base" in doc.get("frames", {}):
-        notes.append("The estimated base pose (result.json frames.base) is not part of a robot file.")
-    if "offsets_mm" in doc.get("frames", {}).get("tool", {}):
-        notes.append("The estimated placement of the target plate (result.json frames.tool: offsets_mm) is not part of a robot file.")
+    return exported_arm(calibration)
+
+
+def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = None, urdf: Path | None = None) -> dict[Path, str]:
+    """Texts of the calibrated robot TOML / MJCF / URDF of a ``Calibration``, keyed by path.
+
+    Also records the exported arm in the result document (``calibrated_arm``, read back by
+    ``calsim compensate`` and ``export-mjcf --from``)."""
+    from calsim.models.urdf import arm_urdf
+
+    doc = calibration.document
+    if calibration.problem.frames.plate:
+        return {}  # the plate's placement has no single tool; its result stays in result.json
+    arm, kept = calibrated_arm_of(calibration)
+    doc["calibrated_arm"] = {**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}
     files = {}
     if toml is not None:
-        files[Path(toml)] = calibrated_toml(nominal, table, not_identified=doc.get("not_identified", ()), tool_offset_mm=tool, notes=notes)
-    arm = nominal if tool is None else nominal.with_tool(tool)
+        files[Path(toml)] = arm_toml(arm)
     if mjcf is not None:
-        files[Path(mjcf)] = viewing_xml(World.from_error_table(arm, table))
+        files[Path(mjcf)] = arm_mjcf(arm)
     if urdf is not None:
-        files[Path(urdf)] = urdf_text(calibrated_robot(arm, table), name=f"{nominal.name}-calibrated")
+        files[Path(urdf)] = arm_urdf(arm)
     return files
+
+
+def arm_mjcf(arm: CalibratedArm) -> str:
+    """The calibrated world for people and programs: the arm at full precision, tracker, lights, camera."""
+    from calsim.models.mjcf_export import arm_spec, full_precision_xml
+    from calsim.sim.tracker import TrackerPlacement
+
+    tracker = TrackerPlacement()
+    return full_precision_xml(viewing_spec(arm.world(), tracker.position_mm, tracker.rotation, spec=arm_spec(arm)))
 
 
 def read_result(path: Path) -> dict:
@@ -101,3 +111,12 @@ def robot_for_result(doc: dict, robot: str | None, where) -> Robot:
     if "tool_offset_mm" in doc:
         arm = arm.with_tool(doc["tool_offset_mm"])
     return arm
+
+
+def arm_for_result(doc: dict, nominal: Robot, where) -> CalibratedArm:
+    """The calibrated arm a result exports (its ``calibrated_arm``; a DH error table for older results)."""
+    if "calibrated_arm" in doc:
+        return arm_from_description(nominal, doc["calibrated_arm"], str(where))
+    tool = (doc.get("frames", {}).get("tool") or {}).get("offset_mm")
+    arm = nominal if tool is None else nominal.with_tool(tool)
+    return CalibratedArm(arm, np.asarray(doc["error_table"], float), not_determined=tuple(doc.get("not_identified", ())))

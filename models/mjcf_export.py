@@ -46,7 +46,7 @@ def arm_spec(arm: CalibratedArm) -> mujoco.MjSpec:
         body.ipos = (inv[:3, :3] @ np.asarray(masses.link_com_mm[i], float) + inv[:3, 3]) * MM
         c = arm.compliance_urad_per_nm[i]
         if c > 0:
-            spec.joint(f"q{i + 1}").stiffness = 1.0 / (c * C_UNIT)
+            spec.joint(f"q{i + 1}").stiffness = [1.0 / (c * C_UNIT), 0.0, 0.0]  # mujoco 4: (linear, higher-order terms)
     if masses.payload_kg > 0:
         inv = np.linalg.inv(placement(arm.placements[-1]))
         payload = spec.body(link_name(arm.n_joints)).add_body(name=PAYLOAD_BODY, pos=[0.0, 0.0, 0.0])

@@ -32,9 +32,12 @@ def _look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return rotation_to_quat(np.column_stack([right, up, -forward]))
 
 
-def viewing_spec(world: World, tracker_position_mm, tracker_rotation: np.ndarray) -> mujoco.MjSpec:
-    """MjSpec of the actual arm with the tracker body, lights, a target marker and a named camera."""
-    spec = build_spec(world)
+def viewing_spec(world: World, tracker_position_mm, tracker_rotation: np.ndarray, spec: mujoco.MjSpec | None = None) -> mujoco.MjSpec:
+    """MjSpec of the actual arm with the tracker body, lights, a target marker and a named camera.
+
+    ``spec``: the arm's own spec to decorate (default ``build_spec(world)``; the calibrated arm's
+    export passes models/mjcf_export.arm_spec)."""
+    spec = build_spec(world) if spec is None else spec
     spec.visual.global_.offwidth, spec.visual.global_.offheight = OFFSCREEN_PX
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
     spec.visual.headlight.diffuse = [0.3, 0.3, 0.3]

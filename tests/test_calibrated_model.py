@@ -61,7 +61,7 @@ def _urdf_rpy(rpy):
     return _axis_rotation((0, 0, 1), y) @ _axis_rotation((0, 1, 0), p) @ _axis_rotation((1, 0, 0), r)
 
 
-def _urdf_point(text, q, link="target"):
+def _urdf_point(text, q, link="tool0"):
     """Base-frame origin of ``link`` (mm): a minimal URDF reader walking parent -> child joints."""
     root = ET.fromstring(text)
     by_child = {j.find("child").get("link"): j for j in root.findall("joint")}
@@ -102,7 +102,7 @@ def test_run_writes_a_calibrated_robot_that_calibrate_accepts(cli, tmp_path):
     doc = json.loads((folder / "result.json").read_text())
     robot = load_robot(str(folder / "calibrated.toml"))
     assert robot.name == "kr10-paper-calibrated"
-    np.testing.assert_allclose(robot.dh - load_robot("kr10-paper").dh, doc["error_table"], atol=1e-12)
+    np.testing.assert_allclose(robot.dh - load_robot("kr10-paper").dh, doc["calibrated_arm"]["dh_errors"], atol=1e-12)  # the minimum-norm solution
     held_out = read_dataset(folder / "validation.csv")
     before = np.linalg.norm(K.positions(load_robot("kr10-paper"), np.zeros(24), held_out.q) - held_out.points_mm, axis=1)
     after = np.linalg.norm(K.positions(robot, np.zeros(24), held_out.q) - held_out.points_mm, axis=1)
