@@ -1,0 +1,151 @@
+"""Every model's export equals the calibration: URDF read by yourdfpy, MJCF by MuJoCo, TOML by calsim's loader."""
+
+import io
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+import yourdfpy
+
+from calsim.models.calibrated import arm_of_robot, arm_toml
+from calsim.models.error_sets import make_world
+from calsim.models.exceptions import InputError
+from calsim.models.mjcf_export import arm_xml
+from calsim.models.robot import load_robot, parse_robot
+from calsim.models.urdf import arm_urdf
+from calsim.optim.calibration import calibrate
+from calsim.optim.exported import exported_arm, minimum_norm
+from calsim.optim.idmodels import MODELS
+from calsim.sim.campaign import simulate
+from calsim.sim.compliance import KR10
+from calsim.sim.joint_effects import JointEffects
+from calsim.sim.noise import IsotropicNoise
+
+OFF_AXIS = (30.0, 20.0, 100.0)
+ESTIMATES = [(), ("base", "tool")]
+
+
+def _data(compliance=False, tool=OFF_AXIS):
+    arm = load_robot("kr10-paper").with_tool(tool)
+    world = make_world("realistic", arm, seed=0)
+    effects = JointEffects(compliance=replace(KR10, payload_kg=10.0)) if compliance else None
+    return arm, simulate(world, n_poses=25, noise=IsotropicNoise(0.01), seed=1, effects=effects)
+
+
+def _held_out(arm, n=15):
+    return np.random.default_rng(5).uniform(arm.limits[:, 0], arm.limits[:, 1], (n, arm.n_joints))
+
+
+def _urdf_points(text, q):
+    urdf = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=True, load_meshes=False)
+    out = []
+    for row in q:
+        urdf.update_cfg(row)
+        out.append(urdf.get_transform("tool0", "world")[:3, 3] * 1000.0)
+    return np.array(out)
+
+
+def _mjcf_points(text, q):
+    model = mujoco.MjModel.from_xml_string(text)
+    data = mujoco.MjData(model)
+    out = []
+    for row in q:
+        data.qpos[:] = row
+        mujoco.mj_kinematics(model, data)
+        out.append(data.site("target").xpos * 1000.0)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("estimate", ESTIMATES, ids=["frames-known", "base-tool-estimated"])
+@pytest.mark.parametrize("model", list(MODELS))
+def test_every_geometric_models_export_equals_the_calibration(model, estimate):
+    arm, data = _data()
+    cal = calibrate(arm, data, method="lm", model=model, estimate=estimate)
+    exported, kept = exported_arm(cal)
+    q = _held_out(arm)
+    raw, _ = exported_arm(cal, minimum=False)
+    expected = cal.predict(np.degrees(q))
+    np.testing.assert_allclose(raw.positions(q), expected, rtol=0, atol=1e-9)  # the arm as identified is the calibration
+    assert kept.kept_mm < 1e-9  # the minimum-norm solution keeps the identification poses' predictions
+    target = exported.positions(q)
+    np.testing.assert_allclose(_urdf_points(arm_urdf(exported), q), target, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(_mjcf_points(arm_xml(exported), q), target, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(arm_of_robot(parse_robot(arm_toml(exported))).positions(q), target, rtol=0, atol=1e-9)
+    assert np.abs(target - expected).max() < 1e-6  # held out: only second-order effects of the removed directions
+
+
+@pytest.mark.parametrize("estimate", ESTIMATES, ids=["frames-known", "base-tool-estimated"])
+@pytest.mark.parametrize("model", [f"{m}+compliance" for m in MODELS])
+def test_compliance_models_export_to_toml_exactly_and_to_mjcf_as_joint_stiffness(model, estimate):
+    arm, data = _data(compliance=True)
+    cal = calibrate(arm, data, method="lm", model=model, estimate=estimate)
+    exported, kept = exported_arm(cal)
+    q = _held_out(arm, 6)
+    expected = cal.predict(np.degrees(q))
+    assert kept.kept_mm < 1e-9
+    np.testing.assert_allclose(exported.positions(q), expected, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(arm_of_robot(parse_robot(arm_toml(exported))).positions(q), exported.positions(q), rtol=0, atol=1e-9)
+    with pytest.raises(InputError, match="URDF cannot express the joint compliance"):
+        arm_urdf(exported)
+    # MuJoCo's own static equilibrium with the exported stiffness, masses and gravity
+    model_ = mujoco.MjModel.from_xml_string(arm_xml(exported))
+    model_.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    d = mujoco.MjData(model_)
+    soft = np.flatnonzero(model_.jnt_stiffness > 0)
+    assert soft.size >= 3
+
+    def residual(v):
+        d.qpos[:], d.qvel[:], d.qacc[:] = v, 0.0, 0.0
+        mujoco.mj_inverse(model_, d)
+        return d.qfrc_inverse[soft].copy()
+
+    got = []
+    for row in q:
+        model_.qpos_spring[:] = row
+        x = row.copy()
+        for _ in range(20):
+            r = residual(x)
+            jac = np.empty((soft.size, soft.size))
+            for k, j in enumerate(soft):
+                step = x.copy()
+                step[j] += 1e-6
+                jac[:, k] = (residual(step) - r) / 1e-6
+            dx = np.linalg.solve(jac, r)
+            x[soft] -= dx
+            if np.abs(dx).max() < 1e-13:
+                break
+        d.qpos[:] = x
+        mujoco.mj_kinematics(model_, d)
+        got.append(d.site("target").xpos * 1000.0)
+    sag = np.abs(exported.rigid().positions(q) - expected).max()
+    assert sag > 0.3  # the compliance matters here
+    # exact equilibrium on the calibrated geometry vs the identified first-order model: second order in the sag
+    np.testing.assert_allclose(np.array(got), expected, rtol=0, atol=2e-3)
+
+
+def test_minimum_norm_puts_undetermined_directions_at_nominal():
+    arm, data = _data(tool=(0.0, 0.0, 0.0))  # target on the J6 axis: dalpha6, dtheta6 undetermined
+    cal = calibrate(arm, data, method="lm")
+    x = cal.x.copy()
+    names = cal.problem.names
+    x[names.index("dalpha6")], x[names.index("dtheta6")] = 0.05, -0.007  # where a swarm may end (the box's edge)
+    best = minimum_norm(cal.problem, x)
+    assert best.kept_mm < 1e-9
+    assert best.x[names.index("dalpha6")] == 0.0  # no effect on the point at any x: nominal
+    # (dtheta6 stays: at the identified x, da6 != 0 puts the point off the J6 axis, so the data see it, weakly)
+    # dd2 / dd3 (parallel axes): the identified sum is kept, split evenly in the scaled metric
+    i2, i3 = names.index("dd2"), names.index("dd3")
+    assert best.x[i2] + best.x[i3] == pytest.approx(x[i2] + x[i3], abs=2e-3)
+    assert abs(best.x[i2] - best.x[i3]) < 0.5 * abs(x[i2] - x[i3])
+
+
+def test_calibrated_toml_names_the_undetermined_directions_and_loads():
+    arm, data = _data()
+    cal = calibrate(arm, data, method="lm", model="dh-hayati", estimate=("base",))
+    exported, _ = exported_arm(cal)
+    text = arm_toml(exported)
+    assert "[calibration]" in text and "base_placement" in text
+    assert all(name in text for name in cal.identifiability.dependent)
+    robot = parse_robot(text)
+    assert robot.calibration is not None and robot.name == "kr10-paper-calibrated"
