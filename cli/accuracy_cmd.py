@@ -1,0 +1,69 @@
+"""``calsim accuracy``: the ISO 9283-style accuracy test in the simulated world (optim/studies/accuracy.py)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from calsim.models import outputs
+from calsim.models.dataset import atomic_write_texts
+from calsim.models.exceptions import InputError
+from calsim.models.robot import DEFAULT_ROBOT
+
+from . import options
+from .app import app
+
+
+def table(doc: dict) -> str:
+    """Markdown: AP / RP per point and set, mm."""
+    n = len(doc["points_mm"])
+    lines = ["| commands | " + " | ".join(f"AP{i + 1}" for i in range(n)) + " | AP mean | RP max |", "|---" * (n + 3) + "|"]
+    for name, s in doc["sets"].items():
+        lines.append(f"| {name} | " + " | ".join(f"{p['AP_mm']:.3f}" for p in s["per_point"]) + f" | {s['AP_mean_mm']:.3f} | {s['RP_max_mm']:.3f} |")
+    return "\n".join(lines)
+
+
+@app.command()
+def accuracy(
+    out: Annotated[Path, typer.Option("--out", help="JSON file of the test (per point AP / RP, the attained points).")],
+    robot: Annotated[str, typer.Option(help="Preset name or robot TOML (with masses for compliance).")] = DEFAULT_ROBOT,
+    errors: Annotated[str, typer.Option(help="Error set of the world.")] = "realistic",
+    payload_kg: Annotated[float, typer.Option(help="Payload of the kr10 joint compliance, kg (negative: a rigid world).")] = 10.0,
+    encoder_step_deg: Annotated[float, typer.Option(help="Encoder resolution, deg.")] = 0.001,
+    backlash_deg: Annotated[float, typer.Option(help="Backlash of every joint, deg.")] = 0.001,
+    model: Annotated[str, typer.Option(help="Identification model.")] = "joint-frames+compliance",
+    poses: Annotated[int, typer.Option(help="Identification poses.")] = 50,
+    cycles: Annotated[int, typer.Option(help="Cycles per point (ISO 9283: 30).")] = 30,
+    targets: Annotated[Optional[Path], typer.Option(help="Your own x_mm,y_mm,z_mm points instead of the ISO cube's five.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the world's errors, poses, noise and the cycles.")] = 0,
+) -> None:
+    """Simulate, calibrate, then AP / RP before calibration, with the calibrated geometry and with full compensation."""
+    from calsim.models.error_sets import make_world
+    from calsim.models.robot import load_robot
+    from calsim.optim.studies.accuracy import calibrated_world_test
+    from calsim.sim.compliance import KR10
+    from calsim.sim.joint_effects import JointEffects
+
+    from .compensate_cmd import read_targets
+
+    if cycles < 2 or poses < 1:
+        raise InputError("--cycles must be at least 2 and --poses at least 1")
+    outputs.check_outputs([("--out", out)], ([("--targets", targets)] if targets else []) + options.robot_inputs(robot))
+    arm = load_robot(robot)
+    points = None
+    if targets is not None:
+        points, _ = read_targets(targets, arm.n_joints)
+        if points is None:
+            raise InputError(f"{targets}: needs x_mm,y_mm,z_mm columns")
+    world = make_world(errors, arm, seed=seed)
+    effects = JointEffects(encoder_step_deg, backlash_deg, None if payload_kg < 0 else replace(KR10, payload_kg=payload_kg))
+    doc, _ = calibrated_world_test(arm, world, effects, model=model, poses=poses, seed=seed, points_mm=points, cycles=cycles)
+    doc["world"] = {"errors": errors, "seed": seed, "effects": effects.describe()}
+    atomic_write_texts({out: json.dumps(doc, indent=2) + "\n"})
+    typer.echo(table(doc))
+    typer.echo(f"calibration: held-out mean {doc['held_out_mean_mm']:.4f} mm, predicted {doc['predicted_held_out_mm']:.4f} mm; "
+               f"compensated AP mean / predicted = {doc['compensated_AP_over_predicted']:.2f}; wrote {out}")
