@@ -40,11 +40,13 @@ def accuracy(
     cycles: Annotated[int, typer.Option(help="Cycles per point (ISO 9283: 30).")] = 30,
     targets: Annotated[Optional[Path], typer.Option(help="Your own x_mm,y_mm,z_mm points instead of the ISO cube's five.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the world's errors, poses, noise and the cycles.")] = 0,
+    rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording: the cube, the commanded and attained points, the arm.")] = None,
 ) -> None:
     """Simulate, calibrate, then AP / RP before calibration, with the calibrated geometry and with full compensation."""
     from calsim.models.error_sets import make_world
     from calsim.models.robot import load_robot
-    from calsim.optim.studies.accuracy import calibrated_world_test
+    from calsim.optim.exported import exported_arm
+    from calsim.optim.studies.accuracy import CUBE_CENTRE_MM, CUBE_SIDE_MM, calibrated_world_test
     from calsim.sim.compliance import KR10
     from calsim.sim.joint_effects import JointEffects
 
@@ -52,7 +54,7 @@ def accuracy(
 
     if cycles < 2 or poses < 1:
         raise InputError("--cycles must be at least 2 and --poses at least 1")
-    outputs.check_outputs([("--out", out)], ([("--targets", targets)] if targets else []) + options.robot_inputs(robot))
+    outputs.check_outputs([("--out", out), ("--rrd", rrd)], ([("--targets", targets)] if targets else []) + options.robot_inputs(robot))
     arm = load_robot(robot)
     points = None
     if targets is not None:
@@ -61,9 +63,16 @@ def accuracy(
             raise InputError(f"{targets}: needs x_mm,y_mm,z_mm columns")
     world = make_world(errors, arm, seed=seed)
     effects = JointEffects(encoder_step_deg, backlash_deg, None if payload_kg < 0 else replace(KR10, payload_kg=payload_kg))
-    doc, _ = calibrated_world_test(arm, world, effects, model=model, poses=poses, seed=seed, points_mm=points, cycles=cycles)
+    doc, cal = calibrated_world_test(arm, world, effects, model=model, poses=poses, seed=seed, points_mm=points, cycles=cycles)
     doc["world"] = {"errors": errors, "seed": seed, "effects": effects.describe()}
+    if points is None:
+        doc["cube"] = {"centre_mm": list(CUBE_CENTRE_MM), "side_mm": CUBE_SIDE_MM}
+    text = table(doc)
+    if rrd is not None:
+        from .accuracy_recording import write_accuracy_recording
+
+        write_accuracy_recording(rrd, doc, text, exported_arm(cal)[0], None if points is not None else (CUBE_CENTRE_MM, CUBE_SIDE_MM))
     atomic_write_texts({out: json.dumps(doc, indent=2) + "\n"})
-    typer.echo(table(doc))
+    typer.echo(text)
     typer.echo(f"calibration: held-out mean {doc['held_out_mean_mm']:.4f} mm, predicted {doc['predicted_held_out_mm']:.4f} mm; "
                f"compensated AP mean / predicted = {doc['compensated_AP_over_predicted']:.2f}; wrote {out}")

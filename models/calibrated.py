@@ -216,7 +216,8 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
     ]
     if arm.not_determined:
         header.append(
-            "# Not determined by the data (exported at the minimum-norm solution: nominal along these directions): "
+            "# Not determined by the data (dependent at the nominal geometry; the file holds the minimum-norm solution, "
+            "so no component along what the data cannot see): "
             + ", ".join(arm.not_determined)
         )
     header += [f"# {line}" for line in notes]

@@ -9,7 +9,9 @@ standard DH link T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i); ``"modified"`` (
 T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i), i.e. a row's ``a_mm`` / ``alpha_deg`` are
 those of the link before the joint. Optional per-joint ``mass_kg`` and ``com_mm`` (centre of mass
 of the link moved by the joint, in its DH frame i) describe the mass model (models/masses.py).
-Unknown keys anywhere are an error.
+A calibrated robot file (``calibrated.toml``) may add a ``[calibration]`` table: the terms a DH
+table cannot hold (estimated base, per-frame placements, compliance); models/calibrated.py reads
+and documents it, ``Robot.calibration`` keeps it. Unknown keys anywhere are an error.
 """
 
 from __future__ import annotations

@@ -48,6 +48,8 @@ class World:
     placements: np.ndarray  # (J, 6) placement error of DH frame i (row i-1), same units
 
     def __post_init__(self):
+        if self.robot.calibration is not None:
+            raise InputError(f"robot {self.robot.name} carries a [calibration] table the simulated world does not read; simulate from the nominal robot")
         j = self.robot.n_joints
         object.__setattr__(self, "dh_errors", _frozen(self.dh_errors, (j, 4), "dh_errors"))
         object.__setattr__(self, "base", _frozen(self.base, (6,), "base"))

@@ -58,6 +58,9 @@ class Problem:
         """
         if dataset.n_joints != robot.n_joints:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {robot.name} has {robot.n_joints}")
+        if robot.calibration is not None:
+            raise InputError(f"robot {robot.name} carries a [calibration] table (base, frame placements, compliance) that no "
+                             "identification model reads; calibrate from the nominal robot (its result exports the whole arm)")
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
         if dataset.targets_mm is not None and model.name != "dh":

@@ -45,7 +45,7 @@ def test_the_cli_gives_the_api_document_bit_for_bit(cli, tmp_path):
     cal = calibrate(robot, read_dataset(m), method="lm", seed=0, validation=read_dataset(v))
     from_api = json.loads(json.dumps(cal.document))
     extra = set(from_cli) - set(from_api)
-    assert extra == {"dataset", "robot", "robot_name", "tool_offset_mm"}  # what the command adds: where the data and robot came from
+    assert extra == {"dataset", "robot", "robot_name", "tool_offset_mm", "calibrated_arm"}  # what the command adds: where the data and robot came from, the exported arm
     assert {k: from_cli[k] for k in from_api if k not in TIMING_KEYS} == {k: v for k, v in from_api.items() if k not in TIMING_KEYS}
     assert np.array_equal(np.array(from_cli["error_table"]), cal.document["error_table"])
     assert make_error_table("table2", 6).shape == (6, 4)

@@ -157,7 +157,8 @@ CASES = [
     (["study", "--tool-offsets", "0,0,0;0,0,1e300", "--out", "st"], "tool offset must lie within 100000 mm"),
     (["run", "--out", "r", "--targets", "0,0,0;0,0,1e300"], "each --targets entry must lie within"),
     (["run", "--out", "r", "--model", "nope"], "unknown model 'nope'"),
-    (["run", "--out", "r", "--model", "joint-frames", "--export-urdf", "a.urdf"], "model 'joint-frames' is not one"),
+    (["run", "--out", "r", "--model", "joint-frames+compliance", "--export-urdf", "a.urdf"], "URDF cannot express the joint compliance"),
+    (["compensate", "m.csv", "--calibration", "nope.json", "--out", "c.csv"], "no such result file"),
     (["run", "--out", "r", "--model", "dh+compliance", "--payload-kg", "nan"], "--payload-kg must be a finite number"),
     (["run", "--out", "r", "--model", "dh+compliance", "--compliance-joints", "2,x"], "--compliance-joints must be comma-separated"),
 ]
