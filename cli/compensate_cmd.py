@@ -38,10 +38,29 @@ def commands_csv(q_deg: np.ndarray, status) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _arm_of_toml(path: Path, robot: str | None):
+    """The calibrated arm of a calibrated.toml. Its DH rows are the calibrated ones; the nominal model
+    (what the program was written for) is its [calibration] dh_errors away, or ``robot`` when given."""
+    from calsim.models.calibrated import CalibratedArm, arm_of_robot
+    from calsim.models.robot import load_robot
+
+    arm = arm_of_robot(load_robot(str(path)))
+    if robot is None:
+        if load_robot(str(path)).calibration is None:
+            raise InputError(f"{path}: a plain DH robot file does not say which nominal robot it calibrates; give --robot NOMINAL")
+        return arm
+    nominal = load_robot(robot)
+    if nominal.name != arm.nominal.name.removesuffix("-calibrated") or nominal.n_joints != arm.n_joints:
+        raise InputError(f"{path}: is a calibration of robot {arm.nominal.name.removesuffix('-calibrated')!r}, not {nominal.name!r}")
+    rows = arm.nominal.dh + arm.dh_errors
+    return CalibratedArm(nominal.with_tool(arm.nominal.tool), rows - nominal.dh, arm.base, arm.placements, arm.compliance_urad_per_nm,
+                         arm.masses, arm.model, arm.not_determined, arm.name)
+
+
 @app.command()
 def compensate(
     targets: Annotated[Path, typer.Argument(help="CSV of x_mm,y_mm,z_mm targets (optionally q1_deg.. nominal solutions), or of q1_deg.. nominal joint targets (a program).")],
-    calibration: Annotated[Path, typer.Option("--calibration", help="result.json of calsim calibrate / run.")],
+    calibration: Annotated[Path, typer.Option("--calibration", help="result.json of calsim calibrate / run, or its calibrated.toml.")],
     out: Annotated[Path, typer.Option("--out", help="Commands CSV to write: q1_deg..qJ_deg,status, same row order.")],
     robot: Annotated[Optional[str], typer.Option(help="The nominal robot (default: the result's); must be the one it was identified on.")] = None,
 ) -> None:
@@ -52,10 +71,13 @@ def compensate(
     from . import options
 
     outputs.check_outputs([("--out", out)], [("TARGETS", targets), ("--calibration", calibration)] + options.robot_inputs(robot))
-    doc = read_result(calibration)
-    arm = arm_for_result(doc, robot_for_result(doc, robot, calibration), calibration)
-    if "calibrated_arm" not in doc:
-        raise InputError(f"{calibration}: has no calibrated_arm (written by calsim calibrate / run of this version); calibrate again")
+    if calibration.suffix == ".toml":
+        arm = _arm_of_toml(calibration, robot)
+    else:
+        doc = read_result(calibration)
+        if "calibrated_arm" not in doc:
+            raise InputError(f"{calibration}: has no calibrated_arm (written by calsim calibrate / run of this version); calibrate again")
+        arm = arm_for_result(doc, robot_for_result(doc, robot, calibration), calibration)
     xyz, q_deg = read_targets(targets, arm.n_joints)
     if q_deg is not None:
         lower, upper = np.degrees(arm.nominal.limits.T)

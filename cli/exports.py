@@ -55,13 +55,16 @@ def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = Non
     from calsim.models.urdf import arm_urdf
 
     doc = calibration.document
-    if calibration.problem.frames.plate:
-        return {}  # the plate's placement has no single tool; its result stays in result.json
-    arm, kept = calibrated_arm_of(calibration)
-    doc["calibrated_arm"] = {**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}
+    notes = ()
+    if calibration.problem.frames.plate:  # several targets: no single tool; the DH part, and result.json for the plate
+        arm = CalibratedArm(calibration.problem.robot, np.asarray(doc["error_table"], float), not_determined=tuple(doc.get("not_identified", ())))
+        notes = ("The estimated placement of the target plate (result.json frames.tool: offsets_mm) is not part of a robot file.",)
+    else:
+        arm, kept = calibrated_arm_of(calibration)
+        doc["calibrated_arm"] = {**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}
     files = {}
     if toml is not None:
-        files[Path(toml)] = arm_toml(arm)
+        files[Path(toml)] = arm_toml(arm, notes)
     if mjcf is not None:
         files[Path(mjcf)] = arm_mjcf(arm)
     if urdf is not None:

@@ -63,6 +63,11 @@ def test_compensate_command_writes_commands_and_refuses_bad_input(cli, tmp_path)
     program = tmp_path / "program.csv"
     program.write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg\n10,-80,80,20,30,40\n")
     assert cli("compensate", program, "--calibration", folder / "result.json", "--out", tmp_path / "p.csv").code == 0
+    res = cli("compensate", program, "--calibration", folder / "calibrated.toml", "--out", tmp_path / "t.csv")
+    assert res.code == 2 and "give --robot NOMINAL" in res.err  # a plain DH table names no nominal robot
+    assert cli("compensate", program, "--calibration", folder / "calibrated.toml", "--robot", "kr10-paper", "--out", tmp_path / "t.csv").code == 0
+    read = lambda p: np.array([[float(v) for v in line.split(",")[:-1]] for line in p.read_text().splitlines()[1:]])
+    np.testing.assert_allclose(read(tmp_path / "t.csv"), read(tmp_path / "p.csv"), atol=1e-8)  # the robot file is the same arm
     bad = [("x_mm,y_mm,z_mm\n900,nan,600\n", "not a finite number"), ("q1_deg,q2_deg\n1,2\n", "2 joint columns")]
     for text, message in bad:
         targets.write_text(text)

@@ -35,9 +35,10 @@ def test_run_with_joint_frames_reaches_its_floor_on_a_realistic_world(cli, joint
     assert json.loads((tmp_path / "dh" / "result.json").read_text())["validation"]["truth"]["mean_mm"] > 5 * truth
 
 
-def test_run_writes_no_robot_file_for_a_model_that_is_no_dh_table(joint_frames_run):
+def test_run_writes_the_robot_file_of_a_joint_frames_model(joint_frames_run):
     folder, _ = joint_frames_run
-    assert sorted(p.name for p in folder.iterdir()) == ["measurements.csv", "measurements.json", "result.json", "run.rrd", "validation.csv", "validation.json"]
+    assert sorted(p.name for p in folder.iterdir()) == ["calibrated.toml", "measurements.csv", "measurements.json", "result.json", "run.rrd", "validation.csv", "validation.json"]
+    assert "frame_placements" in (folder / "calibrated.toml").read_text()  # what a DH table cannot hold
 
 
 def test_run_with_dh_hayati_on_the_default_case(cli, tmp_path):
@@ -45,10 +46,10 @@ def test_run_with_dh_hayati_on_the_default_case(cli, tmp_path):
     res = cli("run", "--model", "dh-hayati", "--out", out)
     assert res.code == 0, res.err
     doc = json.loads((out / "result.json").read_text())
-    assert doc["model"] == "dh-hayati" and doc["method"] == "pso-aco" and not (out / "calibrated.toml").exists()
+    assert doc["model"] == "dh-hayati" and doc["method"] == "pso-aco" and (out / "calibrated.toml").exists()
     assert doc["validation"]["truth"]["mean_mm"] < 0.05 * 22.0  # the nominal arm is off by ~22 mm on the held-out poses
     closing = res.out.strip().splitlines()[-2]
-    assert "calibrated dh-hayati model is in result.json" in closing and "calibrated.toml" not in closing
+    assert "calibrated.toml" in closing
     assert "model dh-hayati" in res.out.splitlines()[0]
 
 
