@@ -91,3 +91,15 @@ def test_accuracy_command_reports_iso_figures(cli, tmp_path):
     sets = doc["sets"]
     assert sets["compensated"]["AP_mean_mm"] < 0.3 * sets["nominal"]["AP_mean_mm"]  # rigid realistic world: 0.15 -> 0.03 mm (3 cycles)
     assert len(sets["nominal"]["per_point"]) == 5 and "| compensated |" in res.out
+
+
+@pytest.mark.slow
+def test_compensated_accuracy_reaches_the_calibrations_predicted_error(cli, tmp_path):
+    """The issue's target: realistic + kr10 compliance + 10 kg world, compensated AP within 1.2x the predicted held-out error."""
+    out, rrd = tmp_path / "acc.json", tmp_path / "acc.rrd"
+    res = cli("accuracy", "--out", out, "--rrd", rrd)
+    assert res.code == 0, res.err
+    doc = json.loads(out.read_text())
+    assert doc["sets"]["nominal"]["AP_mean_mm"] > 0.4  # about 0.5 mm and more before calibration
+    assert doc["compensated_AP_over_predicted"] <= 1.2
+    assert rrd.stat().st_size > 0

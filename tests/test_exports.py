@@ -149,3 +149,29 @@ def test_calibrated_toml_names_the_undetermined_directions_and_loads():
     assert all(name in text for name in cal.identifiability.dependent)
     robot = parse_robot(text)
     assert robot.calibration is not None and robot.name == "kr10-paper-calibrated"
+
+
+def test_a_calibrated_file_with_a_calibration_table_is_refused_as_a_nominal_robot(cli, tmp_path):
+    arm, data = _data()
+    cal = calibrate(arm, data, method="lm", model="joint-frames")
+    path = tmp_path / "cal.toml"
+    path.write_text(arm_toml(exported_arm(cal)[0]))
+    from calsim.models.dataset import write_dataset
+
+    write_dataset(tmp_path / "m.csv", data)
+    res = cli("calibrate", tmp_path / "m.csv", "--robot", path, "--method", "lm", "--out", tmp_path / "r.json", "--quiet")
+    assert res.code == 2 and "[calibration] table" in res.err and len(res.err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.json").exists()
+
+
+def test_urdf_has_world_tool0_nominal_limits_and_nonzero_drive_limits():
+    arm, data = _data()
+    cal = calibrate(arm, data, method="lm", estimate=("base", "tool"))
+    urdf = yourdfpy.URDF.load(io.StringIO(arm_urdf(exported_arm(cal)[0])), build_scene_graph=True, load_meshes=False)
+    assert urdf.base_link == "world" and "tool0" in urdf.link_map and urdf.robot.name == "kr10-paper-calibrated"
+    joints = [urdf.joint_map[name] for name in urdf.actuated_joint_names]
+    np.testing.assert_array_equal([[j.limit.lower, j.limit.upper] for j in joints], arm.limits)
+    assert all(j.limit.velocity > 0 and j.limit.effort > 0 for j in joints)
+    assert all(urdf.link_map[f"link_{i}"].visuals for i in range(1, 7))
+    base = urdf.get_transform("base_link", "world")
+    assert np.abs(base[:3, 3]).max() > 0 or not np.allclose(base[:3, :3], np.eye(3))  # the estimated base is in the file
