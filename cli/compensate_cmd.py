@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -41,7 +42,7 @@ def commands_csv(q_deg: np.ndarray, status) -> str:
 def _arm_of_toml(path: Path, robot: str | None):
     """The calibrated arm of a calibrated.toml. Its DH rows are the calibrated ones; the nominal model
     (what the program was written for) is its [calibration] dh_errors away, or ``robot`` when given."""
-    from calsim.models.calibrated import CalibratedArm, arm_of_robot
+    from calsim.models.calibrated import arm_of_robot
     from calsim.models.robot import load_robot
 
     arm = arm_of_robot(load_robot(str(path)))
@@ -53,8 +54,7 @@ def _arm_of_toml(path: Path, robot: str | None):
     if nominal.name != arm.nominal.name.removesuffix("-calibrated") or nominal.n_joints != arm.n_joints:
         raise InputError(f"{path}: is a calibration of robot {arm.nominal.name.removesuffix('-calibrated')!r}, not {nominal.name!r}")
     rows = arm.nominal.dh + arm.dh_errors
-    return CalibratedArm(nominal.with_tool(arm.nominal.tool), rows - nominal.dh, arm.base, arm.placements, arm.compliance_urad_per_nm,
-                         arm.masses, arm.model, arm.not_determined, arm.name)
+    return replace(arm, nominal=nominal.with_tool(arm.nominal.tool), dh_errors=rows - nominal.dh)
 
 
 @app.command()

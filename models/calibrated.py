@@ -20,6 +20,8 @@ hold goes in an optional ``[calibration]`` table, written only when needed:
     model = "joint-frames+compliance"          # what was identified (information)
     dh_errors = [[da_mm, dalpha_deg, dtheta_deg, dd_mm], ...]   # already in the rows; rows - these = nominal
     base_placement = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg] # E(b)
+    registration = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]   # the nominal base in the measurement frame (part of E(b))
+    gravity = [gx, gy, gz]                     # unit direction of gravity in the measurement frame
     frame_placements = [[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], ...]   # E(p_i), one per joint
     compliance_urad_per_nm = [c_1, ..., c_J]   # 0: rigid
     link_mass_kg = [...]; link_com_mm = [[...], ...]; payload_kg = ...; payload_com_mm = [...]
@@ -41,7 +43,7 @@ from .robot import Joint, Robot
 
 C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmodels/compliance.py
 _BLOCK_KEYS = (
-    "model", "dh_errors", "base_placement", "frame_placements", "compliance_urad_per_nm",
+    "model", "dh_errors", "base_placement", "registration", "gravity", "frame_placements", "compliance_urad_per_nm",
     "link_mass_kg", "link_com_mm", "payload_kg", "payload_com_mm", "not_determined",
 )
 
@@ -59,7 +61,8 @@ class CalibratedArm:
     model: str = "dh"
     not_determined: tuple[str, ...] = ()
     name: str = ""
-    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction, base frame (masses.py)
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction in the measurement frame (masses.py)
+    registration: np.ndarray = None  # (6,) the nominal robot base in the measurement frame (the --estimate base block); part of ``base``
 
     def __post_init__(self):
         j = self.nominal.n_joints
@@ -67,6 +70,7 @@ class CalibratedArm:
         set_(self, "dh_errors", _array(self.dh_errors, (j, 4), "dh_errors"))
         set_(self, "base", _array(np.zeros(6) if self.base is None else self.base, (6,), "base"))
         set_(self, "placements", _array(np.zeros((j, 6)) if self.placements is None else self.placements, (j, 6), "placements"))
+        set_(self, "registration", _array(np.zeros(6) if self.registration is None else self.registration, (6,), "registration"))
         if self.compliance_urad_per_nm is not None:
             set_(self, "compliance_urad_per_nm", _array(self.compliance_urad_per_nm, (j,), "compliance"))
             if self.masses is None:
@@ -136,6 +140,8 @@ class CalibratedArm:
             "dh_errors": self.dh_errors.tolist(),
             "base": self.base.tolist(),
             "placements": self.placements.tolist(),
+            "registration": self.registration.tolist(),
+            "gravity": np.asarray(self.gravity, float).tolist(),
             "not_determined": list(self.not_determined),
         }
         if self.compliance_urad_per_nm is not None:
@@ -167,6 +173,7 @@ def arm_from_description(nominal: Robot, doc, where: str = "result.json") -> Cal
             np.asarray(doc["placements"], float),
             None if "compliance_urad_per_nm" not in doc else np.asarray(doc["compliance_urad_per_nm"], float),
             masses, str(doc.get("model", "dh")), tuple(doc.get("not_determined", ())), str(doc.get("name", "")),
+            np.asarray(doc.get("gravity", [0.0, 0.0, -1.0]), float), np.asarray(doc.get("registration", np.zeros(6)), float),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: calibrated_arm is incomplete or malformed ({exc})") from None
@@ -227,6 +234,8 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
     lines = ["", "[calibration]", f"model = {json.dumps(arm.model)}"]
     lines.append("dh_errors = [" + ", ".join(_vector([r[0], math.degrees(r[1]), math.degrees(r[2]), r[3]]) for r in arm.dh_errors) + "]")
     lines.append(f"base_placement = {_vector(_deg_placement(arm.base))}")
+    lines.append(f"registration = {_vector(_deg_placement(arm.registration))}")
+    lines.append(f"gravity = {_vector(arm.gravity)}")
     lines.append("frame_placements = [" + ", ".join(_vector(_deg_placement(p)) for p in arm.placements) + "]")
     if arm.compliance_urad_per_nm is not None:
         m = arm.masses
@@ -269,9 +278,11 @@ def parse_block(table, rows: Robot, source: str) -> dict:
     dh = matrix("dh_errors", (j, 4), np.zeros((j, 4)))
     dh[:, 1:3] = np.radians(dh[:, 1:3])
     base = matrix("base_placement", (6,), np.zeros(6))
+    registration = matrix("registration", (6,), np.zeros(6))
     places = matrix("frame_placements", (j, 6), np.zeros((j, 6)))
-    base[3:], places[:, 3:] = np.radians(base[3:]), np.radians(places[:, 3:])
-    out = {"model": str(table.get("model", "dh")), "dh_errors": dh, "base": base, "placements": places,
+    base[3:], registration[3:], places[:, 3:] = np.radians(base[3:]), np.radians(registration[3:]), np.radians(places[:, 3:])
+    out = {"model": str(table.get("model", "dh")), "dh_errors": dh, "base": base, "placements": places, "registration": registration,
+           "gravity": matrix("gravity", (3,), [0.0, 0.0, -1.0]),
            "not_determined": tuple(str(v) for v in table.get("not_determined", ()))}
     if "compliance_urad_per_nm" in table:
         out["compliance"] = matrix("compliance_urad_per_nm", (j,), None)
@@ -300,7 +311,7 @@ def arm_of_robot(robot: Robot) -> CalibratedArm:
         masses = MassModel(tuple(block["link_mass_kg"].tolist()), tuple(tuple(c) for c in block["link_com_mm"].tolist()),
                            block["payload_kg"], tuple(block["payload_com_mm"].tolist()))
     return CalibratedArm(nominal, block["dh_errors"], block["base"], block["placements"], block.get("compliance"), masses,
-                         block["model"], block["not_determined"], robot.name)
+                         block["model"], block["not_determined"], robot.name, block["gravity"], block["registration"])
 
 
 __all__ = ["ARM_FORMAT", "CalibratedArm", "arm_from_description", "arm_of_robot", "arm_toml", "calibrated_robot", "calibrated_toml", "parse_block"]

@@ -16,6 +16,7 @@ A compliance is not expressible in URDF: ``urdf_text`` refuses an arm that has o
 
 from __future__ import annotations
 
+from dataclasses import replace
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -118,7 +119,7 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
         table = np.asarray(error_table, dtype=float)
         if table.shape != (robot.n_joints, 4):
             raise InputError(f"error table must be {robot.n_joints} rows of 4 numbers for robot {robot.name}")
-        arm = CalibratedArm(arm.nominal, arm.dh_errors + table, arm.base, arm.placements, arm.compliance_urad_per_nm, arm.masses, arm.model, arm.not_determined, arm.name)
+        arm = replace(arm, dh_errors=arm.dh_errors + table)
     return arm_urdf(arm, name=name or robot.name)
 
 

@@ -44,15 +44,10 @@ class Commands:
 
 
 def nominal_arm(calibrated: CalibratedArm) -> CalibratedArm:
-    """The nominal robot placed where the calibration put its base (its frame 0), rigid, no errors."""
-    from calsim.models.transforms import placement
-
+    """The nominal robot, rigid and without errors, at the calibration's registration (the estimated base
+    block: so targets share the measurement frame); a model's own base error (joint-frames' f0) is not nominal."""
     j = calibrated.n_joints
-    outer = placement(calibrated.base)  # the measurement frame's base; the nominal model has no frame errors of its own
-    from calsim.models.transforms import rotation_angles
-
-    base = np.concatenate([outer[:3, 3], rotation_angles(outer[:3, :3])])
-    return CalibratedArm(calibrated.nominal, np.zeros((j, 4)), base, np.zeros((j, 6)), name=calibrated.nominal.name)
+    return CalibratedArm(calibrated.nominal, np.zeros((j, 4)), calibrated.registration, np.zeros((j, 6)), name=calibrated.nominal.name)
 
 
 def flange_poses(arm: CalibratedArm, q_rad) -> tuple[np.ndarray, np.ndarray]:

@@ -77,6 +77,7 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
     model = problem.model
     terms = model.world_terms(problem.model_part(x))
     base = placement(terms["base"])
+    registration = np.zeros(6)
     frames = problem.frames
     nominal = problem.robot
     if frames.n_extra:
@@ -88,6 +89,7 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
         outer = np.eye(4)
         outer[:3, :3], outer[:3, 3] = rot, trans
         base = outer @ base
+        registration = np.concatenate([outer[:3, 3], rotation_angles(outer[:3, :3])])
         nominal = nominal.with_tool(tool)
     gravity = (base @ np.linalg.inv(placement(terms["base"])))[:3, :3] @ np.array([0.0, 0.0, -1.0])  # the base frame's -z, measurement frame
     base6 = np.concatenate([base[:3, 3], rotation_angles(base[:3, :3])])
@@ -95,7 +97,7 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
     if hasattr(model, "compliance") and hasattr(model, "masses"):
         compliance, masses = model.compliance(problem.model_part(x)), model.masses
     return CalibratedArm(nominal, terms["dh_errors"], base6, terms["placements"], compliance, masses, model.name,
-                         tuple(not_determined), name, gravity)
+                         tuple(not_determined), name, gravity, registration)
 
 
 def exported_arm(calibration, *, minimum: bool = True) -> tuple[CalibratedArm, MinimumNorm | None]:

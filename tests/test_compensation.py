@@ -28,6 +28,7 @@ def test_program_form_gives_the_nominal_flange_pose_on_the_calibrated_arm():
     np.testing.assert_allclose(got_p, want_p, atol=1e-6)
     np.testing.assert_allclose(got_r, want_r, atol=1e-9)
     assert np.abs(arm.positions(q) - want_p).max() > 0.5  # without compensation the arm misses
+    assert not nominal_arm(arm).base.any()  # the arm's own base error is calibration, not nominal (no registration here)
 
 
 def test_targets_are_reached_and_far_ones_get_a_status():
