@@ -88,18 +88,37 @@ def test_export_mjcf_writes_a_loadable_model(cli, tmp_path):
     assert model.njnt == 6 and model.nsite == 1
 
 
-@pytest.mark.parametrize(
-    "name, poses, noise, seed",
-    [("table2-n20", 20, 0, 0), ("table2-n20-val", 200, 0, 1), ("table2-n20-noise10um", 20, 0.01, 0), ("table2-n20-noise10um-val", 200, 0.01, 1)],
-)
+# The shipped files were written in another environment (other numpy / MuJoCo / compiler builds):
+# their numbers agree to the last digits only. Tolerances: joint angles 1e-12 deg, measured points
+# 1e-9 mm (differences seen between numpy 2.2 / mujoco 3.x and numpy 2.4 / mujoco 4.1: 4.5e-13 mm),
+# six orders below the 0.01 mm noise. Bit-identity is promised within one environment only
+# (test_simulate_is_reproducible_bit_for_bit, test_shipped_commands_are_bit_identical_run_twice).
+SHIPPED_Q_ATOL_DEG = 1e-12
+SHIPPED_POINTS_ATOL_MM = 1e-9
+SHIPPED = [("table2-n20", 20, 0, 0), ("table2-n20-val", 200, 0, 1), ("table2-n20-noise10um", 20, 0.01, 0), ("table2-n20-noise10um-val", 200, 0.01, 1)]
+
+
+@pytest.mark.parametrize("name, poses, noise, seed", SHIPPED)
 def test_shipped_datasets_are_reproduced_by_their_commands(cli, tmp_path, name, poses, noise, seed):
     from pathlib import Path
 
     data = Path(__file__).resolve().parent.parent / "data"
     out = tmp_path / f"{name}.csv"
     assert cli("simulate", "--errors", "table2", "--poses", poses, "--noise-mm", noise, "--seed", seed, "--out", out).code == 0
-    assert out.read_bytes() == (data / f"{name}.csv").read_bytes()
+    made, shipped = read_dataset(out), read_dataset(data / f"{name}.csv")
+    assert out.read_text().splitlines()[0] == (data / f"{name}.csv").read_text().splitlines()[0]
+    assert made.q_deg.shape == shipped.q_deg.shape and made.points_mm.shape == shipped.points_mm.shape
+    np.testing.assert_allclose(made.q_deg, shipped.q_deg, rtol=0, atol=SHIPPED_Q_ATOL_DEG)
+    np.testing.assert_allclose(made.points_mm, shipped.points_mm, rtol=0, atol=SHIPPED_POINTS_ATOL_MM)
     assert json.loads(out.with_suffix(".json").read_text()) == json.loads((data / f"{name}.json").read_text())
+
+
+def test_shipped_commands_are_bit_identical_run_twice(cli, tmp_path):
+    name, poses, noise, seed = SHIPPED[2]
+    for run in ("a", "b"):
+        args = ("simulate", "--errors", "table2", "--poses", poses, "--noise-mm", noise, "--seed", seed)
+        assert cli(*args, "--out", tmp_path / f"{run}.csv").code == 0
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
 
 
 def test_simulate_refuses_given_poses_outside_the_joint_limits(cli, tmp_path):

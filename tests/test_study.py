@@ -23,6 +23,7 @@ from calsim.optim.studies.records import RunRow
 from calsim.optim.studies.results import ResultsFile, encode_row, read_results, read_study_json
 from calsim.optim.studies.spec import build_study, expand
 from calsim.models.exceptions import InputError
+from cross_env import assert_rows_close
 
 SMALL = ["--noise", "0,0.02", "--poses", "10,20", "--methods", "lm,pso", "--runs", "3"]  # 2 x 2 x 2 x 3 = 24 runs
 SUBPROCESS_TIMEOUT_S = 300  # only a guard against a hung child; nothing is timed
@@ -267,4 +268,12 @@ def test_a_study_folder_written_by_the_previous_version_resumes_with_identical_r
     assert res.code == 0, res.err
     kept = (folder / "results.csv").read_text().splitlines(keepends=True)
     assert kept[:6] == lines[:6]  # old rows untouched, byte for byte
-    assert comparable(folder) == comparable(old)  # the redone runs give the old rows again
+    assert_rows_close(comparable(folder), comparable(old))  # the redone runs give the old rows, up to another platform's rounding
+    # within this environment the redone runs are bit-identical to the same study run in one go
+    fresh = tmp_path / "fresh"  # the same study.json, every run done here
+    shutil.copytree(old, fresh)
+    (fresh / "results.csv").write_text(lines[0])
+    assert cli("study", "--out", fresh, "--quiet").code == 0
+    redone = set(comparable(old)) - {line.split(",", 1)[0] for line in lines[1:6]}
+    assert len(redone) == 3
+    assert {k: comparable(folder)[k] for k in redone} == {k: comparable(fresh)[k] for k in redone}

@@ -16,6 +16,7 @@ from calsim.models.world import World
 from calsim.optim.studies import runner
 from calsim.optim.studies.results import read_results
 from calsim.optim.studies.spec import build_study, expand, world_of
+from cross_env import assert_rows_close
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -115,6 +116,12 @@ def test_dh_worlds_resume_with_the_rows_of_the_version_before_worlds(tmp_path, c
     res = cli("study", "--out", folder, "--quiet")
     assert res.code == 0, res.err
     want = {r.run_id: r.timeless() for r in read_results(old)}
-    assert {r.run_id: r.timeless() for r in read_results(folder)} == want
+    got = {r.run_id: r.timeless() for r in read_results(folder)}
+    assert_rows_close(got, want)  # the old rows, up to another platform's rounding (tests/cross_env.py)
+    again = tmp_path / "again"  # within this environment: bit-identical when run twice
+    shutil.copytree(old, again)
+    (again / "results.csv").write_text(lines[0])
+    assert cli("study", "--out", again, "--quiet").code == 0
+    assert {r.run_id: r.timeless() for r in read_results(again)} == got
     assert any(r.mismatch_mm > 0.01 for r in want.values()) and any(r.mismatch_mm < 1e-9 for r in want.values())
     assert np.all([r.param_rms_position_mm > 0 for r in want.values()])
