@@ -21,6 +21,23 @@ FLAGS = (
 )
 
 
+REQUIRE_ENV = "CALSIM_REQUIRE_BROWSER"  # set to 1 by .ci/run, which installs chromium
+
+
+def require_chromium() -> str:
+    """The chromium binary; without one the calling test is skipped with the reason printed
+    (``-rs`` in pyproject's addopts), or fails when $CALSIM_REQUIRE_BROWSER is 1."""
+    import pytest
+
+    found = find_chromium()
+    if found:
+        return found
+    reason = "chromium is not installed (apt-get install chromium; .ci/run installs it and requires this test)"
+    if os.environ.get(REQUIRE_ENV) == "1":
+        pytest.fail(f"{reason}; {REQUIRE_ENV}=1 requires the browser test")
+    pytest.skip(reason)
+
+
 def find_chromium() -> str | None:
     """Debian's /usr/bin/chromium, else a chromium on PATH."""
     for name in ("/usr/bin/chromium", "chromium", "chromium-browser"):

@@ -166,11 +166,12 @@ def test_unknown_model_names_are_input_errors():
 def test_joint_frames_is_the_worlds_chain():
     """With no DH errors, a world of base and frame placements is exactly the joint-frames model at
     x = (b, p_1..p_J): the shared convention (models/world.py, optim/idmodels/joint_frames.py)."""
-    world_module = pytest.importorskip("calsim.models.world", reason="models/world.py comes with the world branch")
+    from calsim.models.world import World
+
     robot = load_robot("kr10r1420").with_tool((20.0, -10.0, 90.0))
     rng = np.random.default_rng(6)
     base, places = rng.uniform(-0.5, 0.5, 6) * [1, 1, 1, 0.01, 0.01, 0.01], rng.uniform(-0.5, 0.5, (6, 6)) * [1, 1, 1, 0.01, 0.01, 0.01]
-    world = world_module.World(robot, np.zeros((6, 4)), base, places)
+    world = World(robot, np.zeros((6, 4)), base, places)
     q = _random_q(robot, 10, rng)
     model = build_model("joint-frames", robot)
     np.testing.assert_allclose(model.positions(np.concatenate([base, places.reshape(-1)]), q), world.target_positions(q), atol=1e-9)

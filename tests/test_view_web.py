@@ -1,6 +1,7 @@
 """`calsim view --web`: the recording served to a real headless Chromium, and the 3-D view drawn.
 
-Needs Debian's chromium (`.ci/run` installs it); without it the test fails, it is never skipped.
+Needs Debian's chromium. Without it the browser test is skipped and says why, unless
+CALSIM_REQUIRE_BROWSER=1 (set by `.ci/run`, which installs chromium): then it fails.
 The last screenshot is kept in test-artefacts/view-web.png (or $CALSIM_TEST_ARTEFACTS).
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from calsim.cli.calibrate_cmd import execute_run
 
-from chromium import Chromium, find_chromium
+from chromium import Chromium, require_chromium
 
 REPO = Path(__file__).resolve().parent.parent
 ARTEFACTS = Path(os.environ.get("CALSIM_TEST_ARTEFACTS", REPO / "test-artefacts"))
@@ -53,8 +54,7 @@ def test_blank_page_is_not_coloured():
 
 
 def test_web_viewer_shows_the_arm(tmp_path):
-    chromium = find_chromium()
-    assert chromium, "chromium is not installed (apt-get install chromium; .ci/run does it)"
+    chromium = require_chromium()
     folder = tmp_path / "run"
     execute_run(folder, quiet=True, echo=False)
     web, grpc = free_port(), free_port()
