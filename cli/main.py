@@ -11,7 +11,7 @@ from typer._click.exceptions import NoArgsIsHelpError
 from calsim.models import outputs
 from calsim.models.exceptions import InputError
 
-from .app import EXIT_INPUT, app
+from .app import EXIT_INPUT, EXIT_NO_COMMAND, app
 
 
 def fail(message: str) -> None:
@@ -53,8 +53,11 @@ def _main(argv: list[str] | None) -> None:
         code = app(args=argv, standalone_mode=False)  # non-standalone: an Exit or Ctrl-C comes back as a code
     except InputError as exc:
         fail(str(exc))
-    except NoArgsIsHelpError as exc:
-        print(exc.format_message())
+    except NoArgsIsHelpError as exc:  # bare `calsim`: the help, then exit 2 as typer does on its own
+        text = exc.format_message()  # empty with rich, which has printed the help on stdout already
+        if text.strip():
+            print(text, file=sys.stderr)
+        raise SystemExit(EXIT_NO_COMMAND) from None
     except typer.Exit as exc:
         raise SystemExit(exc.exit_code) from None
     except typer.Abort:

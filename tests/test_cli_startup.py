@@ -100,3 +100,19 @@ def test_each_command_is_looked_up_in_the_module_that_defines_it():
 def test_a_single_command_module_still_runs_as_a_subcommand(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "calsim.cli.main", "view", str(tmp_path / "none.rrd")], capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.strip() == f"calsim: error: no such recording: {tmp_path / 'none.rrd'}"
+
+
+def test_bare_calsim_prints_the_help_and_exits_2_like_typer():
+    """Issue 17, defect 15: the help, then an UnboundLocalError traceback; now typer's own behaviour."""
+    proc = subprocess.run([sys.executable, "-m", "calsim.cli.main"], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Usage: " in proc.stdout and "simulate" in proc.stdout  # where typer's rich help goes
+    assert "Traceback" not in proc.stderr + proc.stdout and proc.stderr.strip() == ""
+
+
+def test_version_prints_the_installed_version():
+    from importlib.metadata import version
+
+    proc = subprocess.run([sys.executable, "-m", "calsim.cli.main", "--version"], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout == f"calsim {version('calsim')}\n"
+    assert not set(HEAVY) & imported_modules("--version")
