@@ -19,7 +19,7 @@ from calsim.sim.noise import IsotropicNoise
 from . import options
 from .options import ToolFrameOpt
 from .app import app
-from .defaults import DEFAULT_BUDGET, DEFAULT_METHOD, DEFAULT_MODEL, QUIET_HELP
+from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP, QUIET_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
 MethodOpt = Annotated[str, typer.Option(help="Identification method (see `calsim methods`).")]
@@ -129,7 +129,7 @@ def run(
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
     method: MethodOpt = DEFAULT_METHOD,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
-    error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random / realistic error set (default: --seed).")] = None,
+    error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,
     error_angle_rad: Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
@@ -159,7 +159,7 @@ def run(
 
 def execute_run(
     folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
-    method=DEFAULT_METHOD, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
+    method=DEFAULT_METHOD, seed=0, error_seed=DEFAULT_ERROR_SEED, error_length_mm=None, error_angle_rad=None, tool_offset=None,
     record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None, robust=False, outliers=None, tool_frame="dh", targets=None,
     budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None,
 ) -> dict:
@@ -192,7 +192,7 @@ def execute_run(
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
-    world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
+    world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
     noise = options.noise_model(None, noise_mm)
     meta = {"error_set": errors}
     ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets)

@@ -19,14 +19,14 @@ from calsim.models.robot import DEFAULT_ROBOT, load_robot, preset_names
 from . import options
 from .options import ToolFrameOpt
 from .app import app
-from .defaults import DEFAULT_MARGIN_DEG
+from .defaults import DEFAULT_ERROR_SEED, DEFAULT_MARGIN_DEG, ERROR_SEED_HELP
 from .tables import emit
 from calsim.models.pose_files import read_poses
 
 RobotOpt = Annotated[str, typer.Option("--robot", help="Preset name or path to a robot TOML file.")]
 ToolOpt = Annotated[Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: robot file).")]
 ErrorsOpt = Annotated[str, typer.Option("--errors", help="Error set: table2, zero, random or realistic (docs/world.md).")]
-ErrorSeedOpt = Annotated[Optional[int], typer.Option(help="Seed of the random / realistic error set (default: --seed).")]
+ErrorSeedOpt = Annotated[int, typer.Option(help=ERROR_SEED_HELP)]
 LengthOpt = Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")]
 OutliersOpt = Annotated[Optional[str], typer.Option(help="Gross errors on a fraction of the poses, FRACTION[:SIZE_MM] (size a length or LOW-HIGH, default 2-5 mm), e.g. 0.05.")]
 AngleOpt = Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")]
@@ -63,7 +63,7 @@ def simulate(
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP)] = None,
     noise_model: Annotated[Optional[str], typer.Option(help="isotropic (with --noise-mm) or tracker (range-dependent; the default without --noise-mm).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of poses and noise.")] = 0,
-    error_seed: ErrorSeedOpt = None,
+    error_seed: ErrorSeedOpt = DEFAULT_ERROR_SEED,
     error_length_mm: LengthOpt = None,
     error_angle_rad: AngleOpt = None,
     tool_offset: ToolOpt = None,
@@ -85,7 +85,7 @@ def simulate(
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
-    world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
+    world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
     noise = options.noise_model(noise_model, noise_mm)
     placement = TrackerPlacement()
     if tracker_pos is not None:
@@ -110,7 +110,7 @@ def export_mjcf(
     out: Annotated[Path, typer.Option("--out", help="MJCF XML file to write.")],
     robot: Annotated[Optional[str], typer.Option("--robot", help="Preset name or path to a robot TOML file (default kr10-paper, or the robot of --from).")] = None,
     errors: Annotated[Optional[str], typer.Option("--errors", help="Error set: table2, zero, random or realistic (default zero).")] = None,
-    error_seed: Annotated[int, typer.Option(help="Seed of a random / realistic error set.")] = 0,
+    error_seed: ErrorSeedOpt = DEFAULT_ERROR_SEED,
     error_length_mm: LengthOpt = None,
     error_angle_rad: AngleOpt = None,
     tool_offset: ToolOpt = None,

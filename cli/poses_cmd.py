@@ -24,7 +24,7 @@ from calsim.models.pose_files import pose_csv_text, read_poses
 
 from . import options
 from .app import app
-from .defaults import DEFAULT_MARGIN_DEG, DEFAULT_POOL
+from .defaults import DEFAULT_ERROR_SEED, DEFAULT_MARGIN_DEG, DEFAULT_POOL, ERROR_SEED_HELP
 from .defaults import POSE_CRITERIA as CRITERIA
 
 if TYPE_CHECKING:
@@ -45,7 +45,7 @@ def poses(
     margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
     measure: Annotated[Optional[Path], typer.Option(help="Also measure the chosen poses; write this measurement CSV.")] = None,
     errors: Annotated[str, typer.Option(help="--measure: error set table2, zero or random.")] = "table2",
-    error_seed: Annotated[Optional[int], typer.Option(help="--measure: seed of a random error set (default --seed).")] = None,
+    error_seed: Annotated[int, typer.Option(help="--measure: " + ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     noise_mm: Annotated[Optional[float], typer.Option(help="--measure: " + options.NOISE_HELP)] = None,
     noise_model: Annotated[Optional[str], typer.Option(help="--measure: isotropic (with --noise-mm) or tracker (the default without it).")] = None,
 ) -> None:
@@ -66,7 +66,7 @@ def poses(
         dataset_inputs("--pool", pool) + options.robot_inputs(robot),
     )
     if measure is not None:  # reject bad measurement options before any work
-        table = options.error_table(errors, arm, seed if error_seed is None else error_seed, None, None)
+        table = options.error_table(errors, arm, error_seed, None, None)
         noise = options.noise_model(noise_model, noise_mm)
     if pool is not None:
         pool_deg, source = read_poses(pool, arm.n_joints), {"file": str(pool)}

@@ -40,6 +40,7 @@ TABLE2 = np.array(
 )
 SEED_LENGTH_MM = 0.25  # the seed's random-error magnitudes, U[-0.25, 0.25] mm
 SEED_ANGLE_RAD = 0.05  # and U[-0.05, 0.05] rad
+DEFAULT_ERROR_SEED = 0  # the arm of a seeded set (random, realistic) when no seed is given: one arm per campaign, whatever --seed (issue 17)
 ERROR_STREAM = 0x45525253  # tags the random error set's stream ("ERRS")
 REALISTIC_STREAM = 0x5245414C  # tags the realistic error set's stream ("REAL")
 

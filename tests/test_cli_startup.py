@@ -57,6 +57,9 @@ def test_signature_defaults_equal_the_library_values():
     assert defaults.DEFAULT_BUDGET == DEFAULT_BUDGET
     assert defaults.DEFAULT_MARGIN_DEG == DEFAULT_MARGIN_DEG
     assert defaults.DEFAULT_POOL == DEFAULT_POOL
+    from calsim.models.error_sets import DEFAULT_ERROR_SEED
+
+    assert defaults.DEFAULT_ERROR_SEED == DEFAULT_ERROR_SEED
     assert defaults.POSE_CRITERIA == tuple(CRITERIA)
     assert defaults.STUDY_FILE == STUDY_FILE
 

@@ -359,3 +359,26 @@ def test_calibrate_judges_a_realistic_dataset_against_its_true_world(cli, tmp_pa
     assert doc["validation"]["truth"]["rms_mm"] == pytest.approx(np.sqrt(np.mean(truth**2)), rel=1e-9)
     # the DH model cannot express the placement errors: well above the 0.01 mm noise's floor
     assert truth.mean() > 0.03
+
+
+def test_the_error_seed_not_the_seed_chooses_the_arm(cli, tmp_path):
+    """Issue 17: a second campaign with another --seed measured another realistic arm."""
+    worlds = {}
+    for name, extra in (("a", ["--seed", 0]), ("b", ["--seed", 1]), ("c", ["--seed", 1, "--error-seed", 2])):
+        res = cli("simulate", "--errors", "realistic", "--poses", 10, "--noise-mm", 0.01, *extra, "--out", tmp_path / f"{name}.csv")
+        assert res.code == 0, res.err
+        worlds[name] = json.loads((tmp_path / f"{name}.json").read_text())["true_world"]
+    assert worlds["a"] == worlds["b"]  # another --seed: other poses, the same arm
+    assert worlds["c"] != worlds["a"]  # another --error-seed: another arm
+    assert read_dataset(tmp_path / "a.csv").q_deg.tolist() != read_dataset(tmp_path / "b.csv").q_deg.tolist()
+
+
+def test_run_measures_the_default_arm_whatever_its_seed(tmp_path):
+    from calsim.cli.calibrate_cmd import execute_run
+    from calsim.models.error_sets import DEFAULT_ERROR_SEED
+
+    doc = execute_run(tmp_path / "r", errors="realistic", seed=5, method="lm", poses=20, validation_poses=20, noise_mm=0.01, record=False, quiet=True, echo=False)
+    assert doc["status"]
+    sidecar = json.loads((tmp_path / "r" / "measurements.json").read_text())
+    want = es.make_world("realistic", load_robot("kr10-paper"), seed=DEFAULT_ERROR_SEED)
+    assert np.array_equal(np.array(sidecar["true_world"]["base"]), want.base)
