@@ -19,6 +19,7 @@ from calsim.sim.noise import IsotropicNoise
 from . import options
 from .options import ToolFrameOpt
 from .app import app
+from .campaign_check import check_same_campaign_arm
 from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP, QUIET_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
@@ -81,6 +82,7 @@ def calibrate(
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     held_out = in_millimetres(read_dataset(validate, n_joints=arm.n_joints), units) if validate is not None else None
     if held_out is not None:
+        check_same_campaign_arm(arm, dataset, data, held_out, validate)
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
     cal = calibrate_and_record(

@@ -19,6 +19,7 @@ from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
 from .app import app
+from .campaign_check import check_same_campaign_arm
 from .defaults import DEFAULT_BUDGET, QUIET_HELP
 from .tables import emit
 
@@ -70,6 +71,8 @@ def compare(
         arm = options.robot_for_dataset(robot, tool_offset, dataset, data)
         outputs.check_outputs([("--rrd", rrd)], options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
         validation = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
+        if validation is not None:
+            check_same_campaign_arm(arm, dataset, data, validation, validate)
         title = f"calsim compare: {data.name}"
     problem, _, _ = prepare(arm, dataset)  # check the data before any run or recording
     for name in names:

@@ -8,6 +8,7 @@ read-only) mounted inside the tests.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import subprocess
 import sys
@@ -50,6 +51,12 @@ def work(tmp_path, monkeypatch) -> Path:
     for name, text in robots.items():
         (tmp_path / name).write_text(text)
     (tmp_path / "binary.toml").write_bytes(bytes(range(256)) * 4)
+    # held-out sets of another campaign (issue 17): another robot, another simulated world
+    meta = json.loads((tmp_path / "v.json").read_text())
+    other_world = {**meta["true_world"], "dh_errors": [[v + 0.01 for v in row] for row in meta["true_world"]["dh_errors"]]}
+    for stem, changed in (("k", {"robot": "kr10r1420"}), ("w", {"true_world": other_world, "true_error_table": other_world["dh_errors"]})):
+        (tmp_path / f"{stem}.csv").write_bytes((tmp_path / "v.csv").read_bytes())
+        (tmp_path / f"{stem}.json").write_text(json.dumps({**meta, **changed}))
     same = np.repeat(read_dataset(tmp_path / "m.csv").q_deg[:1], 20, axis=0)
     write_csv(tmp_path / "same.csv", same, np.tile([[900.0, 100.0, 800.0]], (20, 1)))
     big = read_dataset(tmp_path / "m.csv")

@@ -162,6 +162,14 @@ CASES = [
     (["run", "--out", "r", "--model", "dh+compliance", "--compliance-joints", "2,x"], "--compliance-joints must be comma-separated"),
 ]
 
+# issue 17: a held-out set of another arm (defect 8), unbounded budgets (defect 10)
+CASES += [
+    (["calibrate", "m.csv", "--validate", "k.csv", "--out", "r.json", *LM], "its sidecar names robot 'kr10r1420', another arm"),
+    (["calibrate", "m.csv", "--validate", "w.csv", "--out", "r.json", *LM], "was simulated on another arm than m.csv"),
+    (["compare", "--data", "m.csv", "--validate", "k.csv", "--runs", "1", "--methods", "lm", "--quiet"], "its sidecar names robot 'kr10r1420'"),
+    (["compare", "--data", "m.csv", "--validate", "w.csv", "--runs", "1", "--methods", "lm", "--quiet"], "was simulated on another arm"),
+]
+
 
 @pytest.mark.parametrize("argv, expected", CASES, ids=[" ".join(a)[:70] for a, _ in CASES])
 def test_bad_input_is_refused_cleanly(cli, work, monkeypatch, argv, expected):

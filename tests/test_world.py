@@ -371,6 +371,10 @@ def test_the_error_seed_not_the_seed_chooses_the_arm(cli, tmp_path):
     assert worlds["a"] == worlds["b"]  # another --seed: other poses, the same arm
     assert worlds["c"] != worlds["a"]  # another --error-seed: another arm
     assert read_dataset(tmp_path / "a.csv").q_deg.tolist() != read_dataset(tmp_path / "b.csv").q_deg.tolist()
+    ok = cli("calibrate", tmp_path / "a.csv", "--validate", tmp_path / "b.csv", "--method", "lm", "--quiet", "--out", tmp_path / "r.json")
+    assert ok.code == 0, ok.err
+    refused = cli("calibrate", tmp_path / "a.csv", "--validate", tmp_path / "c.csv", "--method", "lm", "--quiet", "--out", tmp_path / "r2.json")
+    assert refused.code == 2 and "was simulated on another arm" in refused.err and not (tmp_path / "r2.json").exists()
 
 
 def test_run_measures_the_default_arm_whatever_its_seed(tmp_path):
