@@ -251,6 +251,9 @@ def budget(text: str) -> int | None:
         raise InputError(f"--budget must be a whole number of fitness evaluations or 'paper', got {text!r}") from None
     if value < 1:
         raise InputError(f"--budget must be at least 1, got {value}")
+    from calsim.optim.budget import check_budget_limit
+
+    check_budget_limit(value, "--budget")
     return value
 
 

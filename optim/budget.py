@@ -23,6 +23,15 @@ import numpy as np
 from calsim.models.exceptions import InputError
 
 DEFAULT_BUDGET = 40_000  # seed section 4: 200 particles x 200 iterations
+# The largest budget accepted (issue 17, defect 10: 10**9 ran on): 2,500 times the default. At the
+# README's measured rates that is ~2.5 min of pso-aco and ~3 h of cmaes; more asks for days.
+MAX_BUDGET = 10**8
+
+
+def check_budget_limit(budget: int | None, what: str = "budget") -> None:
+    """Refuse a budget above MAX_BUDGET (``what`` names it in the message)."""
+    if budget is not None and budget > MAX_BUDGET:
+        raise InputError(f"{what} must be at most {MAX_BUDGET:.0e} fitness evaluations ({MAX_BUDGET // DEFAULT_BUDGET:,} times the default {DEFAULT_BUDGET:,}), got {budget}")
 
 
 def planned_iterations(budget: int | None, initial: int, per_iteration: int, configured: int) -> int:

@@ -124,6 +124,10 @@ class SimulatedAnnealing:
             func,
             list(zip(problem.free_lower, problem.free_upper)),
             maxfun=limit,
+            # scipy's default maxiter=1000 stopped near 48,000 evaluations whatever the budget (issue 17,
+            # defect 9); an annealing iteration costs at least one evaluation, so maxfun binds first.
+            # The temperature schedule does not depend on maxiter: budgets below 48,000 run as before.
+            maxiter=limit,
             initial_temp=self.initial_temp,
             visit=self.visit,
             no_local_search=True,
@@ -131,7 +135,8 @@ class SimulatedAnnealing:
         )
         recorder.record(min(best[0], sol.fun), float(sol.fun), nfev=count[0])
         # nit counts history rows (blocks of 200 evaluations), not scipy's annealing cycles
-        return _result(method, problem, sol.x, sol.fun, count[0], len(recorder.rows), StopReason.MAX_EVALUATIONS, recorder, _cfg(self, budget), start)
+        status = StopReason.MAX_EVALUATIONS if count[0] >= limit else StopReason.MAX_ITERATIONS  # the budget met, or said it was not
+        return _result(method, problem, sol.x, sol.fun, count[0], len(recorder.rows), status, recorder, _cfg(self, budget), start)
 
 
 @dataclass(frozen=True)

@@ -168,6 +168,10 @@ CASES += [
     (["calibrate", "m.csv", "--validate", "w.csv", "--out", "r.json", *LM], "was simulated on another arm than m.csv"),
     (["compare", "--data", "m.csv", "--validate", "k.csv", "--runs", "1", "--methods", "lm", "--quiet"], "its sidecar names robot 'kr10r1420'"),
     (["compare", "--data", "m.csv", "--validate", "w.csv", "--runs", "1", "--methods", "lm", "--quiet"], "was simulated on another arm"),
+    (["calibrate", "m.csv", "--method", "pso", "--budget", "1000000000", "--out", "r.json", "--quiet"], "--budget must be at most 1e+08"),
+    (["run", "--budget", "100000001", "--out", "r"], "--budget must be at most 1e+08"),
+    (["compare", "--budget", "1000000000", "--runs", "1", "--methods", "pso"], "--budget must be at most 1e+08"),
+    (["study", "--budget", "1000000000", "--out", "st"], "'budget' must be at most 1e+08"),
 ]
 
 

@@ -172,3 +172,19 @@ def test_a_study_carries_its_budget_and_an_old_study_runs_as_it_was_written():
     old = {k: v for k, v in study.items() if k != "budget"}  # a study.json from before budgets
     (run,) = expand(old)
     assert run.budget is None
+
+
+def test_sa_spends_a_budget_beyond_scipys_iteration_cap(problem):
+    """Issue 17, defect 9: dual_annealing's default maxiter=1000 stopped sa near 48,000 evaluations
+    (2 x 24 per annealing iteration) whatever the budget, and the result said the budget was met."""
+    budget = 50_000
+    res = solve("sa", problem, rng=np.random.default_rng(0), budget=budget)
+    assert res.nfev == budget and res.status.name == "MAX_EVALUATIONS"
+
+
+def test_budgets_beyond_the_limit_are_refused():
+    from calsim.optim.budget import MAX_BUDGET, check_budget_limit
+
+    check_budget_limit(MAX_BUDGET)
+    with pytest.raises(InputError, match="at most 1e\\+08"):
+        check_budget_limit(MAX_BUDGET + 1)

@@ -38,7 +38,7 @@ from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_RUNS, POSES_WHY, check_seed
 from calsim.models.robot import Robot, load_robot
 from calsim.models.world import World
-from calsim.optim.budget import DEFAULT_BUDGET
+from calsim.optim.budget import DEFAULT_BUDGET, check_budget_limit
 from calsim.optim.identifiability import analyse_model, analyse_robot, structural_configurations
 from calsim.optim.idmodels import DEFAULT_MODEL, get_model
 from calsim.optim.registry import DEFAULT_METHOD
@@ -210,6 +210,7 @@ def _budget_setting(value, source: str) -> int | None:
         budget = None
     if budget is None or budget < 1:
         raise InputError(f"{source}: 'budget' must be a positive number of fitness evaluations or 'paper', got {value!r}")
+    check_budget_limit(budget, f"{source}: 'budget'")
     return budget
 
 
