@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
+from rich.text import Text
 from rich.table import Table
 
 from calsim.models.dataset import Dataset, atomic_write_texts
@@ -27,12 +29,21 @@ from .tables import emit
 console = Console(stderr=True)
 
 
+class BestColumn(ProgressColumn):
+    """``best 3.12 mm`` once a method has reported a fitness; ``best -`` before (was "best nan mm")."""
+
+    def render(self, task) -> Text:
+        best = task.fields.get("best")
+        finite = isinstance(best, (int, float)) and math.isfinite(best)
+        return Text(f"best {best:.4g} mm" if finite else "best -")
+
+
 def progress_bar(show: bool) -> Progress:
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("best {task.fields[best]:.4g} mm"),
+        BestColumn(),
         TimeElapsedColumn(),
         console=console,
         disable=not show,

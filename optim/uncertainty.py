@@ -224,11 +224,14 @@ def measurement_sigma(meta: dict | None) -> float | None:
 
 
 def quantity_unit(label: str) -> str:
-    """Unit of an identifiable quantity, from its first parameter: rad for DH angles and ``*_rad``, else mm.
+    """Unit of an identifiable quantity, from its first parameter: rad for DH angles and ``*_rad``,
+    µrad/(N m) for a joint compliance (``c<i>_urad_per_nm``, optim/idmodels/compliance.py), else mm.
 
     A combination is homogeneous (``da5 - 160*dtheta5`` is mm: 160 mm times rad), so its first term says.
     """
     first = re.split(r"[\s*+-]+", label.strip().lstrip("-"), maxsplit=1)[0]
+    if first.endswith("_urad_per_nm"):
+        return "µrad/(N m)"
     return "rad" if re.fullmatch(r"d(alpha|theta)\d+", first) or first.endswith("_rad") else "mm"
 
 

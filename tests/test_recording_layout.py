@@ -104,6 +104,20 @@ def test_uncertainty_lines_carry_their_unit(run):
         "mm", "rad", "rad", "mm", "mm", "mm", "rad", "mm"]
     lines = {line.split()[0]: line for line in format_summary(doc).splitlines()[1:] if line.startswith("  ")}
     assert " rad " in lines["dalpha1"] and " mm " in lines["da1"]
+    # issue 17: compliances were printed in mm
+    assert quantity_unit("c2_urad_per_nm") == quantity_unit("c3_urad_per_nm - 0.5*c2_urad_per_nm") == "µrad/(N m)"
+
+
+def test_the_progress_bar_shows_no_nan_before_the_first_iteration():
+    from rich.progress import Progress
+
+    from calsim.cli.output import BestColumn
+
+    progress = Progress()
+    task = progress.add_task("pso-aco", total=10, best=float("nan"))
+    assert BestColumn().render(progress.tasks[0]).plain == "best -"  # was "best nan mm"
+    progress.update(task, best=3.1234567)
+    assert BestColumn().render(progress.tasks[0]).plain == "best 3.123 mm"
 
 
 def test_study_quartiles_are_paired_with_their_median(tmp_path):
