@@ -73,6 +73,10 @@ def simulate(
     outliers: OutliersOpt = None,
     tool_frame: ToolFrameOpt = "dh",
     targets: Annotated[Optional[str], typer.Option(help="Measure several targets per pose, 'x,y,z;x,y,z;...' mm in the flange (--tool-frame); CSV columns x1_mm,...,xK_mm.")] = None,
+    compliance: Annotated[str, typer.Option(help="Joint compliance of the measured arm: off, or kr10 (gravity sag solved in MuJoCo, sim/compliance.py).")] = "off",
+    payload_kg: Annotated[Optional[float], typer.Option(help="With --compliance: payload on the flange, kg (default: the preset's, kr10 10 kg).")] = None,
+    encoder_step_deg: Annotated[float, typer.Option(help="Encoder resolution of the recorded joint angles, deg (0: exact).")] = 0.0,
+    backlash_deg: Annotated[float, typer.Option(help="Dead band of every joint's transmission, deg (0: none).")] = 0.0,
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     options.check_ranges(locals())
@@ -86,6 +90,7 @@ def simulate(
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
+    effects = _joint_effects(arm, compliance, payload_kg, encoder_step_deg, backlash_deg)
     noise = options.noise_model(noise_model, noise_mm)
     placement = TrackerPlacement()
     if tracker_pos is not None:
@@ -99,10 +104,29 @@ def simulate(
             raise InputError(f"{poses_from}: {int(outside.sum())} poses lie outside the joint limits of {arm.name} (first: row {int(np.argmax(outside)) + 1})")
     dataset = simulate_campaign(
         world, None, poses if q_deg is None else len(q_deg), noise=noise, seed=seed, placement=placement, margin_deg=margin_deg, q_deg=q_deg,
-        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets,
+        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets, effects=effects,
     )
     write_dataset(out, dataset)
     typer.echo(f"wrote {dataset.n_poses} poses" + (f" x {dataset.n_targets} targets" if dataset.n_targets > 1 else "") + f" to {out} (+ {out.with_suffix('.json').name})")
+
+
+def _joint_effects(arm, compliance: str, payload_kg: float | None, encoder_step_deg: float, backlash_deg: float):
+    """The non-geometric effects ``simulate`` measures with (sim/joint_effects.py), as a study's axes give them."""
+    from calsim.sim.compliance import PRESETS
+    from calsim.sim.joint_effects import JointEffects
+
+    spring = None
+    if compliance != "off":
+        if compliance not in PRESETS:
+            raise InputError(f"unknown --compliance {compliance!r}; choose off or {', '.join(PRESETS)}")
+        spring = PRESETS[compliance]
+        if spring.n_joints != arm.n_joints:
+            raise InputError(f"--compliance {compliance} describes {spring.n_joints} joints, robot {arm.name} has {arm.n_joints}")
+        if payload_kg is not None:
+            spring = spring.with_payload(payload_kg)
+    elif payload_kg is not None:
+        raise InputError("--payload-kg loads a compliant arm: give --compliance too (e.g. --compliance kr10)")
+    return JointEffects(encoder_step_deg, backlash_deg, spring)
 
 
 @app.command("export-mjcf")

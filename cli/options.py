@@ -63,6 +63,8 @@ LIMITS = {  # parameter name -> range; option --name-with-dashes (check_ranges)
     "tool_error_mm": Limit(0, 10_000.0),
     "payload_kg": Limit(0, 10_000.0, why="a payload above 10 t is no robot's"),
     "mass_scale": Limit(0, 1000.0, why="a factor above 1000 on the link masses describes no robot"),
+    "encoder_step_deg": Limit(0, 10.0, why="an encoder step above 10 deg describes no robot joint"),
+    "backlash_deg": Limit(0, 10.0, why="a backlash above 10 deg describes no robot joint"),
 }
 
 

@@ -172,6 +172,12 @@ CASES += [
     (["run", "--budget", "100000001", "--out", "r"], "--budget must be at most 1e+08"),
     (["compare", "--budget", "1000000000", "--runs", "1", "--methods", "pso"], "--budget must be at most 1e+08"),
     (["study", "--budget", "1000000000", "--out", "st"], "'budget' must be at most 1e+08"),
+    # issue 17: simulate's joint effects (compliance, payload, encoder, backlash)
+    (["simulate", "--payload-kg", "5", "--out", "s.csv"], "--payload-kg loads a compliant arm: give --compliance too"),
+    (["simulate", "--compliance", "stiff", "--out", "s.csv"], "unknown --compliance 'stiff'"),
+    (["simulate", "--compliance", "kr10", "--payload-kg", "1e308", "--out", "s.csv"], "--payload-kg must be at most"),
+    (["simulate", "--backlash-deg", "nan", "--out", "s.csv"], "--backlash-deg must be a finite number"),
+    (["simulate", "--encoder-step-deg", "20", "--out", "s.csv"], "--encoder-step-deg must be at most 10"),
 ]
 
 

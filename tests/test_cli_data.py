@@ -126,3 +126,25 @@ def test_simulate_refuses_given_poses_outside_the_joint_limits(cli, tmp_path):
     poses.write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg\n0,-90,90,0,0,0\n0,100,0,0,0,0\n")  # A2 = 100 > 35
     res = cli("simulate", "--poses-from", poses, "--out", tmp_path / "m.csv")
     assert res.code == 2 and "outside the joint limits" in res.err and not (tmp_path / "m.csv").exists()
+
+
+def test_simulate_measures_a_compliant_arm_with_a_payload(cli, tmp_path):
+    """Issue 17: the README says every error set composes with compliance and payload; simulate now takes them."""
+    from calsim.models.error_sets import make_world
+    from calsim.models.robot import load_robot
+    from calsim.sim.campaign import simulate
+    from calsim.sim.compliance import KR10
+    from calsim.sim.joint_effects import JointEffects
+    from calsim.sim.noise import IsotropicNoise
+
+    args = ["simulate", "--errors", "realistic", "--poses", 12, "--noise-mm", 0.01, "--seed", 4]
+    assert cli(*args, "--out", tmp_path / "rigid.csv").code == 0
+    res = cli(*args, "--compliance", "kr10", "--payload-kg", 7.5, "--encoder-step-deg", 0.001, "--out", tmp_path / "sag.csv")
+    assert res.code == 0, res.err
+    sag, rigid = read_dataset(tmp_path / "sag.csv"), read_dataset(tmp_path / "rigid.csv")
+    effects = JointEffects(0.001, 0.0, KR10.with_payload(7.5))
+    want = simulate(make_world("realistic", load_robot("kr10-paper"), seed=0), None, 12, noise=IsotropicNoise(0.01), seed=4, effects=effects)
+    assert np.array_equal(sag.points_mm, want.points_mm) and np.array_equal(sag.q_deg, want.q_deg)
+    shift = np.linalg.norm(sag.points_mm - rigid.points_mm, axis=1)
+    assert 0.05 < np.median(shift) < 5.0  # a KR10-class sag under 7.5 kg: tenths of a millimetre
+    assert json.loads((tmp_path / "sag.json").read_text())["joint_effects"]["compliance"]["payload_kg"] == 7.5
