@@ -9,7 +9,10 @@ The rules every command follows (README, "Guarantees"):
   points to is replaced, the link stays a link. Devices, pipes, sockets and folders are refused.
 * The target's folder must accept a new file; this is probed by creating and removing an empty
   file, which catches read-only folders and file systems, ``/proc`` and ``/sys``; a file system
-  with no free block at all is refused at the same time.
+  with no free block at all is refused at the same time. A folder that does not exist yet
+  (``--out a/b/result.json``) is created when the files are written, provided its nearest existing
+  ancestor accepts new files (probed the same way, creating nothing before the work); a write
+  that fails removes the folders it created.
 * Content goes to a partial file unique to the writer, ``.NAME.PID-TOKEN.partial`` beside the
   target, and is renamed onto the target when complete. A target that did not exist is created
   with ``os.link`` (which refuses to replace a file); a target that exists and was modified after
@@ -149,11 +152,9 @@ def check_target(path, label: str = "output", new_folder: bool = False) -> Path:
     if os.path.lexists(target) and not target.is_file():
         raise InputError(f"{label} {shown} is not a regular file (a device, pipe or socket); calsim writes regular files only")
     folder = target.parent
-    if not folder.is_dir() and new_folder:
-        check_folder_creatable(folder)
+    if not folder.is_dir():  # created when written (write_files); checked to be creatable now
+        check_folder_creatable(folder, f"the folder of {shown},")
         return target
-    if not folder.is_dir():
-        raise InputError(f"cannot write {shown}: folder {shown.parent} does not exist")
     remove_stale_partials(folder, target.name)
     others = [pid for _, pid in partial_writers(folder, target.name) if pid != os.getpid()]
     if others:
@@ -264,8 +265,13 @@ def write_files(files: dict, *, derived: bool = False, durable: bool = False) ->
     """
     plan = [(Path(p), real(p), data.encode() if isinstance(data, str) else bytes(data)) for p, data in files.items()]
     temps: list[Path] = []
+    created: list[Path] = []  # folders made here, removed again if the write fails
     current = None
+    done = False
     try:
+        for shown, target, data in plan:
+            current = shown
+            _make_parents(target.parent, created)
         for shown, target, data in plan:
             current = shown
             if not derived and _modified_meanwhile(target):
@@ -284,12 +290,33 @@ def write_files(files: dict, *, derived: bool = False, durable: bool = False) ->
         if durable:
             for folder in {target.parent for _, target, _ in plan}:
                 fsync_dir(folder)
+        done = True
     except OSError as exc:
         raise InputError(f"cannot write {current}: {reason(exc)}") from None
     finally:
         for tmp in temps:
             if os.path.lexists(tmp):
                 os.unlink(tmp)
+        if not done:
+            for folder in reversed(created):
+                try:
+                    folder.rmdir()  # only if still empty: another writer's files stay
+                except OSError:
+                    pass
+
+
+def _make_parents(folder: Path, created: list[Path]) -> None:
+    """Create ``folder`` and its missing parents, appending each one made to ``created`` (outermost first)."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    for path in reversed(missing):
+        try:
+            path.mkdir()
+        except FileExistsError:
+            continue
+        created.append(path)
 
 
 def fsync_dir(folder: Path) -> None:

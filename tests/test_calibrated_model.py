@@ -160,6 +160,6 @@ def test_calibrate_writes_the_calibrated_robot_beside_the_result_or_nothing(cli,
     res = cli("calibrate", data, "--method", "lm", "--out", tmp_path / "fit.json", "--quiet")
     assert res.code == 0, res.err
     assert (tmp_path / "fit-calibrated.toml").is_file()
-    res = cli("calibrate", data, "--method", "lm", "--out", tmp_path / "result.json", "--export-urdf", tmp_path / "no" / "arm.urdf", "--quiet")
-    assert res.code == 2 and "does not exist" in res.err
+    res = cli("calibrate", data, "--method", "lm", "--out", tmp_path / "result.json", "--export-urdf", tmp_path / "fit.json" / "arm.urdf", "--quiet")
+    assert res.code == 2 and "is a file" in res.err  # a folder that cannot be created (a missing one is)
     assert not (tmp_path / "result.json").exists() and not (tmp_path / "calibrated.toml").exists()

@@ -59,9 +59,31 @@ def test_malformed_robot_file_is_rejected(cli, tmp_path):
     assert not (tmp_path / "m.csv").exists()
 
 
-def test_unwritable_output_fails_before_any_work(cli, tmp_path):
-    res = cli("simulate", "--out", tmp_path / "missing" / "m.csv")
-    assert res.code == 2 and "does not exist" in res.err
+def test_missing_output_folders_are_created(cli, tmp_path):
+    """Issue 17: `--out a/b/m.csv` was refused ("does not exist"); the folders are made when written."""
+    res = cli("simulate", "--out", tmp_path / "a" / "b" / "m.csv")
+    assert res.code == 0, res.err
+    assert (tmp_path / "a" / "b" / "m.csv").is_file() and (tmp_path / "a" / "b" / "m.json").is_file()
+
+
+def test_an_output_folder_that_cannot_be_created_fails_before_any_work(cli, tmp_path):
+    (tmp_path / "f").write_text("a file\n")
+    res = cli("simulate", "--out", tmp_path / "f" / "b" / "m.csv")
+    assert res.code == 2 and "is a file" in res.err and len(res.err.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]
+
+
+def test_a_failed_write_removes_the_folders_it_created(tmp_path, monkeypatch):
+    from calsim.models import outputs
+    from calsim.models.exceptions import InputError
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(outputs, "partial_path", lambda target: full())
+    with pytest.raises(InputError, match="No space left on device"):
+        outputs.write_files({tmp_path / "a" / "b" / "r.json": "{}"})
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_console_script_prints_no_traceback(tmp_path):
