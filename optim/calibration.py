@@ -13,7 +13,7 @@ command line (``calsim calibrate`` / ``run``) is this call plus printing and fil
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -23,6 +23,7 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .budget import DEFAULT_BUDGET
+from .covariance_point import covariance_point, polish_note
 from .identifiability import IdentifiabilityReport
 from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
@@ -38,7 +39,7 @@ class Calibration:
     result: Result  # the identifier's result: x, fun, nfev, nit, status, history
     problem: Problem  # nominal robot + identification data (+ estimated frame blocks)
     identifiability: IdentifiabilityReport  # rank, identifiable basis, dependencies at the nominal model
-    uncertainty: Uncertainty  # covariance of the identifiable quantities at the result
+    uncertainty: Uncertainty  # covariance of the identifiable quantities at a least-squares optimum (the result, or an LM polish of it)
     document: dict  # result.json content, JSON-ready
     warnings: tuple[str, ...] = ()  # things the user should know; never printed here
 
@@ -127,11 +128,19 @@ def calibrate(
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]
-    uncertainty = parameter_uncertainty(inliers(problem, result), result.x)
+    fit = inliers(problem, result)
+    x_cov, polish = covariance_point(fit, result, method)  # a least-squares optimum (optim/covariance_point.py)
+    uncertainty = parameter_uncertainty(fit, x_cov)
+    if polish is not None:
+        uncertainty = replace(uncertainty, notes=(*uncertainty.notes, polish_note(method, polish)))
     doc = result_document(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,
     )
+    if polish is not None:
+        doc["uncertainty"]["evaluated_at"] = polish
+        if "validation" in doc:  # what the covariance predicts belongs to the polish, not to the method's answer
+            doc["validation"]["predicted"]["at"] = "the least-squares optimum (uncertainty.evaluated_at), not the method's answer"
     return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
 
 

@@ -255,8 +255,9 @@ def format_summary(doc: dict, limit: int = 40) -> str:
         actual = doc["validation"].get("truth", doc["validation"])
         key = "truth" if "truth" in doc["validation"] else "measured"
         want = pred["truth"] if key == "truth" else pred
+        at = " at the least-squares optimum" if unc.get("evaluated_at") else ""  # a polish (optim/covariance_point.py)
         lines.append(
-            f"validation mean error ({key}): predicted {want['mean_mm']:.4g} mm "
+            f"validation mean error ({key}): predicted{at} {want['mean_mm']:.4g} mm "
             f"(5-95 %: {want['mean_mm_5_95'][0]:.4g}-{want['mean_mm_5_95'][1]:.4g}), actual {actual['mean_mm']:.4g} mm"
         )
     return "\n".join(lines)

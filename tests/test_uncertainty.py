@@ -222,3 +222,42 @@ def test_no_or_one_pose_reports_no_degrees_of_freedom(paper, n):
     doc = _json(unc)
     assert doc["rank"] == 3 * n and doc["sigma_mm"] is None and "no residual degrees of freedom" in doc["notes"][0]
     assert unc.predict(np.zeros((4, 3, 24)))["mean_mm"] is None
+
+
+def test_intervals_after_a_swarm_are_evaluated_at_a_least_squares_optimum_and_cover_the_truth(paper):
+    """Issue 17: after pso-aco the covariance was evaluated where the swarm stopped (5 of 19 printed
+    95 % intervals excluded the truth). Now at an LM polish of the swarm's answer; the answer stays
+    the result. Coverage over 6 seeds x 19 identifiable quantities (114 intervals) against each pose
+    set's noise-free LM fit (the truth as the identifiable quantities express it, without the
+    linearisation bias of the dependent parameters held at zero): nominal 0.95, binomial sd 0.02."""
+    from calsim.optim.calibration import calibrate
+
+    table = make_error_table("table2", 6)
+    covered_polish = covered_stop = total = 0
+    for seed in range(6):
+        rng = np.random.default_rng(100 + seed)
+        q = sample_poses(VirtualTracker(paper, np.zeros((6, 4))), 20, rng)
+        clean = VirtualTracker(paper, table).true_positions(np.radians(q))
+        problem0 = Problem.from_dataset(paper, Dataset(q, clean))
+        reference = parameter_uncertainty(problem0, LM.solve(problem0).x).quantity_values()
+        cal = calibrate(paper, Dataset(q, clean + SIGMA * rng.standard_normal(clean.shape)), method="pso-aco", seed=seed)
+        assert cal.document["parameters"] == dict(zip(cal.problem.names, cal.result.x.tolist()))  # the swarm's answer is the result
+        assert cal.document["uncertainty"]["evaluated_at"]["polish_fitness_mm"] < cal.result.fun  # the gap is stated
+        for unc in (cal.uncertainty, parameter_uncertainty(cal.problem, cal.result.x)):
+            inside = int(np.sum(np.abs(unc.quantity_values() - reference) <= unc.t_factor * unc.quantity_std()))
+            if unc is cal.uncertainty:
+                covered_polish += inside
+                total += len(reference)
+            else:
+                covered_stop += inside
+    assert total == 114
+    assert 0.89 <= covered_polish / total <= 1.0  # measured 0.956
+    assert covered_stop / total < 0.85  # where the swarm stopped: measured 0.78, the defect this fixes
+
+
+def test_least_squares_methods_keep_their_own_point_for_the_intervals(paper):
+    from calsim.optim.calibration import calibrate
+
+    cal = calibrate(paper, read_dataset(DATA / "table2-n20-noise10um.csv"), method="lm")
+    assert "evaluated_at" not in cal.document["uncertainty"]
+    assert np.array_equal(cal.uncertainty.x, cal.result.x)
