@@ -24,6 +24,7 @@ from calsim.models.robot import Robot
 
 from .budget import DEFAULT_BUDGET
 from .covariance_point import covariance_point, polish_note
+from .plausibility import plausibility_warnings
 from .identifiability import IdentifiabilityReport
 from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
@@ -137,6 +138,12 @@ def calibrate(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,
     )
+    implausible = plausibility_warnings(problem, result.x, doc["identified"])
+    if not implausible and polish is not None:  # a swarm cannot leave its box; its least-squares polish can
+        implausible = plausibility_warnings(problem, x_cov, doc["identified"], " at the least-squares optimum near the answer")
+    warnings += implausible
+    if warnings:
+        doc["warnings"] = list(warnings)  # as printed by the command line (absent when there are none)
     if polish is not None:
         doc["uncertainty"]["evaluated_at"] = polish
         if "validation" in doc:  # what the covariance predicts belongs to the polish, not to the method's answer

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .local import LevenbergMarquardt, identifiable_basis
+from .local import LevenbergMarquardt
 from .problem import Problem
 from .registry import get_method
 from .result import Result
+from .uncertainty import basis_and_quantities, quantity_unit
 
 LEAST_SQUARES_FAMILIES = ("local", "memetic")  # registry families whose answer is a least-squares optimum
 POLISH = LevenbergMarquardt()
@@ -29,17 +30,20 @@ def covariance_point(problem: Problem, result: Result, method: str) -> tuple[np.
 
     ``problem``: the problem the uncertainty is computed on (a robust method's inliers).
     The returned dict (JSON-ready) holds the polish: eq. (1) at the method's answer and at the
-    polish, mm, the largest differences of the identifiable parameters (mm, rad), and the LM
-    evaluations it took.
+    polish, mm, the largest differences of the identifiable quantities (lengths mm, angles rad),
+    and the LM evaluations it took.
     """
     if get_method(method).family in LEAST_SQUARES_FAMILIES:
         return result.x, None
     polish = POLISH.solve(problem, x0=result.x, method="lm")
     if not (np.isfinite(polish.fun) and np.all(np.isfinite(polish.x))):
         return result.x, None  # nothing better to offer; the note below is not added
-    basis = identifiable_basis(problem)
-    gap = np.abs(polish.x - result.x)
-    lengths, angles = gap[basis & problem.length_mask], gap[basis & ~problem.length_mask]
+    # the gap in what the data determine: the identifiable quantities (a swarm's dependent parameters
+    # drift along the null space, which moves basis parameters such as dd2 but not dd2 + dd3)
+    _, quantities = basis_and_quantities(problem)
+    gaps = [(quantity_unit(label), abs(float(c @ (polish.x - result.x)))) for label, c in quantities]
+    lengths = np.array([g for unit, g in gaps if unit == "mm"])
+    angles = np.array([g for unit, g in gaps if unit == "rad"])
     fit_method = float(problem.position_errors(result.x).sum())
     info = {
         "point": "lm polish of the method's answer (the result stays the method's answer)",
@@ -57,6 +61,6 @@ def polish_note(method: str, info: dict) -> str:
     return (
         f"intervals at the least-squares optimum, an LM polish of {method}'s answer (eq. (1) "
         f"{info['method_fitness_mm']:.4g} mm at the answer, {info['polish_fitness_mm']:.4g} mm at the polish; "
-        f"parameters up to {info['max_length_gap_mm']:.3g} mm / {info['max_angle_gap_rad']:.3g} rad apart); "
+        f"identifiable quantities up to {info['max_length_gap_mm']:.3g} mm / {info['max_angle_gap_rad']:.3g} rad apart); "
         f"the result is {method}'s answer"
     )

@@ -138,3 +138,18 @@ def test_bad_units_give_one_line_and_no_result(cli, tmp_path, units, data, messa
     res = cli("calibrate", DATA / data, "--units", units, "--method", "lm", "--out", tmp_path / "r.json", "--quiet")
     assert res.code == 2 and message in res.err and len(res.err.strip().splitlines()) == 1
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("method", ["lm", "pso-aco"])
+def test_a_wrong_tool_offset_is_absorbed_with_a_warning_naming_the_likely_causes(cli, tmp_path, method):
+    """Issue 17: --tool-offset 0,0,50 on a flange-centre target gave dd6 = -50 mm, CONVERGED, no word."""
+    assert cli("simulate", "--robot", "kr10-paper", "--poses", 20, "--noise-mm", 0.01, "--out", tmp_path / "m.csv").code == 0
+    res = cli("calibrate", tmp_path / "m.csv", "--tool-offset", "0,0,50", "--method", method, "--quiet", "--out", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    text = " ".join(res.err.split())
+    assert "dd6 = -49.9" in text and "beyond what a real arm has" in text and "wrong tool offset" in text
+    doc = json.loads((tmp_path / "r.json").read_text())
+    assert any("dd6 = -49.9" in w for w in doc["warnings"])
+    # the right tool offset: no such warning, and no warnings key at all
+    assert cli("calibrate", tmp_path / "m.csv", "--method", method, "--quiet", "--out", tmp_path / "ok.json").code == 0
+    assert "warnings" not in json.loads((tmp_path / "ok.json").read_text())
