@@ -40,7 +40,7 @@ class Calibration:
     result: Result  # the identifier's result: x, fun, nfev, nit, status, history
     problem: Problem  # nominal robot + identification data (+ estimated frame blocks)
     identifiability: IdentifiabilityReport  # rank, identifiable basis, dependencies at the nominal model
-    uncertainty: Uncertainty  # covariance of the identifiable quantities at a least-squares optimum (the result, or an LM polish of it)
+    uncertainty: Uncertainty  # covariance of the identifiable quantities at a least-squares optimum (the result, or a least-squares polish of it)
     document: dict  # result.json content, JSON-ready
     warnings: tuple[str, ...] = ()  # things the user should know; never printed here
 

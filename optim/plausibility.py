@@ -11,7 +11,7 @@ warning in ``Calibration.warnings``, printed by the command line, kept in result
 
 Checked: the identified (basis) parameters of the identification model, by unit, at the
 method's answer and, for a method that stops on its search box (a swarm), at the least-squares
-optimum of optim/covariance_point.py too: a swarm cannot leave its box, its LM polish can. Estimated
+optimum of optim/covariance_point.py too: a swarm cannot leave its box, its least-squares polish can. Estimated
 base / tool frame blocks are not errors of the arm (a tracker stands metres away) and are not
 checked.
 """

@@ -226,7 +226,7 @@ def test_no_or_one_pose_reports_no_degrees_of_freedom(paper, n):
 
 def test_intervals_after_a_swarm_are_evaluated_at_a_least_squares_optimum_and_cover_the_truth(paper):
     """Issue 17: after pso-aco the covariance was evaluated where the swarm stopped (5 of 19 printed
-    95 % intervals excluded the truth). Now at an LM polish of the swarm's answer; the answer stays
+    95 % intervals excluded the truth). Now at a least-squares polish of the swarm's answer; the answer stays
     the result. Coverage over 6 seeds x 19 identifiable quantities (114 intervals) against each pose
     set's noise-free LM fit (the truth as the identifiable quantities express it, without the
     linearisation bias of the dependent parameters held at zero): nominal 0.95, binomial sd 0.02."""
@@ -261,3 +261,16 @@ def test_least_squares_methods_keep_their_own_point_for_the_intervals(paper):
     cal = calibrate(paper, read_dataset(DATA / "table2-n20-noise10um.csv"), method="lm")
     assert "evaluated_at" not in cal.document["uncertainty"]
     assert np.array_equal(cal.uncertainty.x, cal.result.x)
+
+
+def test_the_polish_lands_on_the_least_squares_optimum_lm_finds(paper):
+    from calsim.optim.covariance_point import gauss_newton
+
+    problem = Problem.from_dataset(paper, read_dataset(DATA / "table2-n20-noise10um.csv"))
+    swarm = solve("pso", problem, rng=np.random.default_rng(0))
+    polished, evaluations = gauss_newton(problem, swarm.x)
+    lm = LM.solve(problem).x
+    _, quantities = basis_and_quantities(problem)
+    gaps = [abs(c @ (polished - lm)) for _, c in quantities]
+    assert max(gaps) < 1e-7 and evaluations < 20  # mm or rad; LM's own tolerance is 1e-12 relative
+    assert problem.position_errors(polished).sum() < 0.6 * swarm.fun  # the swarm had stopped short
