@@ -19,7 +19,7 @@ from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
 from .app import app
-from .defaults import DEFAULT_POOL, QUIET_HELP
+from .defaults import DEFAULT_ERROR_SEED, DEFAULT_POOL, ERROR_SEED_HELP, QUIET_HELP
 
 
 def say(quiet: bool, text: str) -> None:
@@ -49,6 +49,7 @@ def poses_evaluate(
     robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses per seed.")] = 500,
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
 ) -> None:
@@ -63,7 +64,7 @@ def poses_evaluate(
     if noise_mm < 0 or validation_poses < 1:
         raise InputError("--noise-mm must be >= 0 and --validation-poses >= 1")
     arm = options.robot_with_tool(robot, tool_offset)
-    table = options.error_table(errors, arm, seed, None, None)
+    table = options.error_table(errors, arm, error_seed, None, None)  # the arm: not --seed's
     doc = evaluate_poses(
         arm, table, select=select, pool_size=pool_size, criteria=names, seeds=_seed_range(seeds, seed), noise_mm=noise_mm,
         validation_poses=validation_poses, on_seed=lambda r: say(quiet, f"seed {r['seed']}: " + "  ".join(f"{k} {v['held_out_mean_mm']:.4f}" for k, v in r.items() if k != "seed")),
@@ -94,6 +95,7 @@ def frames_evaluate(
     tool_error_mm: Annotated[float, typer.Option(help="Unknown error of the target offset, mm.")] = 1.0,
     robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
     errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses per seed.")] = 500,
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
 ) -> None:
@@ -105,7 +107,7 @@ def frames_evaluate(
     if min(noise_mm, angle_deg, offset_mm, tool_error_mm) < 0 or distance_mm <= 0 or poses < 1 or validation_poses < 1:
         raise InputError("noise, angle, offset and tool error must be >= 0; distance, poses and validation poses positive")
     arm = options.robot_with_tool(robot, tool_offset)
-    table = options.error_table(errors, arm, seed, None, None)
+    table = options.error_table(errors, arm, error_seed, None, None)  # the arm: not --seed's
     doc = evaluate_frames(
         arm, table, n_poses=poses, seeds=_seed_range(seeds, seed), noise_mm=noise_mm, distance_mm=distance_mm,
         angle_deg=angle_deg, offset_mm=offset_mm, tool_error_mm=tool_error_mm, validation_poses=validation_poses,
@@ -135,6 +137,7 @@ def uncertainty_evaluate(
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     estimate: Annotated[Optional[str], typer.Option(help="Also estimate these frames: base, tool, base,tool.")] = None,
     errors: Annotated[str, typer.Option(help="Error set of the simulated arm.")] = "table2",
+    error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     validation_poses: Annotated[int, typer.Option(help="Held-out noise-free poses.")] = 300,
     targets: Annotated[Optional[str], typer.Option(help="Several targets per pose, 'x,y,z;x,y,z;...' mm in DH frame J (both sets).")] = None,
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
@@ -152,7 +155,7 @@ def uncertainty_evaluate(
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
     arm = options.robot_with_tool(robot, tool_offset)
     offsets = options.parse_targets(targets, arm) if targets is not None else None
-    table = options.error_table(errors, arm, seed, None, None)
+    table = options.error_table(errors, arm, error_seed, None, None)  # the arm: not --seed's
     doc = evaluate_uncertainty(arm, table, n_poses=poses, reps=reps, noise_mm=noise_mm, seed=seed, validation_poses=validation_poses, estimate=blocks, targets_mm=offsets)
     doc["config"] = {**({} if offsets is None else {"targets_mm": offsets.tolist()}), "robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "estimate": list(blocks), "errors": errors, "poses": poses, "reps": reps, "noise_mm": noise_mm, "seed": seed, "validation_poses": validation_poses}
     _write(out, doc)
