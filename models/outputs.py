@@ -143,7 +143,8 @@ def is_litter(folder: Path, entry: str) -> bool:
 def check_target(path, label: str = "output", new_folder: bool = False) -> Path:
     """The real path an output will be written to, after the checks above (InputError if one fails).
 
-    ``new_folder``: the command creates the target's folder itself, so it may not exist yet.
+    ``new_folder``: the command creates the target's folder itself (a run folder). Since every missing
+    folder is created when written (write_files), this no longer changes the checks; kept for callers.
     """
     shown = Path(path)
     target = real(shown)
