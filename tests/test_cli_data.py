@@ -112,7 +112,7 @@ def test_export_mjcf_writes_a_loadable_model(cli, tmp_path):
 
 # The shipped files were written in another environment (other numpy / MuJoCo / compiler builds):
 # their numbers agree to the last digits only. Tolerances: joint angles 1e-12 deg, measured points
-# 1e-9 mm (differences seen between numpy 2.2 / mujoco 3.x and numpy 2.4 / mujoco 4.1: 4.5e-13 mm),
+# 1e-9 mm (measured with numpy 2.4.6 / mujoco 4.1.0 against the shipped files: up to 9.1e-13 mm; joints identical),
 # six orders below the 0.01 mm noise. Bit-identity is promised within one environment only
 # (test_simulate_is_reproducible_bit_for_bit, test_shipped_commands_are_bit_identical_run_twice).
 SHIPPED_Q_ATOL_DEG = 1e-12
