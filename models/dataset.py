@@ -18,13 +18,14 @@ import csv
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import outputs
+from .columns import LENGTH_UNITS, Columns, convert, resolve, table_rows
 from .exceptions import InputError
 from .limits import MAX_POSES
 
@@ -37,14 +38,19 @@ MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounde
 
 @dataclass(frozen=True, eq=False)
 class Dataset:
-    q_deg: np.ndarray  # (N, J) joint variables as written, degrees
+    q_deg: np.ndarray  # (N, J) joint variables: degrees, mm for a prismatic joint (``prismatic``)
     points_mm: np.ndarray  # (N, 3) measured target positions, base frame, mm
     meta: dict = field(default_factory=dict)  # sidecar content
+    prismatic: np.ndarray | None = None  # (J,) bool, True where column j is a length (mm); None: all angles
+    sigma_mm: np.ndarray | None = None  # (N,) per-row measurement sigma from --sigma-column, mm; None: none given
+    columns: dict = field(default_factory=dict)  # which file columns and units the values came from (models/columns.py)
 
     @property
     def q(self) -> np.ndarray:
-        """(N, J) joint variables, rad."""
-        return np.deg2rad(self.q_deg)
+        """(N, J) joint variables: rad, mm for a prismatic joint."""
+        if self.prismatic is None or not np.any(self.prismatic):
+            return np.deg2rad(self.q_deg)
+        return np.where(self.prismatic, self.q_deg, np.deg2rad(self.q_deg))
 
     @property
     def n(self) -> int:
@@ -90,7 +96,6 @@ class Dataset:
         return None if table is None else World.from_error_table(robot, table)
 
 
-LENGTH_UNITS = {"mm": 1.0, "m": 1000.0}  # millimetres per unit of the position columns (--units)
 
 
 def check_units(units: str) -> None:
@@ -106,7 +111,7 @@ def in_millimetres(dataset: Dataset, units: str) -> Dataset:
     check_units(units)
     if units == "mm":
         return dataset
-    return Dataset(dataset.q_deg, dataset.points_mm * LENGTH_UNITS[units], {**dataset.meta, "converted_from_units": units})
+    return replace(dataset, points_mm=dataset.points_mm * LENGTH_UNITS[units], meta={**dataset.meta, "converted_from_units": units})
 
 
 def header(n_joints: int, n_targets: int = 1) -> list[str]:
@@ -184,9 +189,12 @@ def check_finite(dataset: Dataset, path) -> None:
             raise InputError(f"refusing to write {path}: its {what} hold NaN or infinite values (an option out of range?)")
 
 
-def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS) -> tuple[list[str], np.ndarray]:
+def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, select=None) -> tuple[list[str], np.ndarray]:
     """A CSV of finite numbers under one header line: (column names, (rows, columns) values).
 
+    ``select(names) -> column indices``: read only those columns (the values come in that order;
+    other columns may hold anything); default all. Lines starting with ``#`` are comments, the
+    delimiter (',', ';' or tab) is the header line's (models/columns.py: table_rows).
     Bad content (unreadable, empty, ragged, non-numeric, NaN or inf) is an InputError naming the
     line and column. The file is read row by row and refused as soon as it holds more than
     ``max_rows`` data rows, so memory stays bounded whatever the file's size.
@@ -196,21 +204,21 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS) 
         raise InputError(f"no such {what}: {path}")
     rows: list[list[float]] = []
     names: list[str] | None = None
+    picks: list[int] = []
     line = 0
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
-            for line, row in enumerate(csv.reader(fh), start=1):
-                if not row:
-                    continue
+            for line, row in table_rows(fh):
                 if names is None:
                     names = [h.strip() for h in row]
+                    picks = list(range(len(names))) if select is None else list(select(names))
                     continue
                 if len(rows) >= max_rows:
                     raise InputError(
                         f"{path}: more than {max_rows} data rows; calsim reads at most {max_rows} poses from one file "
                         "so that memory and run time stay bounded"
                     )
-                rows.append(_number_row(row, names, line, path))
+                rows.append(_number_row(row, names, picks, line, path))
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         where = f" near line {line + 1}" if line else ""
         raise InputError(f"{path}: cannot read{where} ({' '.join(str(exc).split())})") from None
@@ -218,14 +226,15 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS) 
         raise InputError(f"{path}: empty file")
     if not rows:
         raise InputError(f"{path}: no data rows")
-    return names, np.array(rows, dtype=float).reshape(len(rows), len(names))
+    return names, np.array(rows, dtype=float).reshape(len(rows), len(picks))
 
 
-def _number_row(row: list[str], names: list[str], line: int, path: Path) -> list[float]:
+def _number_row(row: list[str], names: list[str], picks: list[int], line: int, path: Path) -> list[float]:
     if len(row) != len(names):
         raise InputError(f"{path}: line {line} has {len(row)} fields, expected {len(names)}")
     values = []
-    for name, cell in zip(names, row):
+    for i in picks:
+        name, cell = names[i], row[i]
         try:
             value = float(cell)
         except ValueError:
@@ -247,36 +256,61 @@ def read_json_file(path: Path, missing: str):
         raise InputError(f"{path}: not valid JSON ({exc})") from None
 
 
-def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
-    """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content."""
-    path = Path(path)
-    names, values = read_number_table(path, "dataset file")
-    joints = sum(1 for h in names if h.startswith("q"))
-    targets = max((len(names) - joints) // 3, 1)
-    if names != header(joints, targets):
-        missing = [h for h in header(joints, targets) if h not in names]
-        detail = f"missing {', '.join(missing)}" if missing else f"got {','.join(names)}"
-        raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm or x1_mm,y1_mm,z1_mm,x2_mm,... ({detail})")
-    if n_joints is not None and joints != n_joints:
-        raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
-    meta = {}
+def read_sidecar(path: Path) -> dict:
+    """The sidecar ``<stem>.json`` of a measurement CSV (its shapes checked by ``read_dataset``); {} if none."""
     side = sidecar_path(path)
-    if side.is_file():
-        try:
-            meta = json.loads(side.read_text())
-        except OSError as exc:
-            raise InputError(f"{side}: cannot read ({exc.strerror or exc})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"{side}: not valid JSON ({exc})") from None
-        check_sidecar(meta, joints, side)
+    if not side.is_file():
+        return {}
+    try:
+        meta = json.loads(side.read_text())
+    except OSError as exc:
+        raise InputError(f"{side}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{side}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{side}: must hold a JSON object")
+    return meta
+
+
+def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None = None, columns: Columns | None = None) -> Dataset:
+    """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content.
+
+    Columns are found by name (models/columns.py): ``columns`` (the --joint-columns, --point-columns,
+    --units, --angle-units and --sigma-column options) or calsim's names; ``robot`` gives the joint
+    count, the prismatic joints and the joint names (``n_joints`` the count alone). The Dataset
+    holds degrees and mm whatever the file's units, and records the mapping in ``columns``.
+    """
+    path = Path(path)
+    spec = Columns() if columns is None else columns
+    resolved = []
+
+    def select(header):
+        mapping, picks = resolve(header, spec, path, robot=robot, n_joints=n_joints)
+        resolved.append(mapping)
+        return picks
+
+    _, values = read_number_table(path, "dataset file", select=select)
+    mapping = resolved[0]
+    joints = len(mapping.joints)
+    targets = len(mapping.points)
+    q, points, sigma = convert(values, mapping)
+    if sigma is not None and not np.all(sigma > 0):
+        raise InputError(f"{path}: column {mapping.sigma} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
+    meta = read_sidecar(path)
+    if meta:
+        check_sidecar(meta, joints, sidecar_path(path))
     given = len(meta.get("tool_offsets_mm", [None]))
     if given != targets:
         raise InputError(
             f"{path}: has {targets} target(s) per pose ({3 * targets} position columns), its sidecar gives "
             f"{given if 'tool_offsets_mm' in meta else 'no'} tool_offsets_mm"
         )
+    prismatic = np.array(mapping.prismatic, bool) if any(mapping.prismatic) else None
     # several targets: one row per (pose, target), pose-major
-    return Dataset(np.repeat(values[:, :joints], targets, axis=0), values[:, joints:].reshape(-1, 3), meta)
+    return Dataset(
+        np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta, prismatic=prismatic,
+        sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
+    )
 
 
 def _numbers(value, shape) -> bool:

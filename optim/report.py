@@ -31,9 +31,11 @@ def calsim_version() -> str:
 def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityReport, list[str]]:
     """Reject data no identifier can use; return the identifiability report and any warnings."""
     warnings = []
-    turns = float(np.max(np.abs(dataset.q_deg), initial=0.0))
+    slides = np.asarray(problem.robot.prismatic, bool)
+    turns = float(np.max(np.abs(dataset.q_deg[:, ~slides]), initial=0.0))
     if turns > MAX_JOINT_DEG:
         raise InputError(f"joint angles reach {turns:.3g} deg, beyond {MAX_JOINT_DEG:g} deg: not joint readings in degrees")
+    check_slide_units(problem.robot, np.asarray(dataset.q_deg)[:, slides])
     zero = np.zeros(problem.n_params)
     model_reach = float(np.median(np.linalg.norm(problem.predict(zero).reshape(-1, 3), axis=1)))
     with np.errstate(over="ignore"):  # points near the float limit: the distance check below says so
@@ -73,6 +75,30 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
     if report.rank < structural:
         raise InputError(rank_message(dataset, report.rank, structural))
     return report, warnings
+
+
+def check_slide_units(robot, slides_mm: np.ndarray) -> None:
+    """A prismatic joint's readings far inside or far beyond its range: metres for millimetres, or the reverse.
+
+    slides_mm (N, S): the readings of the robot's prismatic joints, mm. Compared, as the points
+    are, with UNITS_RATIO_LIMIT: the largest reading against the largest end of the joint's range.
+    """
+    for column, j in enumerate(np.flatnonzero(robot.prismatic)):
+        reach = float(np.max(np.abs(robot.limits[j])))
+        seen = float(np.max(np.abs(slides_mm[:, column]), initial=0.0))
+        name = robot.joint_names[j]
+        if reach <= 0 or seen == 0:
+            continue
+        if seen < UNITS_RATIO_LIMIT * reach:
+            raise InputError(
+                f"prismatic joint {name} reads at most {seen:.3g} mm against a range up to {reach:.4g} mm: "
+                "the readings look like metres; pass --units m if they are metres"
+            )
+        if seen > reach / UNITS_RATIO_LIMIT:
+            raise InputError(
+                f"prismatic joint {name} reads up to {seen:.4g} mm against a range up to {reach:.4g} mm: "
+                "the readings look 1000x too large (millimetres read as metres? check --units)"
+            )
 
 
 def rank_message(dataset: Dataset, rank: int, structural: int) -> str:
