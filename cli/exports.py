@@ -34,7 +34,7 @@ def exportable(doc_or_model: dict | str) -> bool:
     """True when a result (or a model name) is a DH error table a robot file can hold."""
     if isinstance(doc_or_model, dict):
         return "error_table" in doc_or_model
-    return doc_or_model.split("+")[0] == "dh"
+    return doc_or_model.split("+")[0] in ("dh", "offsets")  # offsets: a dh table with dtheta / dd set
 
 
 def _tool(doc: dict):

@@ -82,8 +82,8 @@ def identifiability(
             source += f", {len(offsets)} targets each"
     blocks = parse_estimate(estimate)
     ident = spec.build(arm, meta=meta, payload_kg=payload_kg)
-    if isinstance(q_rad, kinematics.PoseSet) and spec.name != DEFAULT_MODEL:
-        raise InputError(f"several targets per pose work with the dh model only; model {spec.name!r} takes one target per pose")
+    if isinstance(q_rad, kinematics.PoseSet) and spec.name not in SEVERAL_TARGETS:
+        raise InputError(f"several targets per pose work with the dh and offsets models only; model {spec.name!r} takes one target per pose")
     if blocks:
         plate = distinct_targets(arm, q_rad) if "tool" in blocks else None  # several targets: the plate's 6-DoF placement
         frames = FrameModel(base="base" in blocks, tool="tool" in blocks, plate_targets_mm=plate)

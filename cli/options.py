@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import numpy as np
 import typer
 
-from calsim.models.dataset import Dataset, sidecar_path
+from calsim.models.columns import Columns
+from calsim.models.dataset import Dataset, read_dataset, read_sidecar, sidecar_path
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
 from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_SEED, POSES_WHY
@@ -24,6 +25,13 @@ if TYPE_CHECKING:
 MAX_VECTOR_MM = 100_000.0  # --tool-offset, --targets, --tracker-pos: coordinates within 100 m
 MAX_OUTLIER_MM = 1000.0  # a gross error above 1 m is no tracker reading
 
+JointColumnsOpt = Annotated[Optional[str], typer.Option(help="Joint columns of the CSV by name, 'a,b,...' in chain order (default: q1_deg..qJ_deg, else the robot's joint names).")]
+PointColumnsOpt = Annotated[Optional[str], typer.Option(help="Point columns by name, 'x,y,z', several targets 'x1,y1,z1;x2,y2,z2;...' (default: x_mm,y_mm,z_mm, else x1_mm,y1_mm,z1_mm,...).")]
+UnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's points and prismatic joints: mm (the format's) or m (converted).")]
+AngleUnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's revolute joint columns: deg (the format's) or rad (converted).")]
+SigmaColumnOpt = Annotated[Optional[str], typer.Option(help="A column of per-row measurement sigmas to carry (mm, or --units unless its name ends in _mm / _m); not used by the fit yet.")]
+FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
+FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]
 ToolFrameOpt = Annotated[str, typer.Option(help="Frame of --tool-offset: dh (DH frame J) or flange (the manufacturer's, e.g. KUKA $TOOL / ROS tool0).")]
 
 
@@ -118,12 +126,12 @@ def robot_with_tool(robot: str, tool_offset: str | None, tool_frame: str = "dh")
 
 
 def dataset_robot(robot: str | None, dataset, source) -> str:
-    """The robot of a dataset: --robot, else the sidecar's; a --robot that disagrees with the sidecar is refused.
+    """The robot of a dataset (or of its sidecar content, a dict): --robot, else the sidecar's; a --robot that disagrees with the sidecar is refused.
 
     A sidecar's robot is a preset name or a path (as given to ``simulate``, else beside the sidecar).
     Two robots agree when they describe the same arm (``same_arm``).
     """
-    named = dataset.meta.get("robot")
+    named = (dataset if isinstance(dataset, dict) else dataset.meta).get("robot")
     if not named:
         return robot or DEFAULT_ROBOT
     candidates = [str(named)] if str(named) in preset_names() or Path(named).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
@@ -160,6 +168,33 @@ def same_arm(a: Robot, b: Robot) -> bool:
     return True
 
 
+def column_spec(joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm", angle_units: str = "deg", sigma_column: str | None = None) -> Columns:
+    """The column options of a command that reads measurement files (models/columns.py)."""
+    return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column)
+
+
+def read_measurements(path: Path, robot: str | None, columns: Columns) -> Dataset:
+    """A measurement CSV read by column names against its robot (--robot, else the sidecar's).
+
+    The sidecar is read first: it may name the robot, whose joint count, prismatic joints and
+    joint names the columns are matched with.
+    """
+    meta = read_sidecar(path)
+    if "robot" in meta and not isinstance(meta["robot"], str):
+        raise InputError(f"{sidecar_path(path)}: robot must be a preset name or a path")
+    return read_dataset(path, robot=load_robot(dataset_robot(robot, meta, path)), columns=columns)
+
+
+def column_warnings(*files: tuple[Path, Dataset | None]) -> list[str]:
+    """One line per distinct set of ignored columns among the files read, naming the files."""
+    seen: dict[tuple[str, ...], list[str]] = {}
+    for path, data in files:
+        ignored = tuple((data.columns if data is not None else {}).get("ignored", ()))
+        if ignored:
+            seen.setdefault(ignored, []).append(str(path))
+    return [f"{' and '.join(paths)}: ignored column(s) {', '.join(cols)}" for cols, paths in seen.items()]
+
+
 def parse_targets(text: str, robot: Robot, tool_frame: str = "dh") -> np.ndarray:
     """``--targets "x,y,z;x,y,z;..."``: (K, 3) target offsets (K >= 2), given in ``tool_frame``, as DH frame J, mm."""
     parts = [p for p in text.split(";") if p.strip()]
@@ -193,10 +228,12 @@ def held_out_at_its_targets(arm: Robot, identification, held_out, source, estima
     holding "tool" the identified correction belongs to the identification's targets: a held-out
     target not among them is an InputError.
     """
+    from calsim.optim.idmodels import SEVERAL_TARGETS  # numba: imported when a calibration runs, not for --help
+
     tool = held_out.meta.get("tool_offset_mm")
     if held_out.n_targets == 1 and "tool_offsets_mm" not in held_out.meta and tool is not None and not np.array_equal(np.asarray(tool, float), arm.tool):
-        held_out = Dataset(held_out.q_deg, held_out.points_mm, {**held_out.meta, "tool_offsets_mm": [list(map(float, tool))]})
-    if held_out.targets_mm is not None and model != "dh":
+        held_out = replace(held_out, meta={**held_out.meta, "tool_offsets_mm": [list(map(float, tool))]})
+    if held_out.targets_mm is not None and model not in SEVERAL_TARGETS:
         raise InputError(f"{source}: measures other targets than the robot's tool offset; model {model!r} takes the identification's one target, the dh model several")
     if "tool" in estimate:
         known = arm.tool[None] if identification.targets_mm is None else np.unique(identification.targets_mm, axis=0)

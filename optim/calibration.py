@@ -65,16 +65,17 @@ class Calibration:
 
 
 def prepare(
-    robot: Robot, dataset: Dataset, *, estimate: tuple[str, ...] = (), bounds=None, model: str | ModelBase = DEFAULT_MODEL
+    robot: Robot, dataset: Dataset, *, estimate: tuple[str, ...] = (), bounds=None, model: str | ModelBase = DEFAULT_MODEL, fix=None, free=None
 ) -> tuple[Problem, IdentifiabilityReport, list[str]]:
     """The identification problem of ``dataset``, after the checks: (problem, identifiability, warnings).
 
     ``model``: a registered identification model's name or a built model (optim/idmodels; build one
     with ``build_model(name, robot, meta=dataset.meta, payload_kg=..., mass_scale=...)`` to set
-    the compliance options). Raises InputError for data no identifier can use (too few poses,
+    the compliance options). ``fix`` / ``free``: glob patterns over the model's parameter names
+    held at nominal / searched (optim/selection.py). Raises InputError for data no identifier can use (too few poses,
     metres for millimetres, ...) and for a model that does not apply to the robot.
     """
-    problem = Problem.from_dataset(robot, dataset, estimate=tuple(estimate), bounds=bounds, model=model)
+    problem = Problem.from_dataset(robot, dataset, estimate=tuple(estimate), bounds=bounds, model=model, fix=fix, free=free)
     report, warnings = check_dataset(problem, dataset)
     return problem, report, warnings
 
@@ -104,6 +105,8 @@ def calibrate(
     model: str | ModelBase = DEFAULT_MODEL,
     budget: int | None = DEFAULT_BUDGET,
     prepared: tuple | None = None,
+    fix=None,
+    free=None,
 ) -> Calibration:
     """Identify the errors of ``robot`` from ``dataset`` with a registered ``method``.
 
@@ -115,13 +118,15 @@ def calibrate(
     ``callback(iteration, best_fitness_mm)``: progress. ``extra``: entries added to the document.
     ``budget``: fitness evaluations a global method may spend (default 40,000, the seed's 200 x
     200); None runs its configured iterations (the paper's 200 particles x 200 iterations).
+    ``fix`` / ``free``: glob patterns ('dalpha*,dd6' or a list) over the model's parameter names:
+    the parameters held at nominal / searched (optim/selection.py); frame blocks stay free.
     ``prepared``: what ``prepare`` returned for these inputs, when the caller has checked them already
     (the command line does, before it opens a recording), so the checks do not run twice.
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
     if prepared is None:
-        prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
+        prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model, fix=fix, free=free)
     problem, report, warnings = prepared
     result = identify(problem, method, seed, callback, budget)
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):

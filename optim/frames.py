@@ -47,7 +47,7 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 from calsim.models.transforms import rotation, rotation_angles  # noqa: F401  (re-exported)
 
-from .idmodels import DHModel, ModelBase
+from .idmodels import SEVERAL_TARGETS, DHModel, ModelBase
 
 BLOCKS = ("base", "tool")
 BASE_NAMES = ("base_x_mm", "base_y_mm", "base_z_mm", "base_rx_rad", "base_ry_rad", "base_rz_rad")
@@ -305,8 +305,8 @@ def frame_model(robot, estimate: tuple[str, ...], q_rad: np.ndarray, measured_mm
     base, tool = "base" in estimate, "tool" in estimate
     model = _model(robot)
     plate = distinct_targets(model.robot, q_rad) if tool else None
-    if plate is not None and model.name != "dh":
-        raise InputError(f"the target plate's tool block works with the dh model only; model {model.name!r} takes one target per pose")
+    if plate is not None and model.name not in SEVERAL_TARGETS:
+        raise InputError(f"the target plate's tool block works with the {' and '.join(SEVERAL_TARGETS)} models only; model {model.name!r} takes one target per pose")
     if not base:
         return FrameModel(base=False, tool=tool, plate_targets_mm=plate)
     q = q_rad if isinstance(q_rad, kinematics.PoseSet) else np.atleast_2d(q_rad)  # a PoseSet keeps per-row targets

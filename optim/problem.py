@@ -4,7 +4,7 @@ from the simulator.
 Parameters are the model's vector (optim/idmodels; the default ``dh`` model: the 4J DH errors in
 docs/design.md order), followed by the frame blocks of ``frames`` when the base and/or tool
 frames are estimated too (optim/frames.py). An identifier searches only the free ones (``free``
-mask) inside box bounds; ``full`` puts a free-parameter batch back into the P-vector. Every
+mask; ``--fix`` / ``--free`` patterns, optim/selection.py) inside box bounds; ``full`` puts a free-parameter batch back into the P-vector. Every
 objective is vectorised over batches of shape (K, F).
 """
 
@@ -21,7 +21,9 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .frames import FrameModel, frame_model
-from .idmodels import DEFAULT_MODEL, DHModel, ModelBase, get_model
+from .selection import describe as describe_selection
+from .selection import free_mask
+from .idmodels import DEFAULT_MODEL, SEVERAL_TARGETS, DHModel, ModelBase, get_model
 
 
 def default_bounds(n_joints: int, length_mm: float = SEED_LENGTH_MM, angle_rad: float = SEED_ANGLE_RAD):
@@ -40,6 +42,7 @@ class Problem:
     upper: np.ndarray
     frames: FrameModel = field(default_factory=FrameModel)  # extra base / tool parameter blocks
     model: ModelBase | None = None  # identification model (optim/idmodels); None: the dh model of ``robot``
+    selection: dict = field(default_factory=dict)  # --fix / --free patterns and the names they fixed (optim/selection.py)
 
     def __post_init__(self):
         if self.model is None:
@@ -47,9 +50,13 @@ class Problem:
 
     @classmethod
     def from_dataset(
-        cls, robot: Robot, dataset: Dataset, *, bounds=None, free=None, estimate: tuple[str, ...] = (), model: str | ModelBase = DEFAULT_MODEL, **model_options
+        cls, robot: Robot, dataset: Dataset, *, bounds=None, free=None, fix=None, estimate: tuple[str, ...] = (), model: str | ModelBase = DEFAULT_MODEL, **model_options
     ) -> Problem:
         """``estimate``: frame blocks identified with the model, a subset of ('base', 'tool').
+
+        ``fix`` / ``free``: glob patterns over the model's parameter names ('dalpha*,dd6' or a list;
+        optim/selection.py); the fixed ones stay at nominal (0) for every identifier, the frame
+        blocks stay free. ``free`` may also be a (P,) bool mask (no ``fix`` then).
 
         ``model``: a registered name (optim/idmodels, e.g. 'dh-hayati+compliance') or a built model;
         ``model_options`` go to ``ModelSpec.build`` (payload_kg, payload_com_mm, mass_scale,
@@ -60,8 +67,8 @@ class Problem:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {robot.name} has {robot.n_joints}")
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
-        if dataset.targets_mm is not None and model.name != "dh":
-            raise InputError(f"several targets per pose work with the dh model only; model {model.name!r} takes one target per pose")
+        if dataset.targets_mm is not None and model.name not in SEVERAL_TARGETS:
+            raise InputError(f"several targets per pose work with the {' and '.join(SEVERAL_TARGETS)} models only; model {model.name!r} takes one target per pose")
         points = np.asarray(dataset.points_mm, float)
         poses = kinematics.prepare_poses(robot, dataset.q, dataset.targets_mm)  # several targets: a row per (pose, target)
         frames = frame_model(model, tuple(estimate), poses, points) if estimate else FrameModel()
@@ -69,12 +76,17 @@ class Problem:
         if lower.size == model.n_params and frames.n_extra:
             lower, upper = frames.bounds(robot.n_joints, lower, upper)
         n_params = model.n_params + frames.n_extra
+        selection = {}
+        if fix is not None or isinstance(free, str) or (free is not None and np.asarray(free).dtype.kind in "UO"):
+            free_patterns = free
+            free = free_mask(model.names, frames.n_extra, fix, free_patterns)
+            selection = describe_selection(model.names, free, fix, free_patterns)
         free = np.ones(n_params, bool) if free is None else np.asarray(free, bool)
         if lower.shape != (n_params,) or upper.shape != (n_params,) or free.shape != (n_params,):
             raise InputError(f"bounds and free mask must have {n_params} entries")
         if not np.all(lower <= 0) or not np.all(upper >= 0) or not np.all(lower < upper):
             raise InputError("search bounds must contain zero (the nominal robot) and have lower < upper")
-        return cls(robot, poses, points, free, lower, upper, frames, model)
+        return cls(robot, poses, points, free, lower, upper, frames, model, selection)
 
     def for_dataset(self, dataset: Dataset) -> Problem:
         """The same model (robot, frame blocks and their prior registration) on other data, e.g. held-out poses."""

@@ -65,7 +65,7 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
             f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
             "its joint conventions and the base frame"
         )
-    report = analyse(problem.jacobian(zero), problem.names, problem.length_mask)
+    report = free_analysis(problem, problem.jacobian(zero))
     structural = structural_rank(problem)
     if 3 * dataset.n <= structural:
         raise InputError(
@@ -111,10 +111,18 @@ def rank_message(dataset: Dataset, rank: int, structural: int) -> str:
     return f"{head}: the poses do not move the joints enough to separate the parameters; add poses that vary every joint"
 
 
+def free_analysis(problem: Problem, jacobian: np.ndarray) -> IdentifiabilityReport:
+    """The identifiability report of the free parameters (all of them unless --fix / --free held some)."""
+    if problem.free.all():
+        return analyse(jacobian, problem.names, problem.length_mask)
+    jac = np.asarray(jacobian).reshape(-1, problem.n_params)[:, problem.free]
+    return analyse(jac, [n for n, f in zip(problem.names, problem.free) if f], problem.length_mask[problem.free])
+
+
 def structural_rank(problem: Problem) -> int:
-    """Rank the arm's geometry allows at all, for the problem's model (estimated frames count)."""
+    """Rank the arm's geometry allows at all, for the problem's model and free parameters (estimated frames count)."""
     q = structural_configurations(problem.robot)
-    return analyse(problem.jacobian_at(q), problem.names, problem.length_mask).rank
+    return free_analysis(problem, problem.jacobian_at(q)).rank
 
 
 def result_document(
@@ -145,7 +153,7 @@ def result_document(
     searched = result.identified if result.identified is not None else problem.free
     # what the data determine among what the method searched: a swarm moves all 24, but the
     # dependent ones only drift along directions the measurements cannot see
-    identified = searched & identifiability.mask
+    identified = searched & np.isin(problem.names, identifiability.identifiable)  # the report may cover the free ones only
     unc = parameter_uncertainty(problem, result.x) if uncertainty is None else uncertainty
     table = problem.model.error_table(problem.model_part(result.x))
     doc = {
@@ -177,6 +185,8 @@ def result_document(
         "wall_s": result.wall_s,
         "calsim_version": calsim_version(),
     }
+    if problem.selection:
+        doc["selection"] = problem.selection  # --fix / --free: the patterns and the parameters held at nominal
     if problem.frames.n_extra:
         doc["frames"] = problem.frames.describe(problem.model, result.x)
     if result.history.pheromone is not None:

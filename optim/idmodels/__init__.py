@@ -1,7 +1,7 @@
 """The one table of identification models: name -> geometric model, plus the ``+compliance`` option.
 
 A model name is ``<geometric>[+compliance]``: ``dh`` (default; the seed's 24 DH errors),
-``dh-hayati``, ``joint-frames``, each optionally ``+compliance``. The CLI, studies and tests read
+``dh-hayati``, ``joint-frames``, ``offsets`` (joint zero offsets only), each optionally ``+compliance``. The CLI, studies and tests read
 MODELS; ``get_model`` parses and checks a name, ``build_model`` makes the model for a robot (and a
 dataset's sidecar, which may name the payload). Every model offers the interface of
 optim/idmodels/base.py; docs/models.md describes each.
@@ -19,6 +19,7 @@ from .base import ModelBase
 from .compliance import CompliantModel, assumed_masses, compliant_model
 from .dh import DHModel, HayatiModel, hayati_model, parallel_links
 from .joint_frames import JointFramesModel
+from .offsets import OffsetsModel
 
 DEFAULT_MODEL = "dh"
 COMPLIANCE = "compliance"
@@ -35,7 +36,9 @@ _ENTRIES = [
     ModelEntry("dh", DHModel, "the seed's DH errors (da, dalpha, dtheta, dd) per joint, 4J parameters"),
     ModelEntry("dh-hayati", hayati_model, "DH with Hayati's beta in place of dd on nominally parallel consecutive axes, 4J"),
     ModelEntry("joint-frames", JointFramesModel, "6-D placement error of the base and each DH frame, 6(J+1), reduced by QR"),
+    ModelEntry("offsets", OffsetsModel, "joint zero offsets only: dtheta per revolute, dd per prismatic joint, J"),
 ]
+SEVERAL_TARGETS = ("dh", "offsets")  # models whose kinematics take a target per row (several targets per pose)
 MODELS: dict[str, ModelEntry] = {e.name: e for e in _ENTRIES}
 MODIFIERS = {COMPLIANCE: "gravity-driven joint compliance, one c (urad per N m) per joint; needs masses in the robot file"}
 
@@ -77,6 +80,6 @@ def build_model(name: str, robot: Robot, **options) -> ModelBase:
 
 __all__ = [
     "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "HayatiModel", "JointFramesModel", "MODELS", "MODIFIERS",
-    "ModelBase", "ModelEntry", "ModelSpec", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
+    "ModelBase", "ModelEntry", "ModelSpec", "OffsetsModel", "SEVERAL_TARGETS", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
     "parallel_links",
 ]
