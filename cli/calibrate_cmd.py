@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.models import outputs
-from calsim.models.dataset import check_units, dataset_inputs, in_millimetres, read_dataset, write_dataset
+from calsim.models.dataset import dataset_inputs, read_dataset, write_dataset
 from calsim.models.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
@@ -32,7 +32,7 @@ ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+c
 
 @app.command()
 def calibrate(
-    data: Annotated[Path, typer.Argument(help="Measurement CSV (q1_deg..qN_deg,x_mm,y_mm,z_mm).")],
+    data: Annotated[Path, typer.Argument(help="Measurement CSV, columns by name (default q1_deg..qN_deg,x_mm,y_mm,z_mm; see --joint-columns, --point-columns).")],
     out: Annotated[Path, typer.Option("--out", help="Result JSON to write.")] = Path("result.json"),
     robot: Annotated[Optional[str], typer.Option(help="Preset name or robot TOML file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
     method: MethodOpt = DEFAULT_METHOD,
@@ -52,8 +52,14 @@ def calibrate(
     export_urdf: UrdfOpt = None,
     robust: RobustOpt = False,
     tool_frame: ToolFrameOpt = "dh",
-    units: Annotated[str, typer.Option(help="Unit of the CSV's position columns: mm (the format's) or m (a tracker export in metres, converted).")] = "mm",
+    units: options.UnitsOpt = "mm",
     budget: BudgetOpt = str(DEFAULT_BUDGET),
+    joint_columns: options.JointColumnsOpt = None,
+    point_columns: options.PointColumnsOpt = None,
+    angle_units: options.AngleUnitsOpt = "deg",
+    sigma_column: options.SigmaColumnOpt = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     options.check_ranges(locals())
@@ -69,24 +75,25 @@ def calibrate(
     evaluations = options.budget(budget)
     spec = get_model(model)
     blocks = parse_estimate(estimate)
-    check_units(units)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
-    dataset = in_millimetres(read_dataset(data), units)
+    dataset = options.read_measurements(data, robot, columns)
     arm = options.robot_for_dataset(robot, tool_offset, dataset, data, tool_frame)
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
     if (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
     joints = _joint_list(compliance_joints)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    held_out = in_millimetres(read_dataset(validate, n_joints=arm.n_joints), units) if validate is not None else None
+    held_out = read_dataset(validate, robot=arm, columns=columns) if validate is not None else None  # the same mapping
     if held_out is not None:
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
+    notes = options.column_warnings((data, dataset), (validate, held_out))
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations,
+        extra={"dataset": str(data), "columns": dataset.columns, **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
+        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
     )
     doc, problem = cal.document, cal.problem
     files = calibration_files(arm, doc, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
@@ -146,6 +153,8 @@ def run(
     payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the simulated world's joint_effects, else 0).")] = None,
     mass_scale: Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")] = 1.0,
     compliance_joints: Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")] = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
     execute_run(
@@ -154,6 +163,7 @@ def run(
         error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
         export_mjcf=export_mjcf, export_urdf=export_urdf, robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets,
         budget=options.budget(budget), model=model, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=compliance_joints,
+        fix=fix, free=free,
     )
 
 
@@ -161,12 +171,13 @@ def execute_run(
     folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
     method=DEFAULT_METHOD, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
     record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None, robust=False, outliers=None, tool_frame="dh", targets=None,
-    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None,
+    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None, fix=None, free=None,
 ) -> dict:
     """The body of ``calsim run``; returns the result document.
 
     ``model`` (with ``payload_kg``, ``mass_scale``, ``compliance_joints`` for +compliance): the
-    identification model, as ``calsim calibrate --model`` (optim/idmodels)."""
+    identification model, as ``calsim calibrate --model`` (optim/idmodels); ``fix`` / ``free``: the
+    parameters held at nominal / searched, glob patterns (optim/selection.py)."""
     options.check_ranges({"poses": poses, "validation_poses": validation_poses, "noise_mm": noise_mm, "seed": seed, "error_seed": error_seed,
                           "payload_kg": payload_kg, "mass_scale": mass_scale})
     from calsim.optim.idmodels import get_model
@@ -198,7 +209,7 @@ def execute_run(
     ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets)
     held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets)
     ident_model = spec.build(arm, meta=ident.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    problem = Problem.from_dataset(arm, ident, model=ident_model)
+    problem = Problem.from_dataset(arm, ident, model=ident_model, fix=fix, free=free)
     check_dataset(problem, ident)  # reject before anything is written
     check_method_budget(method, budget, problem.n_free)
     outputs.make_folder(folder, "run folder")
@@ -206,7 +217,7 @@ def execute_run(
         _check_run_folder(folder)  # again, now that no other run can start in it
         return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
                           method=method, seed=seed, record=record, quiet=quiet, echo=echo,
-                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model)
+                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model, fix=fix, free=free)
 
 
 def _check_run_folder(folder: Path) -> None:
@@ -218,7 +229,7 @@ def _check_run_folder(folder: Path) -> None:
         raise InputError(f"run folder {folder} exists and is not empty")
 
 
-def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model) -> dict:
+def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model, fix=None, free=None) -> dict:
     from .exports import calibration_files
     from .output import calibrate_and_record, print_summary, write_json
 
@@ -234,7 +245,7 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
     cal = calibrate_and_record(
         arm, ident, method, seed, validation=held_out, show_progress=not quiet,
         extra={**_robot_entries(arm), "noise": noise.describe()}, rrd=rrd, title=title, budget=budget,
-        bounds=model.default_bounds(None, None), model=model,
+        bounds=model.default_bounds(None, None), model=model, fix=fix, free=free,
     )
     doc = cal.document
     files = calibration_files(arm, doc, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)

@@ -38,6 +38,11 @@ def compare(
     rrd: Annotated[Optional[Path], typer.Option(help="Rerun recording: one convergence series per method and run, the table.")] = None,
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
     budget: Annotated[str, typer.Option(help="Fitness evaluations per run for every global method (default 40000 = the seed's 200 x 200), or 'paper': each method's configured iterations.")] = str(DEFAULT_BUDGET),
+    joint_columns: options.JointColumnsOpt = None,
+    point_columns: options.PointColumnsOpt = None,
+    units: options.UnitsOpt = "mm",
+    angle_units: options.AngleUnitsOpt = "deg",
+    sigma_column: options.SigmaColumnOpt = None,
 ) -> None:
     """Compare identifiers on the same data: the seed's Table 3, with spread and significance."""
     # the engine (numba, scipy, MuJoCo) and rerun: imported when the command runs, not for --help
@@ -57,6 +62,7 @@ def compare(
         get_method(name)
     options.check_ranges({"runs": runs, "seed": seed})
     evaluations = options.budget(budget)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
     if out is not None and out.exists() and not out.is_dir():
         raise InputError(f"--out {out} is a file, not a folder")
     written = [] if out is None else [(f"--out {out}:", out / name, True) for name in ("compare.md", "compare.csv", "compare.json")]
@@ -66,10 +72,12 @@ def compare(
         dataset, validation = seed_case(arm)
         title = "calsim compare: the seed's Table-2 case (20 poses, noise-free)"
     else:
-        dataset = read_dataset(data)
+        dataset = options.read_measurements(data, robot, columns)
         arm = options.robot_for_dataset(robot, tool_offset, dataset, data)
         outputs.check_outputs([("--rrd", rrd)], options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
-        validation = read_dataset(validate, n_joints=arm.n_joints) if validate is not None else None
+        validation = read_dataset(validate, robot=arm, columns=columns) if validate is not None else None  # the same mapping
+        for note in options.column_warnings((data, dataset), (validate, validation)):
+            typer.echo(f"calsim: warning: {note}", err=True)
         title = f"calsim compare: {data.name}"
     problem, _, _ = prepare(arm, dataset)  # check the data before any run or recording
     for name in names:

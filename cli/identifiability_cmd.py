@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 import numpy as np
 import typer
 
-from calsim.models.dataset import read_dataset, sidecar_path
+from calsim.models.dataset import sidecar_path
 from calsim.models.error_sets import length_mask, param_names
 from calsim.models.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot
@@ -45,6 +45,12 @@ def identifiability(
     targets: Annotated[Optional[str], typer.Option(help="Several targets per pose, 'x,y,z;x,y,z;...' mm in DH frame J (random poses only).")] = None,
     model: Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`).")] = DEFAULT_MODEL,
     payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the --from sidecar's, else 0).")] = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
+    joint_columns: options.JointColumnsOpt = None,
+    point_columns: options.PointColumnsOpt = None,
+    units: options.UnitsOpt = "mm",
+    angle_units: options.AngleUnitsOpt = "deg",
 ) -> None:
     """Rank, identifiable basis, dependencies and observability indices of a model's parameters (default: the DH errors)."""
     options.check_ranges(locals())
@@ -52,20 +58,22 @@ def identifiability(
     from calsim.models import kinematics
     from calsim.optim.frames import FrameModel, distinct_targets, parse_estimate
     from calsim.optim.identifiability import analyse, analyse_model, analyse_robot
-    from calsim.optim.idmodels import get_model
+    from calsim.optim.idmodels import SEVERAL_TARGETS, get_model
+    from calsim.optim.selection import describe as describe_selection
+    from calsim.optim.selection import free_mask
     from calsim.sim.poses import sample_poses
     from calsim.sim.campaign import campaign_rngs
     from calsim.sim.tracker import VirtualTracker
 
     spec = get_model(model)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units)
     meta = None
     if from_csv is not None:
         if poses is not None:
             raise InputError("give either --poses (random poses) or --from (poses of a dataset), not both")
         if targets is not None:
             raise InputError("--targets is for random poses; a dataset's sidecar gives its targets (tool_offsets_mm)")
-        arm, q_rad, source = _dataset_poses(from_csv, robot, tool_offset)
-        meta = read_dataset(from_csv).meta
+        arm, q_rad, source, meta = _dataset_poses(from_csv, robot, tool_offset, columns)
     else:
         n = DEFAULT_POSES if poses is None else poses
         if n < 1:
@@ -82,9 +90,27 @@ def identifiability(
             source += f", {len(offsets)} targets each"
     blocks = parse_estimate(estimate)
     ident = spec.build(arm, meta=meta, payload_kg=payload_kg)
+    selection = None
     if isinstance(q_rad, kinematics.PoseSet) and spec.name not in SEVERAL_TARGETS:
         raise InputError(f"several targets per pose work with the dh and offsets models only; model {spec.name!r} takes one target per pose")
-    if blocks:
+    if fix is not None or free is not None:  # the report of the free parameters only
+        frames = FrameModel()
+        if blocks:
+            plate = distinct_targets(arm, q_rad) if "tool" in blocks else None
+            frames = FrameModel(base="base" in blocks, tool="tool" in blocks, plate_targets_mm=plate)
+        names = list(ident.names) + frames.block_names
+        lengths = np.concatenate([ident.length_mask, frames.block_length_mask])
+        mask = free_mask(ident.names, frames.n_extra, fix, free)
+        size = len(names)
+        if not _count(q_rad):
+            jac = np.zeros((0, 3, size))
+        elif blocks:
+            jac = frames.jacobian(ident, np.zeros(size), q_rad)
+        else:
+            jac = ident.jacobian(np.zeros(size), q_rad)
+        report = analyse(np.asarray(jac)[..., mask], [n for n, m in zip(names, mask) if m], lengths[mask])
+        selection = describe_selection(ident.names, mask, fix, free)
+    elif blocks:
         plate = distinct_targets(arm, q_rad) if "tool" in blocks else None  # several targets: the plate's 6-DoF placement
         frames = FrameModel(base="base" in blocks, tool="tool" in blocks, plate_targets_mm=plate)
         size = ident.n_params + frames.n_extra
@@ -99,9 +125,12 @@ def identifiability(
     if spec.name != DEFAULT_MODEL:
         source += f", model {spec.name}"
     if as_json:
-        typer.echo(json.dumps(report.to_dict(), indent=2))
+        typer.echo(json.dumps({**report.to_dict(), **({"selection": selection} if selection else {})}, indent=2))
     else:
-        typer.echo(_describe(report, arm, source))
+        text = _describe(report, arm, source)
+        if selection:
+            text += f"\nfixed at nominal by --fix / --free ({len(selection['fixed'])}): {' '.join(selection['fixed']) or '-'}"
+        typer.echo(text)
 
 
 def _count(q_or_poses) -> int:
@@ -110,11 +139,11 @@ def _count(q_or_poses) -> int:
     return q_or_poses.n if isinstance(q_or_poses, kinematics.PoseSet) else len(q_or_poses)
 
 
-def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None) -> tuple[Robot, np.ndarray, str]:
-    """Robot, joint angles (N, J) rad and a description, from a dataset CSV and its sidecar."""
+def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None, columns=None) -> tuple[Robot, np.ndarray, str, dict]:
+    """Robot, joint variables (N, J) rad (mm for a slide), a description and the sidecar, from a dataset CSV."""
     from calsim.models import kinematics
 
-    data = read_dataset(path)
+    data = options.read_measurements(path, robot, options.column_spec() if columns is None else columns)
     arm = load_robot(options.dataset_robot(robot, data, path))
     if data.n_joints != arm.n_joints:
         raise InputError(f"{path}: has {data.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
@@ -132,8 +161,8 @@ def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None) -> tu
     if data.n_targets > 1:  # one row per (pose, target), each with its own offset
         if tool_offset is not None:
             raise InputError(f"{path}: measures {data.n_targets} targets per pose (sidecar tool_offsets_mm); drop --tool-offset")
-        return arm, kinematics.prepare_poses(arm, data.q, data.targets_mm), f"{data.n_poses} poses x {data.n_targets} targets from {path}"
-    return arm, data.q, f"{data.n} poses from {path}"
+        return arm, kinematics.prepare_poses(arm, data.q, data.targets_mm), f"{data.n_poses} poses x {data.n_targets} targets from {path}", data.meta
+    return arm, data.q, f"{data.n} poses from {path}", data.meta
 
 
 def _describe(report: IdentifiabilityReport, arm: Robot, source: str) -> str:

@@ -55,10 +55,15 @@ def calibrate_and_record(
     bounds=None,
     budget: int | None = DEFAULT_BUDGET,
     model="dh",
+    fix=None,
+    free=None,
+    notes=(),
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
-    ``model``: an identification model's name or a built model (optim/idmodels).
+    ``model``: an identification model's name or a built model (optim/idmodels); ``fix`` / ``free``:
+    parameter-name patterns (optim/selection.py). ``notes``: warnings of the reading (ignored
+    columns), printed with the calibration's.
 
     The data are checked before the recording opens, so bad input leaves no recording behind; the
     inputs are logged before identification, so an interrupted run leaves a recording of them.
@@ -66,9 +71,11 @@ def calibrate_and_record(
     get_method(method)  # unknown method: fail before any work
     if rrd is not None:
         from .recording import log_inputs, log_result, recording  # rerun: only when a recording is asked for
-    prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
+    prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model, fix=fix, free=free)
     problem = prepared[0]
     check_method_budget(method, budget, problem.n_free)
+    for w in notes:  # before a long run, so the user sees what was left out of the file
+        console.print(f"[yellow]calsim: warning: {w}[/yellow]")
     with recording(rrd) if rrd is not None else nullcontext() as rec:
         if rec is not None:
             log_inputs(rec, problem, dataset)
@@ -78,7 +85,7 @@ def calibrate_and_record(
             cal = calibrate(
                 robot, dataset, method=method, seed=seed, validation=validation, estimate=estimate, bounds=bounds,
                 callback=lambda i, best: bar.update(task, completed=i, best=best), extra=extra, model=model, budget=budget,
-                prepared=prepared,
+                prepared=prepared, fix=fix, free=free,
             )
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")
