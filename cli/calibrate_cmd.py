@@ -60,6 +60,7 @@ def calibrate(
     sigma_column: options.SigmaColumnOpt = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
+    targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     options.check_ranges(locals())
@@ -78,21 +79,23 @@ def calibrate(
     columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
-    dataset = options.read_measurements(data, robot, columns)
-    arm = options.robot_for_dataset(robot, tool_offset, dataset, data, tool_frame)
+    if targets is not None and tool_offset is not None:
+        raise InputError("give --tool-offset (one target) or --targets (several), not both")
+    dataset = options.read_measurements(data, robot, columns, targets, tool_frame)
+    arm = options.robot_for_dataset(robot, tool_offset, dataset, data, "dh" if targets is not None else tool_frame)  # --targets took the frame
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
     if (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
     joints = _joint_list(compliance_joints)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    held_out = read_dataset(validate, robot=arm, columns=columns) if validate is not None else None  # the same mapping
+    held_out = read_dataset(validate, robot=arm, columns=columns, targets_mm=dataset.targets_mm[: dataset.n_targets] if targets else None) if validate is not None else None  # the same mapping
     if held_out is not None:
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
     notes = options.column_warnings((data, dataset), (validate, held_out))
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), "columns": dataset.columns, **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
+        extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
         bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
     )
     doc, problem = cal.document, cal.problem

@@ -92,7 +92,7 @@ def identifiability(
     ident = spec.build(arm, meta=meta, payload_kg=payload_kg)
     selection = None
     if isinstance(q_rad, kinematics.PoseSet) and spec.name not in SEVERAL_TARGETS:
-        raise InputError(f"several targets per pose work with the dh and offsets models only; model {spec.name!r} takes one target per pose")
+        raise InputError(f"several targets per pose work with the dh model only (and its subset offsets); model {spec.name!r} takes one target per pose")
     if fix is not None or free is not None:  # the report of the free parameters only
         frames = FrameModel()
         if blocks:

@@ -147,7 +147,7 @@ def resolve(header: list[str], columns: Columns, where, robot: Robot | None = No
     def index(name: str, what: str, hint: str) -> int:
         found = lower.get(name.lower(), [])
         if not found:
-            raise InputError(f"{where}: header has no column {name} ({what}); the file's columns are {_shown(header)}{hint}")
+            raise InputError(f"{where}: the header is missing {name} (a {what} column); the file's columns are {_shown(header)}{hint}")
         if len(found) > 1:
             raise InputError(f"{where}: column {name} appears {len(found)} times in the header (columns {', '.join(str(i + 1) for i in found)}); name each column once")
         return found[0]
@@ -158,7 +158,7 @@ def resolve(header: list[str], columns: Columns, where, robot: Robot | None = No
     point_names = _point_names(header, lower, columns, where)
     join_hint = "; name the joint columns with --joint-columns a,b,..."
     point_hint = "; name the point columns with --point-columns x,y,z[;x2,y2,z2;...]"
-    picks = [index(n, "joint", join_hint) for n in joint_names]
+    picks = [index(n, "joint", join_hint) for n in joint_names]  # e.g. a --joint-columns name the file lacks
     picks += [index(n, "point", point_hint) for group in point_names for n in group]
     if columns.sigma is not None:
         picks.append(index(columns.sigma, "--sigma-column", ""))

@@ -272,13 +272,15 @@ def read_sidecar(path: Path) -> dict:
     return meta
 
 
-def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None = None, columns: Columns | None = None) -> Dataset:
+def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None = None, columns: Columns | None = None, targets_mm=None) -> Dataset:
     """Read a measurement CSV (and its sidecar if present). Raises InputError on bad content.
 
     Columns are found by name (models/columns.py): ``columns`` (the --joint-columns, --point-columns,
     --units, --angle-units and --sigma-column options) or calsim's names; ``robot`` gives the joint
     count, the prismatic joints and the joint names (``n_joints`` the count alone). The Dataset
     holds degrees and mm whatever the file's units, and records the mapping in ``columns``.
+    ``targets_mm`` (K, 3): the offsets (DH frame J, mm) of a file's K >= 2 point groups when its
+    sidecar gives no ``tool_offsets_mm`` (``--targets``); they join ``meta`` in memory.
     """
     path = Path(path)
     spec = Columns() if columns is None else columns
@@ -299,11 +301,18 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     meta = read_sidecar(path)
     if meta:
         check_sidecar(meta, joints, sidecar_path(path))
+    if targets_mm is not None and targets > 1:
+        if "tool_offsets_mm" in meta:
+            raise InputError(f"{path}: its sidecar gives the targets' tool_offsets_mm already; drop --targets")
+        if len(targets_mm) != targets:
+            raise InputError(f"{path}: has {targets} point groups (targets) per pose, --targets gives {len(targets_mm)} offsets")
+        meta = {**meta, "tool_offsets_mm": np.asarray(targets_mm, float).tolist()}
     given = len(meta.get("tool_offsets_mm", [None]))
     if given != targets:
         raise InputError(
             f"{path}: has {targets} target(s) per pose ({3 * targets} position columns), its sidecar gives "
             f"{given if 'tool_offsets_mm' in meta else 'no'} tool_offsets_mm"
+            + ("; give the targets' offsets with --targets 'x,y,z;x,y,z;...' or name one point with --point-columns" if "tool_offsets_mm" not in meta else "")
         )
     prismatic = np.array(mapping.prismatic, bool) if any(mapping.prismatic) else None
     # several targets: one row per (pose, target), pose-major

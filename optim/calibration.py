@@ -133,6 +133,8 @@ def calibrate(
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]
     uncertainty = parameter_uncertainty(inliers(problem, result), result.x)
+    if dataset.columns:  # read from a file: which of its columns, in which units (models/columns.py)
+        extra = {"columns": dataset.columns, **(extra or {})}
     doc = result_document(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,

@@ -306,7 +306,7 @@ def frame_model(robot, estimate: tuple[str, ...], q_rad: np.ndarray, measured_mm
     model = _model(robot)
     plate = distinct_targets(model.robot, q_rad) if tool else None
     if plate is not None and model.name not in SEVERAL_TARGETS:
-        raise InputError(f"the target plate's tool block works with the {' and '.join(SEVERAL_TARGETS)} models only; model {model.name!r} takes one target per pose")
+        raise InputError(f"the target plate's tool block works with the dh model only (and its subset offsets); model {model.name!r} takes one target per pose")
     if not base:
         return FrameModel(base=False, tool=tool, plate_targets_mm=plate)
     q = q_rad if isinstance(q_rad, kinematics.PoseSet) else np.atleast_2d(q_rad)  # a PoseSet keeps per-row targets

@@ -68,7 +68,7 @@ class Problem:
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
         if dataset.targets_mm is not None and model.name not in SEVERAL_TARGETS:
-            raise InputError(f"several targets per pose work with the {' and '.join(SEVERAL_TARGETS)} models only; model {model.name!r} takes one target per pose")
+            raise InputError(f"several targets per pose work with the dh model only (and its subset offsets); model {model.name!r} takes one target per pose")
         points = np.asarray(dataset.points_mm, float)
         poses = kinematics.prepare_poses(robot, dataset.q, dataset.targets_mm)  # several targets: a row per (pose, target)
         frames = frame_model(model, tuple(estimate), poses, points) if estimate else FrameModel()
