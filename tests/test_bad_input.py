@@ -266,3 +266,95 @@ def test_undecodable_csv_is_one_clean_line(cli, work):
     assert_clean_refusal(cli("calibrate", "bad.csv", "--out", "r.json", "--quiet"), "cannot read")
 
 
+
+
+# ---------------------------------------------------------------- named columns and --fix / --free (issue 18)
+
+
+def _column_files(folder) -> None:
+    """Bad measurement files for COLUMN_CASES, made from m.csv (20 poses of kr10-paper, no sidecar)."""
+    data = read_dataset(folder / "m.csv")
+    q, p = data.q_deg, data.points_mm
+
+    def table(names, columns):
+        rows = [",".join(c[r] if isinstance(c[r], str) else repr(float(c[r])) for c in columns) for r in range(len(q))]
+        return "\n".join([",".join(names), *rows]) + "\n"
+
+    own = [f"q{i}_deg" for i in range(1, 7)]
+    files = {
+        "j.csv": table(["j1", "j2", "j3", "j4", "j5", "j6", "x", "y", "z"], [*q.T, *p.T]),
+        "dup.csv": table([*own, "x_mm", "y_mm", "z_mm", "X_MM"], [*q.T, *p.T, p[:, 0]]),
+        "text.csv": table([*own, "x_mm", "y_mm", "z_mm"], [*q[:, :2].T, np.array(["n/a"] * len(q), dtype=object), *q[:, 3:].T, *p.T]),
+        "sig.csv": table([*own, "x_mm", "y_mm", "z_mm", "s_mm"], [*q.T, *p.T, np.zeros(len(q))]),
+        "metres.csv": table([*own, "x_mm", "y_mm", "z_mm"], [*q.T, *(p / 1000).T]),
+        "two.csv": table([*own, "x1_mm", "y1_mm", "z1_mm", "x2_mm", "y2_mm", "z2_mm"], [*q.T, *p.T, *p.T]),
+    }
+    for name, text in files.items():
+        (folder / name).write_text(text)
+
+
+J = ["--joint-columns", "j1,j2,j3,j4,j5,j6"]
+COLUMN_CASES = [
+    (["calibrate", "j.csv", "--out", "r.json", *LM], "no joint columns q1_deg..q6_deg"),
+    (["calibrate", "j.csv", "--out", "r.json", *LM], "name the joint columns with --joint-columns"),
+    (["calibrate", "j.csv", "--out", "r.json", *J, *LM], "no point columns x_mm,y_mm,z_mm"),
+    (["calibrate", "j.csv", "--out", "r.json", *J, "--point-columns", "x,y,w", *LM], "missing w (a point column); the file's columns are j1,j2,j3,j4,j5,j6,x,y,z"),
+    (["calibrate", "j.csv", "--out", "r.json", "--joint-columns", "j1,j2,j3,j4,j5,j7", "--point-columns", "x,y,z", *LM], "missing j7 (a joint column)"),
+    (["calibrate", "j.csv", "--out", "r.json", "--joint-columns", "j1,j2,j3,j4,j5", "--point-columns", "x,y,z", *LM], "names 5 columns, the robot has 6 joints"),
+    (["calibrate", "j.csv", "--out", "r.json", "--joint-columns", "j1,j2,j3,j4,j5,j1", "--point-columns", "x,y,z", *LM], "column j1 is named twice"),
+    (["calibrate", "j.csv", "--out", "r.json", *J, "--point-columns", "x,y", *LM], "--point-columns must be 'x,y,z' column names"),
+    (["calibrate", "j.csv", "--out", "r.json", "--joint-columns", "j1,,j3", *LM], "--joint-columns must be comma-separated column names"),
+    (["calibrate", "dup.csv", "--out", "r.json", *LM], "column x_mm appears 2 times in the header"),
+    (["calibrate", "text.csv", "--out", "r.json", *LM], "column q3_deg: not a number ('n/a')"),
+    (["calibrate", "sig.csv", "--out", "r.json", "--sigma-column", "s_mm", *LM], "must hold positive sigmas"),
+    (["calibrate", "sig.csv", "--out", "r.json", "--sigma-column", "noise", *LM], "missing noise (a --sigma-column column)"),
+    (["calibrate", "metres.csv", "--out", "r.json", *LM], "they look like metres"),
+    (["calibrate", "m.csv", "--out", "r.json", "--units", "m", *LM], "look 1000x too large"),
+    (["calibrate", "m.csv", "--out", "r.json", "--angle-units", "grad", *LM], "unknown angle unit 'grad'"),
+    (["calibrate", "two.csv", "--out", "r.json", *LM], "give the targets' offsets with --targets"),
+    (["calibrate", "two.csv", "--out", "r.json", "--targets", "0,0,0;0,0,1;0,0,2", *LM], "--targets gives 3 offsets"),
+    (["calibrate", "m.csv", "--out", "r.json", "--targets", "0,0,0;0,0,1", "--tool-offset", "0,0,1", *LM], "not both"),
+    (["compare", "--data", "j.csv", "--runs", "1", "--methods", "lm"], "no joint columns q1_deg..q6_deg"),
+    (["identifiability", "--from", "j.csv", *J], "no point columns"),
+    (["calibrate", "m.csv", "--out", "r.json", "--fix", "dalpha*,nope*", *LM], "--fix pattern 'nope*' matches no parameter of the model; its parameters are da1, dalpha1"),
+    (["calibrate", "m.csv", "--out", "r.json", "--free", "zz", *LM], "--free pattern 'zz' matches no parameter"),
+    (["calibrate", "m.csv", "--out", "r.json", "--fix", "*", *LM], "nothing to identify"),
+    (["calibrate", "m.csv", "--out", "r.json", "--model", "offsets", "--fix", "*", *LM], "add --estimate base,tool for a registration only"),
+    (["calibrate", "m.csv", "--out", "r.json", "--fix", ",", *LM], "--fix must be comma-separated glob patterns"),
+    (["run", "--out", "r", "--fix", "*"], "nothing to identify"),
+    (["run", "--out", "r", "--model", "offsets", "--free", "dd*"], "--free pattern 'dd*' matches no parameter"),
+    (["identifiability", "--fix", "base*"], "--fix pattern 'base*' matches no parameter"),
+    (["identifiability", "--model", "joint-frames", "--fix", "*"], "nothing to identify"),
+]
+
+
+@pytest.mark.parametrize("argv, expected", COLUMN_CASES, ids=[" ".join(a)[:70] for a, _ in COLUMN_CASES])
+def test_bad_columns_and_parameter_choices_are_refused_cleanly(cli, work, argv, expected):
+    """Named-column files and --fix / --free: one line, exit 2, nothing written, inputs untouched."""
+    _column_files(work)
+    before = snapshot(work)
+    assert_clean_refusal(cli(*argv), expected)
+    assert snapshot(work) == before
+
+
+SLIDE_CASES = [
+    (np.linspace(0.015, 0.35, 20), "look like metres; pass --units m"),  # metres read as mm
+    (np.linspace(15e3, 350e3, 20), "look 1000x too large"),  # mm read as um, or a wrong unit
+]
+
+
+@pytest.mark.parametrize("slide, expected", SLIDE_CASES)
+def test_prismatic_readings_in_the_wrong_unit_are_refused(slide, expected):
+    """The metres-for-millimetres check on a prismatic joint (range 0..350 mm), against its range."""
+    import dataclasses
+
+    from calsim.models.robot import load_robot
+    from calsim.optim.report import check_slide_units
+
+    arm = load_robot("kr10-paper")
+    joints = list(arm.joints)
+    joints[0] = dataclasses.replace(joints[0], kind="prismatic", name="torso", min_rad=0.0, max_rad=350.0)
+    arm = dataclasses.replace(arm, joints=tuple(joints))
+    check_slide_units(arm, np.linspace(15.0, 350.0, 20)[:, None])  # millimetres: accepted
+    with pytest.raises(InputError, match=expected):
+        check_slide_units(arm, slide[:, None])
