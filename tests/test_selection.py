@@ -150,3 +150,14 @@ def test_the_command_line_records_what_was_fixed(cli, tmp_path):
     assert doc["identifiability"]["n_params"] == 17
     res = cli("identifiability", "--fix", "dalpha*,da6", "--json")
     assert res.code == 0 and json.loads(res.out)["selection"]["fixed"] == doc["selection"]["fixed"] and json.loads(res.out)["n_params"] == 17
+
+
+def test_offsets_is_the_dh_model_with_only_dtheta_free():
+    """On an all-revolute arm --model offsets and --model dh --free 'dtheta*' are the same fit."""
+    data = _data(seed=6)
+    a = calibrate(ROBOT, data, method="lm", model="offsets")
+    b = calibrate(ROBOT, data, method="lm", free="dtheta*")
+    assert a.problem.names == [f"dtheta{i}" for i in range(1, 7)]
+    np.testing.assert_allclose(a.x, b.x[2::4], atol=1e-10)
+    np.testing.assert_allclose(a.problem.predict(a.x), b.problem.predict(b.x), atol=1e-9)
+    assert a.document["error_table"] == b.document["error_table"]
