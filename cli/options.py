@@ -173,17 +173,18 @@ def column_spec(joint_columns: str | None = None, point_columns: str | None = No
     return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column)
 
 
-def read_measurements(path: Path, robot: str | None, columns: Columns, targets: str | None = None, tool_frame: str = "dh") -> Dataset:
+def read_measurements(path: Path, robot: str | None, columns: Columns, targets: str | None = None, tool_frame: str = "dh", load=load_robot) -> Dataset:
     """A measurement CSV read by column names against its robot (--robot, else the sidecar's).
 
     The sidecar is read first: it may name the robot, whose joint count, prismatic joints and
     joint names the columns are matched with. ``targets`` (--targets 'x,y,z;...', in
     ``tool_frame``): the offsets of a file's several point groups when its sidecar has none.
+    ``load(name) -> Robot``: how the robot is built from its name (a URDF chain needs its tip link).
     """
     meta = read_sidecar(path)
     if "robot" in meta and not isinstance(meta["robot"], str):
         raise InputError(f"{sidecar_path(path)}: robot must be a preset name or a path")
-    chain = load_robot(dataset_robot(robot, meta, path))
+    chain = load(dataset_robot(robot, meta, path))
     offsets = None if targets is None else parse_targets(targets, chain, tool_frame)
     return read_dataset(path, robot=chain, columns=columns, targets_mm=offsets)
 
