@@ -196,6 +196,9 @@ def print_summary(robot, dataset, doc, validation, title, out=None, problem=None
         f"rank {ident['rank']}/{ident['n_params']}  not identifiable: {', '.join(ident['dependent']) or 'none'}",
         soft_wrap=True,  # one line each in a pipe: no hard breaks at 80 columns
     )
+    if doc.get("selection"):
+        fixed = doc["selection"]["fixed"]
+        con.print(f"fixed at nominal by --fix / --free ({len(fixed)}): {', '.join(fixed) or 'none'}", soft_wrap=True)
     if "robust" in doc:
         r = doc["robust"]
         rows = ", ".join(str(i) for i in r["discounted"]) or "none"
