@@ -1,7 +1,9 @@
 """Measurement datasets: a CSV of joint angles and measured points plus a JSON sidecar.
 
-CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm``, one row per pose, positions in the robot base
-frame. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
+CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm`` (``q{i}_mm`` for a prismatic joint), one row per
+pose, positions in the robot base frame. Reading finds the columns by name (models/columns.py:
+any order and case, other layouts through a ``Columns`` mapping with units, ``#`` comments,
+``,`` / ``;`` / tab); the Dataset holds degrees (mm for a slide) and mm whatever the file's units. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
 for simulated data, ``true_world`` (the measured World's description, docs/world.md) and, when
 that world is only DH errors, ``true_error_table``. Target offsets are in DH frame J.
 
