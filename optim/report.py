@@ -31,9 +31,11 @@ def calsim_version() -> str:
 def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityReport, list[str]]:
     """Reject data no identifier can use; return the identifiability report and any warnings."""
     warnings = []
-    turns = float(np.max(np.abs(dataset.q_deg), initial=0.0))
+    slides = np.asarray(problem.robot.prismatic, bool)
+    turns = float(np.max(np.abs(dataset.q_deg[:, ~slides]), initial=0.0))
     if turns > MAX_JOINT_DEG:
         raise InputError(f"joint angles reach {turns:.3g} deg, beyond {MAX_JOINT_DEG:g} deg: not joint readings in degrees")
+    check_slide_units(problem.robot, np.asarray(dataset.q_deg)[:, slides])
     zero = np.zeros(problem.n_params)
     model_reach = float(np.median(np.linalg.norm(problem.predict(zero).reshape(-1, 3), axis=1)))
     with np.errstate(over="ignore"):  # points near the float limit: the distance check below says so
@@ -63,7 +65,7 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
             f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
             "its joint conventions and the base frame"
         )
-    report = analyse(problem.jacobian(zero), problem.names, problem.length_mask)
+    report = free_analysis(problem, problem.jacobian(zero))
     structural = structural_rank(problem)
     if 3 * dataset.n <= structural:
         raise InputError(
@@ -73,6 +75,30 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
     if report.rank < structural:
         raise InputError(rank_message(dataset, report.rank, structural))
     return report, warnings
+
+
+def check_slide_units(robot, slides_mm: np.ndarray) -> None:
+    """A prismatic joint's readings far inside or far beyond its range: metres for millimetres, or the reverse.
+
+    slides_mm (N, S): the readings of the robot's prismatic joints, mm. Compared, as the points
+    are, with UNITS_RATIO_LIMIT: the largest reading against the largest end of the joint's range.
+    """
+    for column, j in enumerate(np.flatnonzero(robot.prismatic)):
+        reach = float(np.max(np.abs(robot.limits[j])))
+        seen = float(np.max(np.abs(slides_mm[:, column]), initial=0.0))
+        name = robot.joint_names[j]
+        if reach <= 0 or seen == 0:
+            continue
+        if seen < UNITS_RATIO_LIMIT * reach:
+            raise InputError(
+                f"prismatic joint {name} reads at most {seen:.3g} mm against a range up to {reach:.4g} mm: "
+                "the readings look like metres; pass --units m if they are metres"
+            )
+        if seen > reach / UNITS_RATIO_LIMIT:
+            raise InputError(
+                f"prismatic joint {name} reads up to {seen:.4g} mm against a range up to {reach:.4g} mm: "
+                "the readings look 1000x too large (millimetres read as metres? check --units)"
+            )
 
 
 def rank_message(dataset: Dataset, rank: int, structural: int) -> str:
@@ -85,10 +111,18 @@ def rank_message(dataset: Dataset, rank: int, structural: int) -> str:
     return f"{head}: the poses do not move the joints enough to separate the parameters; add poses that vary every joint"
 
 
+def free_analysis(problem: Problem, jacobian: np.ndarray) -> IdentifiabilityReport:
+    """The identifiability report of the free parameters (all of them unless --fix / --free held some)."""
+    if problem.free.all():
+        return analyse(jacobian, problem.names, problem.length_mask)
+    jac = np.asarray(jacobian).reshape(-1, problem.n_params)[:, problem.free]
+    return analyse(jac, [n for n, f in zip(problem.names, problem.free) if f], problem.length_mask[problem.free])
+
+
 def structural_rank(problem: Problem) -> int:
-    """Rank the arm's geometry allows at all, for the problem's model (estimated frames count)."""
+    """Rank the arm's geometry allows at all, for the problem's model and free parameters (estimated frames count)."""
     q = structural_configurations(problem.robot)
-    return analyse(problem.jacobian_at(q), problem.names, problem.length_mask).rank
+    return free_analysis(problem, problem.jacobian_at(q)).rank
 
 
 def result_document(
@@ -119,7 +153,7 @@ def result_document(
     searched = result.identified if result.identified is not None else problem.free
     # what the data determine among what the method searched: a swarm moves all 24, but the
     # dependent ones only drift along directions the measurements cannot see
-    identified = searched & identifiability.mask
+    identified = searched & np.isin(problem.names, identifiability.identifiable)  # the report may cover the free ones only
     unc = parameter_uncertainty(problem, result.x) if uncertainty is None else uncertainty
     table = problem.model.error_table(problem.model_part(result.x))
     doc = {
@@ -151,6 +185,8 @@ def result_document(
         "wall_s": result.wall_s,
         "calsim_version": calsim_version(),
     }
+    if problem.selection:
+        doc["selection"] = problem.selection  # --fix / --free: the patterns and the parameters held at nominal
     if problem.frames.n_extra:
         doc["frames"] = problem.frames.describe(problem.model, result.x)
     if result.history.pheromone is not None:
