@@ -13,6 +13,13 @@ per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba);
 plain numpy 4x4 version used for drawing, the Jacobian and as the reference in tests. Modified-DH
 arms, and joint angles that differ per parameter vector (``walk_positions``, used by the
 compliance models), take a numpy path; the compiled standard-DH path is untouched.
+
+Prismatic joints (``Joint.kind``): q_i (mm) slides d, ``d_i + s_i q_i``, while theta_i stays at
+its offset; a robot with any prismatic joint takes the numpy walk ``_sliding_walk`` (either
+convention), so the compiled revolute kernels are unchanged. A robot's ``base`` (DH frame 0 in
+the robot base frame, models/robot.py; the identity for DH files without [base]) is applied
+here and nowhere else in the kinematics: positions and frames are returned in the robot base
+frame, and the distance objectives map the measured points into DH frame 0 once instead.
 """
 
 from __future__ import annotations
@@ -78,6 +85,20 @@ def _as_poses(robot: Robot, q_or_poses) -> PoseSet:
     return q_or_poses if isinstance(q_or_poses, PoseSet) else prepare_poses(robot, q_or_poses)
 
 
+def to_base(robot: Robot, points: np.ndarray) -> np.ndarray:
+    """(..., 3) points in DH frame 0 -> the robot base frame, mm (unchanged without a [base])."""
+    if not robot.has_base:
+        return points
+    return points @ robot.base[:3, :3].T + robot.base[:3, 3]
+
+
+def from_base(robot: Robot, points: np.ndarray) -> np.ndarray:
+    """(..., 3) points in the robot base frame -> DH frame 0, mm (inverse of ``to_base``)."""
+    if not robot.has_base:
+        return points
+    return np.ascontiguousarray((np.asarray(points, dtype=float) - robot.base[:3, 3]) @ robot.base[:3, :3])
+
+
 def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
     """Target positions, mm.
 
@@ -86,22 +107,29 @@ def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
     """
     errors, single = _batch(errors)
     poses = _as_poses(robot, q_or_poses)
+    if robot.has_prismatic:
+        out = to_base(robot, _sliding_walk(robot, errors, poses.q, _tool_batch(tool, robot, len(errors)), shift=poses.shift))
+        return out[0] if single else out
     if robot.modified:
         out = walk_positions(robot, errors, poses.q, tool)
         return out[0] if single else out
     out = np.empty((errors.shape[0], poses.n, 3))
     _positions_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, out)
+    out = to_base(robot, out)
     return out[0] if single else out
 
 
 def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
     """Seed eq. (1): sum over poses of |predicted - measured|, mm. (P,) for (P, 4J) errors."""
     errors, single = _batch(errors)
+    if robot.has_prismatic:
+        out = np.linalg.norm(positions(robot, errors, poses, tool) - measured, axis=-1).sum(axis=-1)
+        return out[0] if single else out
     if robot.modified:
         out = np.linalg.norm(walk_positions(robot, errors, poses.q, tool) - measured, axis=-1).sum(axis=-1)
         return out[0] if single else out
     out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float)
+    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
     _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, False, out)
     return out[0] if single else out
 
@@ -109,11 +137,14 @@ def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, too
 def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
     """Sum over poses of |predicted - measured|^2, mm^2 (the least-squares objective)."""
     errors, single = _batch(errors)
+    if robot.has_prismatic:
+        out = np.sum((positions(robot, errors, poses, tool) - measured) ** 2, axis=(-1, -2))
+        return out[0] if single else out
     if robot.modified:
         out = np.sum((walk_positions(robot, errors, poses.q, tool) - measured) ** 2, axis=(-1, -2))
         return out[0] if single else out
     out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float)
+    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
     _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, True, out)
     return out[0] if single else out
 
@@ -170,12 +201,14 @@ def walk_positions(robot: Robot, errors, q: np.ndarray, tool=None, beta=None) ->
     tool = _tool_batch(tool, robot, k)
     if beta is not None and robot.modified:
         raise ValueError("Hayati's beta is defined for standard DH links only")
+    if robot.has_prismatic:
+        return to_base(robot, _sliding_walk(robot, errors, q3, tool, beta=beta))
     if not robot.modified:
         beta = np.zeros((k, j)) if beta is None else np.asarray(beta, dtype=float)
         out = np.empty((k, q3.shape[1], 3))
         a, alpha, theta, d = (np.ascontiguousarray(dh[:, :, c]) for c in range(4))
         _walk_kernel(a, np.cos(alpha), np.sin(alpha), np.cos(beta), np.sin(beta), d, theta, robot.signs, np.ascontiguousarray(q3), tool, out)
-        return out
+        return to_base(robot, out)
     theta = dh[:, None, :, 2] + robot.signs * q3  # (K, N, J)
     n = theta.shape[1]
     vx, vy, vz = (np.broadcast_to(tool[:, None, c], (k, n)) for c in range(3))
@@ -185,6 +218,41 @@ def walk_positions(robot: Robot, errors, q: np.ndarray, tool=None, beta=None) ->
     for i in range(j - 1, -1, -1):  # Rx(alpha) Tx(a) Rz(theta) Tz(d)
         ux, uy, uz = ct[..., i] * vx - st[..., i] * vy, st[..., i] * vx + ct[..., i] * vy, vz + d[..., i]
         vx, vy, vz = ux + a[..., i], ca[..., i] * uy - sa[..., i] * uz, sa[..., i] * uy + ca[..., i] * uz
+    return to_base(robot, np.stack(np.broadcast_arrays(vx, vy, vz), axis=-1))
+
+
+def _sliding_walk(robot: Robot, errors: np.ndarray, q: np.ndarray, tool: np.ndarray, beta=None, shift=None) -> np.ndarray:
+    """(K, N, 3) target positions in DH frame 0, mm, of a robot with prismatic joints (numpy).
+
+    errors (K, 4J); q (N, J) or (K or 1, N, J): rad for revolute, mm for prismatic joints;
+    tool (K, 3); beta (K, J) Hayati's rotation about y_i (standard DH only); shift (N, 3) per-row
+    target shifts in DH frame J. Each link is the robot file's convention with the joint variable
+    added to theta (revolute) or d (prismatic).
+    """
+    k, j = errors.shape[0], robot.n_joints
+    dh = robot.dh[None, :, :] + errors.reshape(k, j, 4)
+    q3 = q if q.ndim == 3 else q[None]
+    signed = robot.signs * q3  # (Kq, N, J)
+    slide = robot.prismatic
+    theta = dh[:, None, :, 2] + np.where(slide, 0.0, signed)  # (K, N, J)
+    d = dh[:, None, :, 3] + np.where(slide, signed, 0.0)
+    n = theta.shape[1]
+    start = tool[:, None, :] + (0.0 if shift is None else shift[None, :, :])
+    vx, vy, vz = (np.broadcast_to(start[..., c], (k, n)) for c in range(3))
+    ct, st = np.cos(theta), np.sin(theta)
+    ca, sa = np.cos(dh[:, :, 1])[:, None, :], np.sin(dh[:, :, 1])[:, None, :]  # (K, 1, J)
+    a = dh[:, None, :, 0]
+    if beta is not None:
+        cb, sb = np.cos(beta)[:, None, :], np.sin(beta)[:, None, :]
+    for i in range(j - 1, -1, -1):
+        if robot.modified:  # Rx(alpha) Tx(a) Rz(theta) Tz(d)
+            ux, uy, uz = ct[..., i] * vx - st[..., i] * vy, st[..., i] * vx + ct[..., i] * vy, vz + d[..., i]
+            vx, vy, vz = ux + a[..., i], ca[..., i] * uy - sa[..., i] * uz, sa[..., i] * uy + ca[..., i] * uz
+            continue
+        if beta is not None:  # Ry(beta) acts first on the point
+            vx, vz = cb[..., i] * vx + sb[..., i] * vz, -sb[..., i] * vx + cb[..., i] * vz
+        ux, uy, uz = vx + a[..., i], ca[..., i] * vy - sa[..., i] * vz, sa[..., i] * vy + ca[..., i] * vz + d[..., i]
+        vx, vy, vz = ct[..., i] * ux - st[..., i] * uy, st[..., i] * ux + ct[..., i] * uy, uz
     return np.stack(np.broadcast_arrays(vx, vy, vz), axis=-1)
 
 
@@ -210,12 +278,15 @@ def _walk_kernel(a, ca, sa, cb, sb, d, theta0, signs, q, tool, out):
             out[p, n, 2] = vz
 
 
-def link_matrices(robot: Robot, dh: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """(N, J, 4, 4) link transforms from a (J, 4) table (a, alpha, -, d) and DH angles theta (N, J)."""
+def link_matrices(robot: Robot, dh: np.ndarray, theta: np.ndarray, d=None) -> np.ndarray:
+    """(N, J, 4, 4) link transforms from a (J, 4) table (a, alpha, -, d) and DH angles theta (N, J).
+
+    d: (N, J) per-pose offsets, mm (a robot with prismatic joints), default the table's.
+    """
     n, j = theta.shape
     ct, st = np.cos(theta), np.sin(theta)
     ca, sa = np.cos(dh[:, 1]), np.sin(dh[:, 1])
-    a, d = dh[:, 0], dh[:, 3]
+    a, d = dh[:, 0], (dh[:, 3] if d is None else d)
     t = np.zeros((n, j, 4, 4))
     if robot.modified:
         # Rx(alpha) Tx(a) Rz(theta) Tz(d), multiplied out
@@ -234,15 +305,19 @@ def link_matrices(robot: Robot, dh: np.ndarray, theta: np.ndarray) -> np.ndarray
 def dh_transforms(robot: Robot, errors: np.ndarray, q: np.ndarray) -> np.ndarray:
     """(N, J, 4, 4) link transforms T_i(q) for one error vector (4J,), built as explicit products."""
     dh = robot.dh + np.asarray(errors, dtype=float).reshape(robot.n_joints, 4)
+    if robot.has_prismatic:
+        signed = robot.signs * np.asarray(q, dtype=float)
+        theta = dh[:, 2] + np.where(robot.prismatic, 0.0, signed)
+        return link_matrices(robot, dh, theta, dh[:, 3] + np.where(robot.prismatic, signed, 0.0))
     theta = dh[:, 2] + robot.signs * np.asarray(q, dtype=float)  # (N, J)
     return link_matrices(robot, dh, theta)
 
 
 def frames(robot: Robot, errors: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """(N, J+1, 4, 4) base-frame poses of DH frames 0..J (frame 0 is the base), mm."""
+    """(N, J+1, 4, 4) base-frame poses of DH frames 0..J (frame 0 is the robot's ``base``), mm."""
     links = dh_transforms(robot, errors, np.atleast_2d(q))
     out = np.empty((links.shape[0], robot.n_joints + 1, 4, 4))
-    out[:, 0] = np.eye(4)
+    out[:, 0] = robot.base
     for i in range(robot.n_joints):
         out[:, i + 1] = out[:, i] @ links[:, i]
     return out

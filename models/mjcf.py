@@ -1,10 +1,13 @@
 """MuJoCo model of the actual arm (a ``World``), built in memory with MjSpec.
 
-One body per actual DH frame: ``base`` is frame 0 at E(b) in the world, body i sits at
+One body per actual DH frame: ``base`` is frame 0 at B · E(b) in the world (B the robot's nominal
+base, ``Robot.base``), body i sits at
 DH_i(q=0) · E(p_i) in its parent (docs/world.md); its hinge passes through the parent's origin
 o_{i-1} along s_i z_{i-1} (standard DH; for a modified-DH robot file, through the origin of
 Rx(alpha_{i-1}) Tx(a_{i-1}) along its z), so turning it by q gives DH_i(q) · E(p_i) exactly,
-tilted axes included. Lengths are converted from mm to metres here and nowhere else in the model.
+tilted axes included. A prismatic joint is a slide joint along the same axis (Rz and Tz commute,
+so sliding d by q is a translation along z_{i-1}); its qpos is in metres, ``qpos`` converts.
+Lengths are converted from mm to metres here and nowhere else in the model.
 """
 
 from __future__ import annotations
@@ -67,9 +70,28 @@ def _link_at_zero(a, alpha, theta, d, modified: bool) -> np.ndarray:
     return _before_joint(a, alpha, True) @ turn
 
 
+def qpos(robot: Robot, q: np.ndarray) -> np.ndarray:
+    """(..., J) MuJoCo joint positions for joint variables q: rad as they are, prismatic mm -> m."""
+    q = np.asarray(q, dtype=float)
+    return np.where(robot.prismatic, q * MM, q) if robot.has_prismatic else q
+
+
+def joint_range(robot: Robot, joint) -> list[float]:
+    """[min, max] of one joint in MuJoCo units (rad, or metres for a slide)."""
+    scale = MM if joint.kind == "prismatic" else 1.0
+    return [joint.min_rad * scale, joint.max_rad * scale]
+
+
 def _placement_m(p: np.ndarray) -> np.ndarray:
     """4x4 placement E(p) of (x, y, z mm, rx, ry, rz rad), translation in metres."""
     return placement(np.concatenate([np.asarray(p[:3], float) * MM, p[3:]]))
+
+
+def _base_m(robot: Robot) -> np.ndarray:
+    """4x4 nominal base B with its translation in metres."""
+    out = np.array(robot.base)
+    out[:3, 3] *= MM
+    return out
 
 
 def build_spec(actual: Robot | World, error_table: np.ndarray | None = None) -> mujoco.MjSpec:
@@ -87,7 +109,7 @@ def build_spec(actual: Robot | World, error_table: np.ndarray | None = None) -> 
     spec.worldbody.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.1], rgba=[0.8, 0.8, 0.8, 1]
     )
-    base = _placement_m(world.base)
+    base = _base_m(robot) @ _placement_m(world.base)
     parent = spec.worldbody.add_body(name=BASE_BODY, pos=base[:3, 3], quat=rotation_to_quat(base[:3, :3]))
     lengths = np.abs(dh[:, 0]) + np.abs(dh[:, 3])
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints)]
@@ -102,10 +124,10 @@ def build_spec(actual: Robot | World, error_table: np.ndarray | None = None) -> 
         z_prev = rot.T @ pivot[:3, 2]
         body.add_joint(
             name=f"q{i + 1}",
-            type=mujoco.mjtJoint.mjJNT_HINGE,
+            type=mujoco.mjtJoint.mjJNT_SLIDE if joint.kind == "prismatic" else mujoco.mjtJoint.mjJNT_HINGE,
             pos=joint_pos,
             axis=joint.sign * z_prev,
-            range=[joint.min_rad, joint.max_rad],
+            range=joint_range(robot, joint),
             limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         )
         # the link drawn as capsules o_{i-1} (-> the axis point, modified DH) -> + d along the axis -> o_i

@@ -10,7 +10,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .mjcf import MM, TARGET_SITE, add_tracker, build_spec, link_name, rotation_to_quat
+from .mjcf import MM, TARGET_SITE, add_tracker, build_spec, link_name, qpos, rotation_to_quat
 from .world import World
 
 CAMERA = "overview"
@@ -69,5 +69,6 @@ def viewing_spec(world: World, tracker_position_mm, tracker_rotation: np.ndarray
     spec.site(TARGET_SITE).rgba = [0.1, 0.6, 1.0, 1.0]
     pose = np.zeros(world.n_joints)
     pose[: min(6, world.n_joints)] = np.radians(VIEW_POSE_DEG[: world.n_joints])
-    spec.add_key(name=VIEW_KEY, qpos=np.clip(pose, world.robot.limits[:, 0], world.robot.limits[:, 1]))
+    pose = np.where(world.robot.prismatic, 0.0, pose)  # a slide rests at 0 mm, not at an angle
+    spec.add_key(name=VIEW_KEY, qpos=qpos(world.robot, np.clip(pose, world.robot.limits[:, 0], world.robot.limits[:, 1])))
     return spec

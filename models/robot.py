@@ -9,7 +9,11 @@ standard DH link T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i); ``"modified"`` (
 T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i), i.e. a row's ``a_mm`` / ``alpha_deg`` are
 those of the link before the joint. Optional per-joint ``mass_kg`` and ``com_mm`` (centre of mass
 of the link moved by the joint, in its DH frame i) describe the mass model (models/masses.py).
-Unknown keys anywhere are an error.
+A joint with ``type = "prismatic"`` slides: its variable q (mm) moves d, d_i = d_offset + s_i q,
+and its range is ``min_mm`` / ``max_mm``; ``name`` gives a joint its own name. ``[base]`` places
+DH frame 0 in the robot base frame (default the identity; a URDF chain's base link, see
+models/urdf_chain.py): ``translation_mm`` + ``rotation`` (rows), or ``placement = [x, y, z mm,
+rx, ry, rz deg]`` (docs/design.md convention). Unknown keys anywhere are an error.
 """
 
 from __future__ import annotations
@@ -28,8 +32,11 @@ from .exceptions import InputError
 DEFAULT_ROBOT = "kr10-paper"
 PRESET_DIR = Path(__file__).parent / "presets"
 _JOINT_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_deg", "max_deg")
-_OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm")
-_TOP_KEYS = ("name", "joint", "tool", "convention")
+_OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm", "type", "name")
+_PRISMATIC_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_mm", "max_mm")
+JOINT_TYPES = ("revolute", "prismatic")
+_TOP_KEYS = ("name", "joint", "tool", "convention", "base")
+_BASE_KEYS = ("translation_mm", "rotation", "placement")
 CONVENTIONS = ("standard", "modified")
 MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
 MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
@@ -42,7 +49,7 @@ class Joint:
     alpha_rad: float  # twist about x_i
     d_mm: float  # offset along z_{i-1}
     theta_offset_rad: float  # DH angle at q = 0
-    min_rad: float  # joint range, in the joint variable's convention
+    min_rad: float  # joint range, in the joint variable's convention (rad; mm for a prismatic joint)
     max_rad: float
     sign: int = 1  # theta = theta_offset + sign * q
     mass_kg: float | None = None  # mass of the link this joint moves (models/masses.py); None: unknown
@@ -57,8 +64,43 @@ class Robot:
     joints: tuple[Joint, ...]
     tool_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # target in the flange (DH frame J)
     source: str = field(default="", compare=False)  # preset name or file path it came from
-    flange_rotation: tuple[tuple[float, ...], ...] | None = None  # R: p_dh = R p_flange (manufacturer's flange frame), or None
+    flange_rotation: tuple[tuple[float, ...], ...] | None = None  # R: p_dh = R p_flange + t (manufacturer's flange frame), or None
     convention: str = "standard"  # "standard" or "modified" (Craig) DH, see the module docstring
+    base_frame: tuple[tuple[float, ...], ...] | None = None  # (3, 4) rows [R | t mm]: DH frame 0 in the robot base frame; None: identity
+    flange_translation_mm: tuple[float, float, float] | None = None  # t of the flange placement (with flange_rotation); None: zero
+    links: tuple[str, str] = field(default=("", ""), compare=False)  # (base link, tip link) of a URDF chain, else ("", "")
+
+    @property
+    def has_base(self) -> bool:
+        """True when DH frame 0 is not the robot base frame (models/kinematics.py applies ``base``)."""
+        return self.base_frame is not None
+
+    @cached_property
+    def base(self) -> np.ndarray:
+        """(4, 4) DH frame 0 in the robot base frame, mm (the identity unless [base] says otherwise)."""
+        out = np.eye(4)
+        if self.base_frame is not None:
+            out[:3] = np.array(self.base_frame, dtype=float)
+        return _frozen(out)
+
+    @cached_property
+    def flange(self) -> np.ndarray:
+        """(4, 4) the flange (a URDF chain's tip link) in DH frame J, mm: p_dh = R p_flange + t."""
+        out = np.eye(4)
+        if self.flange_rotation is not None:
+            out[:3, :3] = np.array(self.flange_rotation, dtype=float)
+        if self.flange_translation_mm is not None:
+            out[:3, 3] = self.flange_translation_mm
+        return _frozen(out)
+
+    @property
+    def has_prismatic(self) -> bool:
+        return any(j.kind == "prismatic" for j in self.joints)
+
+    @property
+    def joint_units(self) -> tuple[str, ...]:
+        """(J,) unit of each joint variable in files: "deg" (revolute) or "mm" (prismatic)."""
+        return tuple("mm" if j.kind == "prismatic" else "deg" for j in self.joints)
 
     @property
     def modified(self) -> bool:
@@ -98,7 +140,7 @@ class Robot:
 
     @cached_property
     def limits(self) -> np.ndarray:
-        """(J, 2) joint ranges, rad, [min, max] per joint."""
+        """(J, 2) joint ranges, [min, max] per joint: rad, mm for prismatic joints."""
         return _frozen(np.array([[j.min_rad, j.max_rad] for j in self.joints]))
 
     @cached_property
@@ -121,24 +163,33 @@ class Robot:
             return offset_mm
         if self.flange_rotation is None:
             raise InputError(f"robot {self.name} has no [tool] flange_rotation, so a target cannot be given in its flange frame")
-        return np.array(self.flange_rotation) @ offset_mm
+        out = np.array(self.flange_rotation) @ offset_mm
+        return out if self.flange_translation_mm is None else out + np.array(self.flange_translation_mm)
 
     def to_toml(self) -> str:
         """The robot file (docs/design.md schema); numbers as ``repr(float)``, so they read back exactly."""
         lines = [f"name = {json.dumps(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
+        if self.base_frame is not None:
+            rows = ", ".join("[" + ", ".join(_num(v) for v in row[:3]) + "]" for row in self.base_frame)
+            lines += ["[base]", f"translation_mm = [{', '.join(_num(row[3]) for row in self.base_frame)}]", f"rotation = [{rows}]", ""]
         for j in self.joints:
             extra = ([f"mass_kg = {_num(j.mass_kg)}"] if j.mass_kg is not None else []) + (
                 [f"com_mm = [{', '.join(_num(v) for v in j.com_mm)}]"] if j.com_mm is not None else []
             )
+            prismatic = j.kind == "prismatic"
+            scale = (lambda v: v) if prismatic else math.degrees
+            unit = "mm" if prismatic else "deg"
             lines += [
                 "[[joint]]",
+                *([f"name = {json.dumps(j.name)}"] if j.name else []),
+                *(['type = "prismatic"'] if prismatic else []),
                 f"a_mm = {_num(j.a_mm)}",
                 f"alpha_deg = {_num(math.degrees(j.alpha_rad))}",
                 f"d_mm = {_num(j.d_mm)}",
                 f"theta_offset_deg = {_num(math.degrees(j.theta_offset_rad))}",
                 f"sign = {int(j.sign)}",
-                f"min_deg = {_num(math.degrees(j.min_rad))}",
-                f"max_deg = {_num(math.degrees(j.max_rad))}",
+                f"min_{unit} = {_num(scale(j.min_rad))}",
+                f"max_{unit} = {_num(scale(j.max_rad))}",
                 *extra,
                 "",
             ]
@@ -146,6 +197,8 @@ class Robot:
         if self.flange_rotation is not None:
             rows = ", ".join("[" + ", ".join(_num(v) for v in row) + "]" for row in self.flange_rotation)
             lines.append(f"flange_rotation = [{rows}]")
+        if self.flange_translation_mm is not None:
+            lines.append(f"flange_translation_mm = [{', '.join(_num(v) for v in self.flange_translation_mm)}]")
         lines.append("")
         return "\n".join(lines)
 
@@ -159,9 +212,17 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
-def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> Robot:
-    """A preset by name (``kr10-paper``, ``kr10r1420``) or any robot TOML file by path."""
+def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None = None, base_link: str | None = None) -> Robot:
+    """A preset by name (``kr10-paper``, ``kr10r1420``), any robot TOML file by path, or a URDF file
+    (``*.urdf``) with the measured chain from ``base_link`` (default its root) to ``tip_link``
+    (models/urdf_chain.py). Link names with a TOML robot are an InputError."""
     text_name = str(name_or_path)
+    if text_name.lower().endswith(".urdf"):
+        from .urdf_chain import load_urdf_robot  # here: only URDF robots pay for the XML parser
+
+        return load_urdf_robot(text_name, tip_link=tip_link, base_link=base_link)
+    if tip_link or base_link:
+        raise InputError(f"--tip-link / --base-link choose the chain of a URDF robot (FILE.urdf); {text_name} is a DH robot")
     if text_name in preset_names():
         text = (PRESET_DIR / f"{text_name}.toml").read_text()
         return parse_robot(text, source=text_name)
@@ -206,7 +267,10 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
         raise InputError(f"{source}: [tool] offset_mm must be a list of three numbers")
     if any(abs(v) > MAX_LENGTH_MM for v in tool):
         raise InputError(f"{source}: [tool] offset_mm {tool} is beyond {MAX_LENGTH_MM:g} mm")
-    robot = Robot(name, joints, (0.0, 0.0, 0.0), source, flange_rotation=_parse_flange_rotation(tool_table, source), convention=convention)
+    robot = Robot(
+        name, joints, (0.0, 0.0, 0.0), source, flange_rotation=_parse_flange_rotation(tool_table, source), convention=convention,
+        base_frame=_parse_base(doc.get("base"), source), flange_translation_mm=_parse_flange_translation(tool_table, source),
+    )
     frame = _tool_frame(tool_table, source)  # its messages name the source already
     try:
         return robot.with_tool(tool, frame)
@@ -219,7 +283,56 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
 # manufacturer's flange frame (KUKA $TOOL, ROS tool0), which the file relates to DH frame J by
 # flange_rotation R (rows; p_dh = R p_flange).
 TOOL_FRAMES = ("dh", "flange")
-_TOOL_KEYS = ("offset_mm", "frame", "flange_rotation")
+_TOOL_KEYS = ("offset_mm", "frame", "flange_rotation", "flange_translation_mm")
+
+
+def _three(value) -> bool:
+    return isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)
+
+
+def _rotation_rows(rows, what: str, source: str) -> np.ndarray:
+    ok = isinstance(rows, list) and len(rows) == 3 and all(_three(r) for r in rows)
+    rot = np.array(rows, dtype=float) if ok else None
+    if rot is None or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
+        raise InputError(f"{source}: {what} must be a 3x3 rotation matrix (orthonormal rows, determinant +1)")
+    return rot
+
+
+def _parse_base(table, source: str):
+    """[base] as (3, 4) rows [R | t mm], or None (DH frame 0 is the robot base frame)."""
+    if table is None:
+        return None
+    if not isinstance(table, dict) or set(table) - set(_BASE_KEYS):
+        raise InputError(f"{source}: [base] must be a table with translation_mm and rotation, or placement (keys {', '.join(_BASE_KEYS)})")
+    if "placement" in table:
+        if set(table) != {"placement"}:
+            raise InputError(f"{source}: [base] takes placement or translation_mm + rotation, not both")
+        p = table["placement"]
+        if not (isinstance(p, list) and len(p) == 6 and all(_is_number(v) for v in p)):
+            raise InputError(f"{source}: [base] placement must be six numbers [x, y, z mm, rx, ry, rz deg]")
+        from .transforms import placement
+
+        m = placement(np.array(p[:3] + [math.radians(v) for v in p[3:]], dtype=float))
+        rot, shift = m[:3, :3], m[:3, 3]
+    else:
+        shift = table.get("translation_mm", [0.0, 0.0, 0.0])
+        if not _three(shift):
+            raise InputError(f"{source}: [base] translation_mm must be a list of three numbers")
+        rot = _rotation_rows(table.get("rotation", [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "[base] rotation", source)
+    if any(abs(v) > MAX_LENGTH_MM for v in shift):
+        raise InputError(f"{source}: [base] translation {list(shift)} is beyond {MAX_LENGTH_MM:g} mm")
+    return tuple(tuple(float(v) for v in list(r) + [t]) for r, t in zip(rot, shift))
+
+
+def _parse_flange_translation(table: dict, source: str):
+    shift = table.get("flange_translation_mm")
+    if shift is None:
+        return None
+    if not _three(shift) or any(abs(v) > MAX_LENGTH_MM for v in shift):
+        raise InputError(f"{source}: [tool] flange_translation_mm must be three numbers within {MAX_LENGTH_MM:g} mm")
+    if table.get("flange_rotation") is None:
+        raise InputError(f"{source}: [tool] flange_translation_mm needs flange_rotation")
+    return tuple(float(v) for v in shift)
 
 
 def _tool_frame(table: dict, source: str) -> str:
@@ -256,6 +369,14 @@ def _is_number(value) -> bool:
 
 def _parse_joint(row: dict, index: int, source: str) -> Joint:
     where = f"{source}: joint {index}"
+    kind = row.get("type", "revolute")
+    if kind not in JOINT_TYPES:
+        raise InputError(f"{where}: 'type' must be one of {', '.join(JOINT_TYPES)}, got {kind!r}")
+    name = row.get("name", "")
+    if not isinstance(name, str):
+        raise InputError(f"{where}: 'name' must be a string, got {name!r}")
+    if kind == "prismatic":
+        return _parse_prismatic(row, where, name)
     for key in _JOINT_KEYS:
         if key not in row:
             raise InputError(f"{where}: missing field '{key}'")
@@ -294,4 +415,22 @@ def _parse_joint(row: dict, index: int, source: str) -> Joint:
         sign=int(sign),
         mass_kg=None if mass is None else float(mass),
         com_mm=None if com is None else tuple(float(v) for v in com),
+        name=name,
     )
+
+
+def _parse_prismatic(row: dict, where: str, name: str) -> Joint:
+    """A sliding joint: q (mm) moves d; its range is min_mm / max_mm (no min_deg / max_deg)."""
+    angular_range = [k for k in ("min_deg", "max_deg") if k in row]
+    if angular_range:
+        raise InputError(f"{where}: a prismatic joint's range is min_mm / max_mm (mm of travel), not {', '.join(angular_range)}")
+    as_revolute = {**{k: v for k, v in row.items() if k not in ("min_mm", "max_mm", "type", "name")}, "min_deg": 0.0, "max_deg": 1.0}
+    for key in ("min_mm", "max_mm"):
+        if key not in row:
+            raise InputError(f"{where}: missing field '{key}'")
+        if not _is_number(row[key]) or abs(row[key]) > MAX_LENGTH_MM:
+            raise InputError(f"{where}: '{key}' must be a finite number within {MAX_LENGTH_MM:g} mm, got {row[key]!r}")
+    if row["min_mm"] >= row["max_mm"]:
+        raise InputError(f"{where}: min_mm {row['min_mm']} is not below max_mm {row['max_mm']}")
+    joint = _parse_joint(as_revolute, int(where.rsplit(" ", 1)[-1]), where.rsplit(": joint", 1)[0])
+    return replace(joint, min_rad=float(row["min_mm"]), max_rad=float(row["max_mm"]), kind="prismatic", name=name)

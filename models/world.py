@@ -4,12 +4,15 @@ An identification model (the 24 DH errors, Hayati's beta, 6-D joint frames, ...)
 identifier fits; the world is what MuJoCo simulates, and it may hold errors no model expresses.
 The actual target position at joint variables q is (docs/world.md):
 
-    target(q) = E(b) · prod_{i=1..J} [ DH_i(nominal_i + ddh_i, q_i) · E(p_i) ] · [tool; 1]
+    target(q) = B · E(b) · prod_{i=1..J} [ DH_i(nominal_i + ddh_i, q_i) · E(p_i) ] · [tool; 1]
 
     DH_i(a, alpha, theta_off, d; q) = Rz(theta_off + s_i q) Tz(d) Tx(a) Rx(alpha)   (standard DH)
     E(p) = Trans(p[0:3] mm) · Rz(p[5]) Ry(p[4]) Rx(p[3])                            (p[3:6] rad)
 
-- b (6,): placement error of DH frame 0 (the mounting of axis 1) in the robot base frame;
+- B: the robot's nominal base, DH frame 0 in the robot base frame (``Robot.base``; the identity
+  for DH files without [base], a URDF chain's base placement otherwise);
+- b (6,): placement error of DH frame 0 (the mounting of axis 1), in the nominal DH frame 0;
+- a prismatic joint's DH_i slides d by s_i q_i (mm) instead of turning theta;
 - p_i (6,): placement error of DH frame i, so p_1..p_{J-1} shift and tilt the following joint
   axis (tilts between nominally parallel axes included) and p_J is the flange / target error;
 - ddh (J, 4): DH errors in the seed's Table-2 column order (da mm, dalpha rad, dtheta rad, dd mm).
@@ -71,14 +74,14 @@ class World:
     def frames(self, q_rad: np.ndarray) -> np.ndarray:
         """(N, J+1, 4, 4) actual DH frames 0..J in the robot base frame at q_rad (N, J), mm.
 
-        Frame 0 is E(b); frame i = frame i-1 · DH_i(q_i) · E(p_i).
+        Frame 0 is B · E(b); frame i = frame i-1 · DH_i(q_i) · E(p_i).
         """
         from .kinematics import dh_transforms  # here: kinematics imports numba, which CLI start-up must not pay for
 
         q = np.atleast_2d(np.asarray(q_rad, dtype=float))
         links = dh_transforms(self.robot, self.dh_errors.reshape(-1), q) @ placement(self.placements)
         out = np.empty((q.shape[0], self.n_joints + 1, 4, 4))
-        out[:, 0] = placement(self.base)
+        out[:, 0] = self.robot.base @ placement(self.base)  # B · E(b): the error acts in the nominal DH frame 0
         for i in range(self.n_joints):
             out[:, i + 1] = out[:, i] @ links[:, i]
         return out

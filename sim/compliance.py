@@ -106,6 +106,8 @@ class SagSolver:
         robot = world.robot
         if compliance is None:
             raise ValueError("SagSolver needs a Compliance")
+        if robot.has_prismatic:
+            raise InputError(f"simulated joint compliance (sag) models revolute joints only; robot {robot.name} has a prismatic joint")
         if compliance.n_joints != robot.n_joints:
             raise InputError(
                 f"compliance {compliance.name!r} describes {compliance.n_joints} joints, robot {robot.name} has {robot.n_joints}"

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 
 from calsim.models.exceptions import InputError
-from calsim.models.mjcf import MM, TARGET_SITE, TRACKER_BODY, add_tracker, build_spec
+from calsim.models.mjcf import MM, TARGET_SITE, TRACKER_BODY, add_tracker, build_spec, qpos
 from calsim.models.robot import Robot
 from calsim.models.transforms import rotation, rotation_angles
 from calsim.models.world import World, as_world
@@ -105,7 +105,7 @@ class VirtualTracker:
         self._tracker = self.model.body(TRACKER_BODY).id
 
     def _set(self, q_row: np.ndarray) -> None:
-        self.data.qpos[: self.robot.n_joints] = q_row
+        self.data.qpos[: self.robot.n_joints] = qpos(self.robot, q_row)
         mujoco.mj_kinematics(self.model, self.data)
 
     def target_in_tracker(self, q: np.ndarray) -> np.ndarray:
@@ -135,7 +135,7 @@ class VirtualTracker:
 
     def in_collision(self, q_row: np.ndarray) -> bool:
         """True if the arm touches itself or the floor at this configuration."""
-        self.data.qpos[: self.robot.n_joints] = q_row
+        self.data.qpos[: self.robot.n_joints] = qpos(self.robot, q_row)
         mujoco.mj_fwdPosition(self.model, self.data)
         return self.data.ncon > 0
 

@@ -64,9 +64,13 @@ class ModelBase:
         return f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]
 
     def joint_jacobian(self, x, q, tool=None) -> np.ndarray:
-        """(N, 3, J) d target (mm) / d q (rad) at one parameter vector."""
+        """(N, 3, J) d target (mm) / d q (rad; mm for a prismatic joint) at one parameter vector."""
         axes, points = self.joint_axes(x, q)
-        return screw_columns(axes, points, self.target(x, q, tool))
+        out = screw_columns(axes, points, self.target(x, q, tool))
+        slide = self.robot.prismatic
+        if slide.any():  # a prismatic joint moves the target along its axis, mm per mm
+            out[:, :, slide] = np.moveaxis(axes[:, slide], 2, 1)
+        return out
 
     def error_table(self, x) -> np.ndarray | None:
         return None

@@ -152,7 +152,7 @@ class HayatiModel(ModelBase):
         dh, beta = self._split(np.atleast_2d(np.asarray(x, dtype=float)))
         links = kinematics.dh_transforms(self.robot, dh[0], np.atleast_2d(joint_angles(q))) @ _ry(beta[0])
         out = np.empty((links.shape[0], self.robot.n_joints + 1, 4, 4))
-        out[:, 0] = np.eye(4)
+        out[:, 0] = self.robot.base  # DH frame 0 in the robot base frame
         for i in range(self.robot.n_joints):
             out[:, i + 1] = out[:, i] @ links[:, i]
         return out

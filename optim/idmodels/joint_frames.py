@@ -2,8 +2,10 @@
 
 The shared convention of the simulated world (models/world.py) and this model:
 
-    target(q) = E(b) · prod_{i=1..J} [ DH_i(nominal_i, q_i) · E(p_i) ] · [tool; 1]
+    target(q) = B · E(b) · prod_{i=1..J} [ DH_i(nominal_i, q_i) · E(p_i) ] · [tool; 1]
 
+B: the robot's base (DH frame 0 in the robot base frame; the identity for DH files without
+[base]); a prismatic joint's DH_i slides d instead of turning theta (models/kinematics.py).
 DH_i: the robot file's nominal link transform (models/kinematics.dh_transforms, standard or
 modified DH, joint sign included); E(p) = models.transforms.placement(p) = Trans(p[0:3] mm) ·
 Rz(p[5]) Ry(p[4]) Rx(p[3]); b (6,): base placement error; p_i (6,): placement error of DH frame
@@ -84,10 +86,25 @@ class JointFramesModel(ModelBase):
         q = joint_angles(q)
         q3 = np.ascontiguousarray(q if q.ndim == 3 else q[None])
         tool = self.robot.tool if tool is None else np.asarray(tool, dtype=float)
+        tool = np.ascontiguousarray(np.broadcast_to(tool, (k, 3)))
+        if self.robot.has_prismatic:
+            return single(kinematics.to_base(self.robot, self._sliding_positions(places, q3, tool)), one)
         pre, post = self._split_links()
         out = np.empty((k, q3.shape[1], 3))
-        frames_walk(places, pre, post, self.robot.dh[:, 2].copy(), self.robot.signs, q3, np.ascontiguousarray(np.broadcast_to(tool, (k, 3))), out)
-        return single(out, one)
+        frames_walk(places, pre, post, self.robot.dh[:, 2].copy(), self.robot.signs, q3, tool, out)
+        return single(kinematics.to_base(self.robot, out), one)
+
+    def _sliding_positions(self, places: np.ndarray, q3: np.ndarray, tool: np.ndarray) -> np.ndarray:
+        """(K, N, 3) targets in DH frame 0 with 4x4 links (numpy): the path of robots with prismatic joints.
+
+        places (K, J+1, 4, 4); q3 (K or 1, N, J), rad / mm; tool (K, 3) mm.
+        """
+        links = np.stack([self._nominal(qk) for qk in q3])  # (Kq, N, J, 4, 4)
+        v = np.broadcast_to(tool[:, None, :, None], (places.shape[0], q3.shape[1], 3, 1))
+        for i in range(self.robot.n_joints, 0, -1):
+            v = places[:, None, i, :3, :3] @ v + places[:, None, i, :3, 3:]
+            v = links[:, :, i - 1, :3, :3] @ v + links[:, :, i - 1, :3, 3:]
+        return (places[:, None, 0, :3, :3] @ v + places[:, None, 0, :3, 3:])[..., 0]
 
     def _chain(self, x, q):
         """Frames before each DH_i (N, J, 4, 4), after each DH_i (N, J, 4, 4), and F_0..F_J (N, J+1, 4, 4)."""
@@ -97,7 +114,7 @@ class JointFramesModel(ModelBase):
         n, j = links.shape[0], self.robot.n_joints
         out = np.empty((n, j + 1, 4, 4))
         after = np.empty((n, j, 4, 4))
-        out[:, 0] = places[0]
+        out[:, 0] = self.robot.base @ places[0]  # E(b) acts in DH frame 0, placed at the robot's base
         for i in range(j):
             after[:, i] = out[:, i] @ links[:, i]
             out[:, i + 1] = after[:, i] @ places[i + 1]
@@ -117,7 +134,7 @@ class JointFramesModel(ModelBase):
         n, j = f.shape[0], self.robot.n_joints
         tool = self.robot.tool if tool is None else np.asarray(tool, dtype=float)
         target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]
-        left = np.concatenate([np.broadcast_to(np.eye(4), (n, 1, 4, 4)), after], axis=1)[:, :, :3, :3]  # L_R per block
+        left = np.concatenate([np.broadcast_to(self.robot.base, (n, 1, 4, 4)), after], axis=1)[:, :, :3, :3]  # L_R per block
         rz = rotation(x[:, 3:] * np.array([0.0, 0.0, 1.0]))  # (J+1, 3, 3)
         rzy = rotation(x[:, 3:] * np.array([0.0, 1.0, 0.0]))
         rzy = rz @ rzy
