@@ -34,7 +34,9 @@ ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+c
 def calibrate(
     data: Annotated[Path, typer.Argument(help="Measurement CSV (q1_deg..qN_deg,x_mm,y_mm,z_mm).")],
     out: Annotated[Path, typer.Option("--out", help="Result JSON to write.")] = Path("result.json"),
-    robot: Annotated[Optional[str], typer.Option(help="Preset name or robot TOML file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
+    robot: Annotated[Optional[str], typer.Option(help="Preset name, robot TOML or URDF file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     method: MethodOpt = DEFAULT_METHOD,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
@@ -57,6 +59,7 @@ def calibrate(
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     # numba, scipy (and rerun with --rrd): imported when the command runs, not for --help
     from calsim.optim.frames import parse_estimate
     from calsim.optim.idmodels import get_model
@@ -122,7 +125,9 @@ def _model_bounds(model, bound_mm: float | None, bound_rad: float | None):
 @app.command()
 def run(
     out: Annotated[Optional[Path], typer.Option("--out", help="Run folder (default runs/<timestamp>).")] = None,
-    robot: Annotated[str, typer.Option(help="Preset name or robot TOML file.")] = DEFAULT_ROBOT,
+    robot: Annotated[str, typer.Option(help="Preset name, robot TOML or URDF file (with --tip-link).")] = DEFAULT_ROBOT,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     errors: Annotated[str, typer.Option(help="Error set: table2, zero, random or realistic (docs/world.md).")] = "table2",
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
@@ -149,7 +154,7 @@ def run(
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
     execute_run(
-        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=robot, errors=errors, poses=poses,
+        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=options.robot_choice(robot, tip_link, base_link), errors=errors, poses=poses,
         validation_poses=validation_poses, noise_mm=noise_mm, method=method, seed=seed, error_seed=error_seed,
         error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
         export_mjcf=export_mjcf, export_urdf=export_urdf, robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets,

@@ -23,7 +23,7 @@ from .defaults import DEFAULT_MARGIN_DEG
 from .tables import emit
 from calsim.models.pose_files import read_poses
 
-RobotOpt = Annotated[str, typer.Option("--robot", help="Preset name or path to a robot TOML file.")]
+RobotOpt = Annotated[str, typer.Option("--robot", help="Preset name, robot TOML file, or URDF file (with --tip-link).")]
 ToolOpt = Annotated[Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: robot file).")]
 ErrorsOpt = Annotated[str, typer.Option("--errors", help="Error set: table2, zero, random or realistic (docs/world.md).")]
 ErrorSeedOpt = Annotated[Optional[int], typer.Option(help="Seed of the random / realistic error set (default: --seed).")]
@@ -33,9 +33,20 @@ AngleOpt = Annotated[Optional[float], typer.Option(help="Random error set: angle
 
 
 @app.command()
-def robots() -> None:
-    """List the robot presets with their DH tables."""
+def robots(
+    urdf: Annotated[Optional[Path], typer.Option("--urdf", help="Print the chain of this URDF file (with --tip-link) and the DH description derived from it.")] = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
+) -> None:
+    """List the robot presets with their DH tables, or the chain of a URDF robot (--urdf FILE --tip-link NAME)."""
     console = Console()
+    if urdf is not None:
+        from calsim.models.urdf_chain import describe_chain
+
+        typer.echo(describe_chain(urdf, tip_link, base_link))
+        return
+    if tip_link or base_link:
+        raise InputError("--tip-link / --base-link go with --urdf FILE")
     for name in preset_names():
         robot = load_robot(name)
         table = Table(title=f"{name}  (tool offset {list(robot.tool_offset_mm)} mm)")
@@ -58,6 +69,8 @@ def robots() -> None:
 def simulate(
     out: Annotated[Path, typer.Option("--out", help="Measurement CSV to write (sidecar JSON beside it).")],
     robot: RobotOpt = DEFAULT_ROBOT,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     errors: ErrorsOpt = "table2",
     poses: Annotated[int, typer.Option(help="Number of poses to measure.")] = 20,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP)] = None,
@@ -76,6 +89,7 @@ def simulate(
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     from calsim.sim.campaign import simulate as simulate_campaign  # MuJoCo: imported when the command runs
     from calsim.sim.tracker import TrackerPlacement
 
@@ -92,9 +106,9 @@ def simulate(
         placement = TrackerPlacement(options.parse_vector(tracker_pos, 3, "--tracker-pos"), placement.rpy_deg)
     if poses < 1:
         raise InputError(f"--poses must be at least 1, got {poses}")
-    q_deg = read_poses(poses_from, arm.n_joints) if poses_from is not None else None
+    q_deg = read_poses(poses_from, arm.n_joints, arm.joint_units) if poses_from is not None else None
     if q_deg is not None:
-        outside = np.any((np.radians(q_deg) < arm.limits[:, 0]) | (np.radians(q_deg) > arm.limits[:, 1]), axis=1)
+        outside = np.any((arm.q_from_file(q_deg) < arm.limits[:, 0]) | (arm.q_from_file(q_deg) > arm.limits[:, 1]), axis=1)
         if outside.any():
             raise InputError(f"{poses_from}: {int(outside.sum())} poses lie outside the joint limits of {arm.name} (first: row {int(np.argmax(outside)) + 1})")
     dataset = simulate_campaign(
@@ -109,6 +123,8 @@ def simulate(
 def export_mjcf(
     out: Annotated[Path, typer.Option("--out", help="MJCF XML file to write.")],
     robot: Annotated[Optional[str], typer.Option("--robot", help="Preset name or path to a robot TOML file (default kr10-paper, or the robot of --from).")] = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     errors: Annotated[Optional[str], typer.Option("--errors", help="Error set: table2, zero, random or realistic (default zero).")] = None,
     error_seed: Annotated[int, typer.Option(help="Seed of a random / realistic error set.")] = 0,
     error_length_mm: LengthOpt = None,
@@ -123,6 +139,7 @@ def export_mjcf(
     looking at, not for measuring.
     """
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     from .exports import calibration_files, read_result, robot_for_result, viewing_xml  # MuJoCo: imported when the command runs
 
     inputs = options.robot_inputs(robot) + ([("--from", from_result)] if from_result is not None else [])

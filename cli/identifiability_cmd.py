@@ -36,6 +36,8 @@ FromOpt = Annotated[Optional[Path], typer.Option("--from", help="Take the joint 
 @app.command("identifiability")
 def identifiability(
     robot: RobotOpt = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     poses: Annotated[Optional[int], typer.Option(help=f"Number of random poses (default {DEFAULT_POSES}).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random poses.")] = 0,
     tool_offset: ToolOpt = None,
@@ -48,6 +50,7 @@ def identifiability(
 ) -> None:
     """Rank, identifiable basis, dependencies and observability indices of a model's parameters (default: the DH errors)."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     # numba, scipy and MuJoCo: imported when the command runs, not for --help
     from calsim.models import kinematics
     from calsim.optim.frames import FrameModel, distinct_targets, parse_estimate
@@ -74,7 +77,7 @@ def identifiability(
         # the nominal arm is enough for collision checks: the sampler only needs plausible poses
         tracker = VirtualTracker(arm, np.zeros((arm.n_joints, 4)))
         pose_rng, _ = campaign_rngs(seed)  # the same poses `calsim simulate --seed` measures
-        q_rad = np.radians(sample_poses(tracker, n, pose_rng))
+        q_rad = arm.q_from_file(sample_poses(tracker, n, pose_rng))
         source = f"{n} random poses, seed {seed}"
         if targets is not None:
             offsets = options.parse_targets(targets, arm)

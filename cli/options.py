@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import numpy as np
 import typer
@@ -14,7 +14,7 @@ from calsim.models.dataset import Dataset, sidecar_path
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
 from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_SEED, POSES_WHY
-from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names
+from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, robot_file, robot_ref
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 
@@ -92,7 +92,20 @@ def robot_inputs(robot: str | None, label: str = "--robot") -> list[tuple[str, P
     """The robot file among a command's inputs (none for a preset name)."""
     if not robot or robot in preset_names():
         return []
-    return [(label, Path(robot))]
+    return [(label, Path(robot_file(robot)))]
+
+
+TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the measured link, end of the chain (models/urdf_chain.py).")]
+BaseLinkOpt = Annotated[Optional[str], typer.Option("--base-link", help="URDF robot: the chain's first link (default the URDF's root).")]
+
+
+def robot_choice(robot: str | None, tip_link: str | None, base_link: str | None) -> str | None:
+    """``--robot`` with ``--tip-link`` / ``--base-link`` as one robot reference (``FILE.urdf#tip=...``)."""
+    if robot is None:
+        if tip_link or base_link:
+            raise InputError("--tip-link / --base-link need --robot FILE.urdf")
+        return None
+    return robot_ref(robot, tip_link, base_link)
 
 
 def parse_vector(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -126,8 +139,8 @@ def dataset_robot(robot: str | None, dataset, source) -> str:
     named = dataset.meta.get("robot")
     if not named:
         return robot or DEFAULT_ROBOT
-    candidates = [str(named)] if str(named) in preset_names() or Path(named).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
-    found = next((c for c in candidates if c in preset_names() or Path(c).is_file()), None)
+    candidates = [str(named)] if str(named) in preset_names() or Path(robot_file(named)).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
+    found = next((c for c in candidates if c in preset_names() or Path(robot_file(c)).is_file()), None)
     if robot is None:
         if found is None:
             raise InputError(f"{sidecar_path(source)}: names robot {named!r}, which is neither a preset nor a file; give --robot")

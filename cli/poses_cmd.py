@@ -38,7 +38,9 @@ def poses(
     pool_size: Annotated[Optional[int], typer.Option("--from", help=f"Random candidate poses (default {DEFAULT_POOL}).")] = None,
     pool: Annotated[Optional[Path], typer.Option("--pool", help="Take the candidates from this joint-angle or measurement CSV.")] = None,
     criterion: Annotated[str, typer.Option(help="d, o1 (same poses as d), o3, o4 or i (pool-average prediction variance).")] = "d",
-    robot: Annotated[str, typer.Option(help="Preset or robot TOML.")] = DEFAULT_ROBOT,
+    robot: Annotated[str, typer.Option(help="Preset, robot TOML or URDF file (with --tip-link).")] = DEFAULT_ROBOT,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     seed: Annotated[int, typer.Option(help="Seed of the random pool (and of --measure's noise).")] = 0,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     estimate: Annotated[Optional[str], typer.Option(help="Choose for a model that also estimates these frames: base, tool, base,tool.")] = None,
@@ -51,6 +53,7 @@ def poses(
 ) -> None:
     """Choose an optimal pose set (greedy D-optimal start + Fedorov exchange) from a candidate pool."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     from calsim.optim.frames import parse_estimate  # numba, scipy, MuJoCo: imported when the command runs
     from calsim.optim.pose_selection import choose
     from calsim.sim.campaign import candidate_pool, simulate
@@ -69,7 +72,7 @@ def poses(
         table = options.error_table(errors, arm, seed if error_seed is None else error_seed, None, None)
         noise = options.noise_model(noise_model, noise_mm)
     if pool is not None:
-        pool_deg, source = read_poses(pool, arm.n_joints), {"file": str(pool)}
+        pool_deg, source = read_poses(pool, arm.n_joints, arm.joint_units), {"file": str(pool)}
     else:
         n = DEFAULT_POOL if pool_size is None else pool_size
         pool_deg, source = candidate_pool(arm, n, seed, margin_deg), {"random": n, "seed": seed, "margin_deg": margin_deg}
@@ -82,7 +85,7 @@ def poses(
         "selection": sel.to_dict(),
         "first_k_of_pool": baseline,
     }
-    files = {out: pose_csv_text(chosen), sidecar_path(out): json.dumps(report, indent=2) + "\n"}
+    files = {out: pose_csv_text(chosen, arm.joint_units), sidecar_path(out): json.dumps(report, indent=2) + "\n"}
     if measure is not None:
         data = simulate(arm, table, len(chosen), noise=noise, seed=seed, q_deg=chosen, extra_meta={"error_set": errors, "poses": str(out)})
         files.update(dataset_texts(measure, data))

@@ -20,6 +20,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from calsim.models.exceptions import InputError
+from calsim.models.robot import robot_file, robot_ref
 
 from . import options
 from .app import app
@@ -108,6 +109,8 @@ def study(
     dask_timeout_s: Annotated[float, typer.Option(help="Seconds to wait for the Dask scheduler and workers.")] = 5.0,
     summary: Annotated[Optional[Path], typer.Option("--summary", help="Only summarise this study folder.")] = None,
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
 ) -> None:
     """Run a grid of seeded calibrations (noise x poses x methods x error sets x joint effects), resumably."""
     options.check_ranges({"workers": workers, "dask_timeout_s": dask_timeout_s})
@@ -117,6 +120,10 @@ def study(
     from calsim.optim.studies.spec import load_study_file
 
     values = {k: v for k, v in locals().items() if k in GRID_OPTIONS or k in SETTING_OPTIONS}
+    if tip_link or base_link:  # every URDF entry of --robots measures this chain (study.json records it)
+        if not robots or not any(robot_file(r).lower().endswith(".urdf") for r in _split(robots)):
+            raise InputError("--tip-link / --base-link need a URDF robot in --robots")
+        values["robots"] = ",".join(robot_ref(r, tip_link, base_link) if robot_file(r).lower().endswith(".urdf") else r for r in _split(robots))
     given = [k for k, v in values.items() if v is not None]
     if summary is not None:
         if given or file is not None or out is not None or dask is not None or workers is not None:

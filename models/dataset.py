@@ -1,7 +1,8 @@
 """Measurement datasets: a CSV of joint angles and measured points plus a JSON sidecar.
 
 CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm``, one row per pose, positions in the robot base
-frame. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
+frame; a prismatic joint i's column is ``qi_mm`` (its travel in mm), and the dataset's
+``meta["joint_units"]`` ("deg" / "mm" per joint) says so in memory and in the sidecar. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
 for simulated data, ``true_world`` (the measured World's description, docs/world.md) and, when
 that world is only DH errors, ``true_error_table``. Target offsets are in DH frame J.
 
@@ -37,14 +38,21 @@ MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounde
 
 @dataclass(frozen=True, eq=False)
 class Dataset:
-    q_deg: np.ndarray  # (N, J) joint variables as written, degrees
+    q_deg: np.ndarray  # (N, J) joint variables as written, degrees (mm for prismatic joints: meta["joint_units"])
     points_mm: np.ndarray  # (N, 3) measured target positions, base frame, mm
     meta: dict = field(default_factory=dict)  # sidecar content
 
     @property
+    def joint_units(self) -> tuple[str, ...]:
+        """(J,) "deg" or "mm" per joint column (sidecar / header ``joint_units``; default all degrees)."""
+        return tuple(self.meta.get("joint_units") or ("deg",) * self.n_joints)
+
+    @property
     def q(self) -> np.ndarray:
-        """(N, J) joint variables, rad."""
-        return np.deg2rad(self.q_deg)
+        """(N, J) joint variables, rad (mm for prismatic joints)."""
+        if "mm" not in self.meta.get("joint_units", ()):
+            return np.deg2rad(self.q_deg)
+        return np.where(np.array(self.joint_units) == "mm", self.q_deg, np.deg2rad(self.q_deg))
 
     @property
     def n(self) -> int:
@@ -109,13 +117,26 @@ def in_millimetres(dataset: Dataset, units: str) -> Dataset:
     return Dataset(dataset.q_deg, dataset.points_mm * LENGTH_UNITS[units], {**dataset.meta, "converted_from_units": units})
 
 
-def header(n_joints: int, n_targets: int = 1) -> list[str]:
-    """CSV columns: q1_deg..qJ_deg, then x_mm,y_mm,z_mm, or x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm for K >= 2 targets."""
+def header(n_joints: int, n_targets: int = 1, joint_units=None) -> list[str]:
+    """CSV columns: q1_deg..qJ_deg (``qi_mm`` where ``joint_units[i]`` is "mm": a prismatic joint),
+    then x_mm,y_mm,z_mm, or x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm for K >= 2 targets."""
     if n_targets == 1:
         points = ["x_mm", "y_mm", "z_mm"]
     else:
         points = [f"{axis}{k + 1}_mm" for k in range(n_targets) for axis in "xyz"]
-    return [f"q{i + 1}_deg" for i in range(n_joints)] + points
+    units = joint_units or ("deg",) * n_joints
+    return [f"q{i + 1}_{units[i]}" for i in range(n_joints)] + points
+
+
+def header_units(names: list[str], n_joints: int) -> tuple[str, ...] | None:
+    """The joint units a header's q columns declare (``qi_deg`` / ``qi_mm``), None if any column is neither."""
+    units = []
+    for i, name in enumerate(names[:n_joints]):
+        unit = next((u for u in ("deg", "mm") if name == f"q{i + 1}_{u}"), None)
+        if unit is None:
+            return None
+        units.append(unit)
+    return tuple(units)
 
 
 def sidecar_path(csv_path: Path) -> Path:
@@ -160,7 +181,7 @@ def dataset_texts(path: Path, dataset: Dataset) -> dict[Path, str]:
     q_deg, points = dataset.q_deg[::k], dataset.points_mm.reshape(-1, 3 * k)  # one line per pose
     if k > 1 and not np.array_equal(np.repeat(q_deg, k, axis=0), dataset.q_deg):
         raise ValueError("rows of a several-target dataset must repeat each pose once per target")
-    lines = [",".join(header(dataset.n_joints, k))]
+    lines = [",".join(header(dataset.n_joints, k, dataset.joint_units))]
     for q_row, p_row in zip(q_deg, points):
         lines.append(",".join(repr(float(v)) for v in (*q_row, *p_row)))
     files = {path: "\n".join(lines) + "\n"}
@@ -253,8 +274,9 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
     names, values = read_number_table(path, "dataset file")
     joints = sum(1 for h in names if h.startswith("q"))
     targets = max((len(names) - joints) // 3, 1)
-    if names != header(joints, targets):
-        missing = [h for h in header(joints, targets) if h not in names]
+    units = header_units(names, joints)
+    if units is None or names != header(joints, targets, units):
+        missing = [h for h in header(joints, targets) if h not in names and h.replace("_deg", "_mm") not in names]
         detail = f"missing {', '.join(missing)}" if missing else f"got {','.join(names)}"
         raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm or x1_mm,y1_mm,z1_mm,x2_mm,... ({detail})")
     if n_joints is not None and joints != n_joints:
@@ -275,6 +297,12 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
             f"{path}: has {targets} target(s) per pose ({3 * targets} position columns), its sidecar gives "
             f"{given if 'tool_offsets_mm' in meta else 'no'} tool_offsets_mm"
         )
+    if "mm" in units:  # the header is authoritative; a sidecar that says otherwise describes other data
+        if meta.get("joint_units") not in (None, list(units)):
+            raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} ({', '.join(units)})")
+        meta = {**meta, "joint_units": list(units)}
+    elif meta.get("joint_units") is not None and "mm" in meta["joint_units"]:
+        raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} (all degrees)")
     # several targets: one row per (pose, target), pose-major
     return Dataset(np.repeat(values[:, :joints], targets, axis=0), values[:, joints:].reshape(-1, 3), meta)
 

@@ -18,29 +18,36 @@ from calsim.models.exceptions import InputError
 POSITION_COLUMNS = ["x_mm", "y_mm", "z_mm"]
 
 
-def pose_header(n_joints: int) -> list[str]:
-    return [f"q{i + 1}_deg" for i in range(n_joints)]
+def pose_header(n_joints: int, joint_units=None) -> list[str]:
+    """q1_deg..qN_deg; ``qi_mm`` where ``joint_units[i]`` is "mm" (a prismatic joint's travel)."""
+    units = joint_units or ("deg",) * n_joints
+    return [f"q{i + 1}_{units[i]}" for i in range(n_joints)]
 
 
-def pose_csv_text(q_deg: np.ndarray) -> str:
+def pose_csv_text(q_deg: np.ndarray, joint_units=None) -> str:
     q_deg = np.atleast_2d(np.asarray(q_deg, dtype=float))
-    lines = [",".join(pose_header(q_deg.shape[1]))]
+    lines = [",".join(pose_header(q_deg.shape[1], joint_units))]
     lines += [",".join(repr(float(v)) for v in row) for row in q_deg]
     return "\n".join(lines) + "\n"
 
 
-def write_poses(path: Path, q_deg: np.ndarray) -> None:
-    """Write (N, J) joint angles, degrees; the file appears complete or not at all."""
+def write_poses(path: Path, q_deg: np.ndarray, joint_units=None) -> None:
+    """Write (N, J) joint angles, degrees (mm for "mm" joints); the file appears complete or not at all."""
     check_writable(Path(path))
-    atomic_write_texts({Path(path): pose_csv_text(q_deg)})
+    atomic_write_texts({Path(path): pose_csv_text(q_deg, joint_units)})
 
 
-def read_poses(path: Path, n_joints: int | None = None) -> np.ndarray:
-    """(N, J) joint angles in degrees from a joint-angle or measurement CSV. Bad content is an InputError."""
+def read_poses(path: Path, n_joints: int | None = None, joint_units=None) -> np.ndarray:
+    """(N, J) joint angles in degrees (mm for prismatic joints) from a joint-angle or measurement CSV.
+
+    ``joint_units``: the robot's ("deg" / "mm" per joint); the file's q columns must say the same.
+    Bad content is an InputError."""
     names, values = read_number_table(path, "pose file")
     joints = sum(1 for h in names if h.startswith("q"))
-    if joints < 1 or names not in (pose_header(joints), pose_header(joints) + POSITION_COLUMNS):
-        raise InputError(f"{path}: header must be q1_deg..qN_deg (optionally followed by x_mm,y_mm,z_mm), got {','.join(names)}")
+    units = tuple(joint_units) if joint_units is not None and len(joint_units) == joints else None
+    expected = pose_header(joints, units)
+    if joints < 1 or names not in (expected, expected + POSITION_COLUMNS):
+        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm), got {','.join(names)}")
     if n_joints is not None and joints != n_joints:
         raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     return values[:, :joints]

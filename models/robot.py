@@ -97,6 +97,16 @@ class Robot:
     def has_prismatic(self) -> bool:
         return any(j.kind == "prismatic" for j in self.joints)
 
+    def q_from_file(self, q_file) -> np.ndarray:
+        """(..., J) joint variables as files hold them (deg; mm for prismatic joints) -> rad / mm."""
+        q_file = np.asarray(q_file, dtype=float)
+        return np.where(self.prismatic, q_file, np.radians(q_file)) if self.has_prismatic else np.radians(q_file)
+
+    def q_to_file(self, q) -> np.ndarray:
+        """(..., J) joint variables rad / mm -> file units (deg; mm for prismatic joints)."""
+        q = np.asarray(q, dtype=float)
+        return np.where(self.prismatic, q, np.degrees(q)) if self.has_prismatic else np.degrees(q)
+
     @property
     def joint_units(self) -> tuple[str, ...]:
         """(J,) unit of each joint variable in files: "deg" (revolute) or "mm" (prismatic)."""
@@ -212,15 +222,51 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
+# A URDF robot is named by a *robot reference*: the file path plus the chosen links,
+# ``FILE.urdf#tip=NAME`` or ``FILE.urdf#tip=NAME,base=NAME``. Sidecars, result.json and study.json
+# record that string (``Robot.source``), so a later command (or a resumed study) loads the same chain.
+URDF_SUFFIX = ".urdf"
+
+
+def robot_ref(robot: str, tip_link: str | None = None, base_link: str | None = None) -> str:
+    """``robot`` with the chain's links appended (``FILE.urdf#tip=...,base=...``); unchanged without links."""
+    path, tip0, base0 = split_robot_ref(str(robot))
+    tip, base = tip_link or tip0, base_link or base0
+    if not tip and not base:
+        return path
+    if not path.lower().endswith(URDF_SUFFIX):
+        raise InputError(f"--tip-link / --base-link choose the chain of a URDF robot (FILE.urdf); {path} is not one")
+    return path + "#" + ",".join(f"{k}={v}" for k, v in (("tip", tip), ("base", base)) if v)
+
+
+def split_robot_ref(text: str) -> tuple[str, str | None, str | None]:
+    """(path or preset, tip link, base link) of a robot reference."""
+    path, sep, fragment = str(text).partition("#")
+    if not sep or not path.lower().endswith(URDF_SUFFIX):
+        return str(text), None, None
+    fields = dict(part.split("=", 1) for part in fragment.split(",") if "=" in part)
+    unknown = set(fields) - {"tip", "base"}
+    if unknown or not fields:
+        raise InputError(f"robot reference {text!r}: after '#' give tip=LINK[,base=LINK]")
+    return path, fields.get("tip"), fields.get("base")
+
+
+def robot_file(text: str) -> str:
+    """The file (or preset name) part of a robot reference."""
+    return split_robot_ref(text)[0]
+
+
 def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None = None, base_link: str | None = None) -> Robot:
     """A preset by name (``kr10-paper``, ``kr10r1420``), any robot TOML file by path, or a URDF file
-    (``*.urdf``) with the measured chain from ``base_link`` (default its root) to ``tip_link``
-    (models/urdf_chain.py). Link names with a TOML robot are an InputError."""
-    text_name = str(name_or_path)
-    if text_name.lower().endswith(".urdf"):
+    (``*.urdf``, or a reference ``FILE.urdf#tip=NAME[,base=NAME]``) with the measured chain from
+    ``base_link`` (default its root) to ``tip_link`` (models/urdf_chain.py). Link names with a
+    TOML robot are an InputError."""
+    text_name = robot_ref(str(name_or_path), tip_link, base_link)
+    path, tip, base = split_robot_ref(text_name)
+    if path.lower().endswith(URDF_SUFFIX):
         from .urdf_chain import load_urdf_robot  # here: only URDF robots pay for the XML parser
 
-        return load_urdf_robot(text_name, tip_link=tip_link, base_link=base_link)
+        return load_urdf_robot(path, tip_link=tip, base_link=base)
     if tip_link or base_link:
         raise InputError(f"--tip-link / --base-link choose the chain of a URDF robot (FILE.urdf); {text_name} is a DH robot")
     if text_name in preset_names():

@@ -352,9 +352,11 @@ def chain_robot(chain: Chain, source: str = "") -> Robot:
 
 def load_urdf_robot(path: str | Path, *, tip_link: str | None, base_link: str | None = None) -> Robot:
     """``--robot FILE.urdf --tip-link NAME [--base-link NAME]`` as a Robot (InputError on bad input)."""
+    from .robot import robot_ref
+
     if not Path(path).is_file():
         raise InputError(f"no such URDF file {str(path)!r}")
-    return chain_robot(read_chain(path, tip_link, base_link), source=str(path))
+    return chain_robot(read_chain(path, tip_link, base_link), source=robot_ref(str(path), tip_link, base_link))
 
 
 def describe_chain(path: str | Path, tip_link: str | None, base_link: str | None = None) -> str:

@@ -58,9 +58,10 @@ class Calibration:
         return self.document.get("validation")
 
     def predict(self, q_deg: np.ndarray) -> np.ndarray:
-        """(N, 3) calibrated target positions, mm, at joint angles q_deg (N, J), degrees."""
-        q = np.radians(np.atleast_2d(np.asarray(q_deg, float)))
-        holder = Dataset(np.degrees(q), np.zeros((len(q), 3)), {})
+        """(N, 3) calibrated target positions, mm, at joint angles q_deg (N, J), degrees (mm for prismatic joints)."""
+        robot = self.problem.robot
+        q = robot.q_from_file(np.atleast_2d(np.asarray(q_deg, float)))
+        holder = Dataset(robot.q_to_file(q), np.zeros((len(q), 3)), {"joint_units": list(robot.joint_units)} if robot.has_prismatic else {})
         return self.problem.for_dataset(holder).predict(self.x)
 
 

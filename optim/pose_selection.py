@@ -317,7 +317,7 @@ CRITERIA: dict[str, Criterion] = {
 def pool_jacobian(arm: Robot, q_deg: np.ndarray, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, list[str], np.ndarray]:
     """(M, 3, P) nominal Jacobian of the model with the given frame blocks, its names and length mask."""
     model = FrameModel(base="base" in estimate, tool="tool" in estimate)
-    jac = model.jacobian(arm, np.zeros(arm.n_params + model.n_extra), np.radians(q_deg))
+    jac = model.jacobian(arm, np.zeros(arm.n_params + model.n_extra), arm.q_from_file(q_deg))
     return jac, model.names(arm.n_joints), model.length_mask(arm.n_joints)
 
 

@@ -61,7 +61,7 @@ def simulate(
             raise ValueError("simulate needs n_poses or q_deg")
         q_deg = sample_poses(tracker, n_poses, pose_rng, margin_deg=margin_deg)
     if effects is None or not effects.active:
-        recorded_deg, link_rad = np.asarray(q_deg, dtype=float), np.radians(q_deg)
+        recorded_deg, link_rad = np.asarray(q_deg, dtype=float), robot.q_from_file(q_deg)
     else:
         recorded_deg, link_rad = effects.realise(world, None, q_deg)
     if targets_mm is None:
@@ -83,6 +83,7 @@ def simulate(
         **({"joint_effects": effects.describe()} if effects is not None and effects.active else {}),
         **({"outliers": outliers.describe(hit)} if hit is not None else {}),
         **(extra_meta or {}),
+        **({"joint_units": list(robot.joint_units)} if robot.has_prismatic else {}),
     }
     return Dataset(recorded_deg, points, meta)
 

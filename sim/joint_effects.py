@@ -85,6 +85,8 @@ class JointEffects:
         actual: the World (error_table None), or a nominal Robot with an error table.
         """
         q_motor_deg = np.atleast_2d(np.asarray(q_motor_deg, float))
+        if as_world(actual, error_table).robot.has_prismatic:
+            raise InputError("joint effects (encoder steps, backlash, compliance) model revolute joints; this robot has a prismatic joint")
         recorded = quantise(q_motor_deg, self.encoder_step_deg)
         link = np.radians(apply_backlash(q_motor_deg, self.backlash_deg))
         if self.compliance is not None:

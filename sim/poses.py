@@ -6,7 +6,7 @@ import numpy as np
 
 from calsim.models.exceptions import InputError
 
-from .tracker import VirtualTracker, check_margin
+from .tracker import VirtualTracker, check_margin, joint_margin
 
 DEFAULT_MARGIN_DEG = 5.0
 BATCH = 256  # candidates drawn per round; the accepted sequence depends only on the rng
@@ -23,15 +23,16 @@ def sample_poses(
     """(n, J) joint variables in degrees, uniform in [min + margin, max - margin], collision-free.
 
     Degrees because that is what the dataset files hold; the caller measures at exactly these
-    values converted to rad, so a written dataset reproduces the measurement.
+    values converted to rad, so a written dataset reproduces the measurement. A prismatic joint's
+    values are mm, uniform inside its travel, its margin ``margin_deg`` read as mm.
     """
     if n < 1:
         raise InputError(f"pose count must be at least 1, got {n}")
     robot = tracker.robot
-    margin = np.radians(margin_deg)
+    margin = joint_margin(robot, margin_deg)
     check_margin(robot, margin)
-    low = np.degrees(robot.limits[:, 0] + margin)
-    high = np.degrees(robot.limits[:, 1] - margin)
+    low = robot.q_to_file(robot.limits[:, 0] + margin)
+    high = robot.q_to_file(robot.limits[:, 1] - margin)
     accepted: list[np.ndarray] = []
     budget = MAX_CANDIDATES_PER_POSE * n + 1000
     tried = 0
@@ -43,7 +44,7 @@ def sample_poses(
             )
         for q_deg in rng.uniform(low, high, size=(BATCH, robot.n_joints)):
             tried += 1
-            if not tracker.in_collision(np.radians(q_deg)):
+            if not tracker.in_collision(robot.q_from_file(q_deg)):
                 accepted.append(q_deg)
                 if len(accepted) == n:
                     break

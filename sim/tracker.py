@@ -140,7 +140,15 @@ class VirtualTracker:
         return self.data.ncon > 0
 
 
-def check_margin(robot: Robot, margin_rad: float) -> None:
+def joint_margin(robot: Robot, margin_deg: float):
+    """The margin inside each joint's range: rad (a scalar) for all-revolute robots; (J,) with
+    ``margin_deg`` read as mm for prismatic joints."""
+    if not robot.has_prismatic:
+        return np.radians(margin_deg)
+    return np.where(robot.prismatic, float(margin_deg), np.radians(margin_deg))
+
+
+def check_margin(robot: Robot, margin_rad) -> None:
     span = robot.limits[:, 1] - robot.limits[:, 0]
-    if not np.isfinite(margin_rad) or margin_rad < 0 or np.any(2 * margin_rad >= span):
+    if not np.all(np.isfinite(margin_rad)) or np.any(np.asarray(margin_rad) < 0) or np.any(2 * margin_rad >= span):
         raise InputError(f"joint margin {np.degrees(margin_rad):g} deg leaves no room inside some joint range")
