@@ -91,7 +91,7 @@ def mass_model(robot: Robot, *, payload_kg: float = 0.0, payload_com_mm=DEFAULT_
 
 
 def gravity_torque(robot: Robot, masses: MassModel, q: np.ndarray, errors=None) -> np.ndarray:
-    """(N, J) holding torques g(q), N m, at joint variables q (N, J) rad, of the arm nominal + errors (4J,)."""
+    """(N, J) holding torques g(q), N m (a prismatic joint: the force along its axis, N), at joint variables q (N, J) rad / mm, of the arm nominal + errors (4J,)."""
     q = np.atleast_2d(np.asarray(q, dtype=float))
     errors = np.zeros(robot.n_params) if errors is None else np.asarray(errors, dtype=float)
     f = kinematics.frames(robot, errors, q)  # (N, J+1, 4, 4)
@@ -106,6 +106,9 @@ def gravity_torque(robot: Robot, masses: MassModel, q: np.ndarray, errors=None) 
     out = np.empty(q.shape)
     for i in range(robot.n_joints):
         moved = slice(i, None)  # link i onwards, and the payload, turn with joint i
+        if robot.prismatic[i]:  # a slide holds the weight it carries along its axis: a force, N
+            out[:, i] = -np.einsum("nk,k->n", axis[:, i], weights[moved].sum() * force)
+            continue
         lever = (points[:, moved] - origin[:, i, None, :]) * MM  # (N, B, 3) m
         moment = np.cross(lever, weights[moved, None] * force).sum(axis=1)  # (N, 3) N m
         out[:, i] = -np.einsum("nk,nk->n", axis[:, i], moment)

@@ -45,6 +45,7 @@ REFUSED = ("planar", "floating")
 CONTINUOUS_RANGE_RAD = (-math.pi, math.pi)  # a continuous joint's sampling range: one full turn
 PARALLEL_SIN = 1e-10  # |z_{i-1} x z_i| below this: the axes are parallel (exact URDF axes are, to ~1e-16)
 MEETS_MM = 1e-9  # common-normal length below this: the axes intersect (or coincide)
+SNAP_MM = 1e-12  # lengths below this are rounding residue (and -0.0): written as 0
 
 
 @dataclass(frozen=True)
@@ -314,6 +315,7 @@ def dh_frames(chain: Chain) -> tuple[np.ndarray, list[tuple[float, float, float,
         x1, z1, o1 = frame[:3, 0], frame[:3, 2], frame[:3, 3]
         d = float(np.dot(foot1 - o0, z0))
         a = float(np.dot(o1 - foot1, x1))
+        a, d = (0.0 if abs(v) < SNAP_MM else v for v in (a, d))
         table.append((a, _angle(z0, z1, x1), _angle(x0, x1, z0), d))
         frames.append(frame)
     return np.array(frames), table
@@ -340,6 +342,8 @@ def chain_robot(chain: Chain, source: str = "") -> Robot:
         )
     flange = np.linalg.solve(frames[-1], zero[-1] @ chain.tip)  # tip link in DH frame J
     base = frames[0]
+    for m in (flange, base):  # rounding residue (~1e-10 mm) of zero offsets printed as zeros
+        m[:3, 3] = np.where(np.abs(m[:3, 3]) < SNAP_MM, 0.0, m[:3, 3])
     robot = Robot(
         chain.robot_name, tuple(joints), (0.0, 0.0, 0.0), source or chain.robot_name,
         flange_rotation=tuple(tuple(float(v) for v in row) for row in flange[:3, :3]),

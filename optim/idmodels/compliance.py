@@ -153,10 +153,18 @@ class CompliantModel(ModelBase):
 
 
 def compliant_model(geometric: ModelBase, masses: MassModel, joints=None) -> CompliantModel:
-    n = geometric.robot.n_joints
-    chosen = tuple(range(n)) if joints is None else tuple(sorted({int(j) - 1 for j in joints}))
+    """Compliance on ``joints`` (1-based; default every revolute joint). A prismatic joint is rigid
+    in this model (its c would be a length per force, another unit and another physics); naming one
+    is an InputError."""
+    robot = geometric.robot
+    n = robot.n_joints
+    revolute = tuple(i for i in range(n) if not robot.prismatic[i])
+    chosen = revolute if joints is None else tuple(sorted({int(j) - 1 for j in joints}))
     if not chosen or any(j < 0 or j >= n for j in chosen):
         raise InputError(f"compliance joints must be among 1..{n}, got {joints}")
+    sliding = [j + 1 for j in chosen if robot.prismatic[j]]
+    if sliding:
+        raise InputError(f"compliance joints {sliding} are prismatic; the compliance model covers revolute joints (a prismatic joint stays rigid)")
     if len(masses.link_mass_kg) != n:
         raise InputError(f"mass model has {len(masses.link_mass_kg)} links, robot {geometric.robot.name} has {n} joints")
     return CompliantModel(geometric, masses, chosen)
