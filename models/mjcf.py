@@ -109,7 +109,9 @@ def build_spec(actual: Robot | World, error_table: np.ndarray | None = None) -> 
     spec.worldbody.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.1], rgba=[0.8, 0.8, 0.8, 1]
     )
-    base = _base_m(robot) @ _placement_m(world.base)
+    base = _placement_m(world.base)
+    if robot.has_base:  # only then: a product with the identity would turn -0.0 into +0.0 and change the quaternion's bits
+        base = _base_m(robot) @ base
     parent = spec.worldbody.add_body(name=BASE_BODY, pos=base[:3, 3], quat=rotation_to_quat(base[:3, :3]))
     lengths = np.abs(dh[:, 0]) + np.abs(dh[:, 3])
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints)]

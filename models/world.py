@@ -81,7 +81,7 @@ class World:
         q = np.atleast_2d(np.asarray(q_rad, dtype=float))
         links = dh_transforms(self.robot, self.dh_errors.reshape(-1), q) @ placement(self.placements)
         out = np.empty((q.shape[0], self.n_joints + 1, 4, 4))
-        out[:, 0] = self.robot.base @ placement(self.base)  # B · E(b): the error acts in the nominal DH frame 0
+        out[:, 0] = self.robot.base @ placement(self.base) if self.robot.has_base else placement(self.base)  # B · E(b): in the nominal DH frame 0
         for i in range(self.n_joints):
             out[:, i + 1] = out[:, i] @ links[:, i]
         return out

@@ -114,7 +114,7 @@ class JointFramesModel(ModelBase):
         n, j = links.shape[0], self.robot.n_joints
         out = np.empty((n, j + 1, 4, 4))
         after = np.empty((n, j, 4, 4))
-        out[:, 0] = self.robot.base @ places[0]  # E(b) acts in DH frame 0, placed at the robot's base
+        out[:, 0] = self.robot.base @ places[0] if self.robot.has_base else places[0]  # E(b) acts in DH frame 0, placed at the robot's base
         for i in range(j):
             after[:, i] = out[:, i] @ links[:, i]
             out[:, i + 1] = after[:, i] @ places[i + 1]
