@@ -30,7 +30,7 @@ def calibrated_robot(nominal: Robot, error_table, tool_offset_mm=None) -> Robot:
     joints = tuple(
         Joint(
             a_mm=float(row[0]), alpha_rad=float(row[1]), theta_offset_rad=float(row[2]), d_mm=float(row[3]),
-            min_rad=j.min_rad, max_rad=j.max_rad, sign=j.sign,
+            min_rad=j.min_rad, max_rad=j.max_rad, sign=j.sign, kind=j.kind, name=j.name,
         )
         for j, row in zip(nominal.joints, dh)
     )

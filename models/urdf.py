@@ -20,6 +20,7 @@ import numpy as np
 
 from .exceptions import InputError
 from .robot import Robot
+from .transforms import rotation_angles
 
 MM = 1e-3  # metres per millimetre (URDF lengths are metres)
 
@@ -46,16 +47,20 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
     dh = robot.dh + table
     lines = ['<?xml version="1.0"?>', f'<robot name="{name or robot.name}">', '  <link name="base_link"/>']
     parent, origin = "base_link", ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    if robot.has_base:  # DH frame 0 in the robot base frame (docs/design.md): joint 1's origin
+        origin = (tuple(robot.base[:3, 3] * MM), tuple(rotation_angles(robot.base[:3, :3])))
     for i, joint in enumerate(robot.joints):
         child = f"link_{i + 1}"
+        slide = joint.kind == "prismatic"  # Rz Tz(d + s q) = Tz(s q) Rz Tz(d): a slide along z before S_i
+        scale = MM if slide else 1.0
         lines += [
             f'  <link name="{child}"/>',
-            f'  <joint name="joint_{i + 1}" type="revolute">',
+            f'  <joint name="joint_{i + 1}" type="{"prismatic" if slide else "revolute"}">',
             f'    <parent link="{parent}"/>',
             f'    <child link="{child}"/>',
             f"    {_origin(*origin)}",
             f'    <axis xyz="0 0 {joint.sign}"/>',
-            f'    <limit lower="{joint.min_rad!r}" upper="{joint.max_rad!r}" effort="0" velocity="0"/>',
+            f'    <limit lower="{joint.min_rad * scale!r}" upper="{joint.max_rad * scale!r}" effort="0" velocity="0"/>',
             "  </joint>",
         ]
         parent, origin = child, _static_link(dh[i, 0], dh[i, 1], dh[i, 2], dh[i, 3])

@@ -157,3 +157,22 @@ def test_base_link_option_starts_the_chain_below_the_root():
         expected = reference.get_transform(TIAGO_TIP, "torso_lift_link")[:3, 3] * 1000.0
         got = kinematics.positions(arm, np.zeros(arm.n_params), row[None, 1:])[0]
         assert np.abs(got - expected).max() < FK_TOL_MM
+
+
+def test_urdf_export_of_a_urdf_robot_reproduces_its_kinematics():
+    """models/urdf.py writes the prismatic torso and the base placement: yourdfpy on the export agrees."""
+    import tempfile
+
+    from calsim.models.urdf import urdf_text
+
+    robot = load_robot(TIAGO, tip_link=TIAGO_TIP)
+    table = np.random.default_rng(6).normal(0, 0.01, (robot.n_joints, 4))
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "export.urdf"
+        path.write_text(urdf_text(robot, table))
+        exported = yourdfpy.URDF.load(str(path), load_meshes=False, load_collision_meshes=False, build_collision_scene_graph=False)
+    q = _random_q(robot, 10, 7)
+    points = kinematics.positions(robot, table.reshape(-1), q)
+    for k, row in enumerate(q):
+        exported.update_cfg({f"joint_{i + 1}": (v / 1000.0 if robot.prismatic[i] else v) for i, v in enumerate(row)})
+        assert np.abs(exported.get_transform("target", "base_link")[:3, 3] * 1000.0 - points[k]).max() < 1e-9

@@ -9,6 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from calsim.models import kinematics
+from calsim.models.dataset import read_dataset
 from calsim.models.error_sets import make_world
 from calsim.models.robot import load_robot
 from calsim.optim.calibration import calibrate
@@ -59,6 +61,12 @@ def test_simulate_calibrate_identifiability_poses_and_export_take_a_urdf_robot(r
     cal = run("calibrate", tmp_path / "m.csv", "--method", "lm", "--model", "joint-frames", "--out", tmp_path / "r.json", "--quiet")
     assert cal.returncode == 0, cal.stderr  # the sidecar's robot reference: no --robot needed
     assert json.loads((tmp_path / "r.json").read_text())["mean_mm"] < 0.03
+    dh = run("calibrate", tmp_path / "m.csv", "--method", "lm", "--out", tmp_path / "d.json", "--quiet")
+    assert dh.returncode == 0, dh.stderr
+    calibrated = load_robot(tmp_path / "d-calibrated.toml")  # the calibrated URDF robot: torso still a slide, base kept
+    data = read_dataset(tmp_path / "m.csv")
+    fitted = np.linalg.norm(kinematics.positions(calibrated, np.zeros(calibrated.n_params), data.q) - data.points_mm, axis=1).mean()
+    assert calibrated.joint_units[0] == "mm" and fitted == pytest.approx(json.loads((tmp_path / "d.json").read_text())["mean_mm"], rel=1e-9)
     ident = run("identifiability", *robot, "--poses", "20")
     assert ident.returncode == 0 and "rank" in ident.stdout, ident.stderr
     poses = run("poses", *robot, "--select", "12", "--from", "60", "--out", tmp_path / "p.csv")
