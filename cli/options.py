@@ -127,7 +127,12 @@ def robot_with_tool(robot: str, tool_offset: str | None, tool_frame: str = "dh")
         if tool_frame != "dh":
             raise InputError("--tool-frame names the frame of --tool-offset (or --targets); give --tool-offset too")
         return loaded
-    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame)
+    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame_of(loaded, tool_frame))
+
+
+def tool_frame_of(robot: Robot, tool_frame: str) -> str:
+    """A URDF robot's offsets are in its tip link's frame (``flange``): DH frame J is calsim's construction."""
+    return "flange" if robot.links[1] else tool_frame
 
 
 def dataset_robot(robot: str | None, dataset, source) -> str:
@@ -178,7 +183,8 @@ def parse_targets(text: str, robot: Robot, tool_frame: str = "dh") -> np.ndarray
     parts = [p for p in text.split(";") if p.strip()]
     if len(parts) < 2:
         raise InputError(f"--targets needs at least two 'x,y,z' offsets separated by ';', got {text!r} (one target: --tool-offset)")
-    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), tool_frame) for p in parts])
+    frame = tool_frame_of(robot, tool_frame)
+    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), frame) for p in parts])
 
 
 def robot_for_dataset(robot: str | None, tool_offset: str | None, dataset, source, tool_frame: str = "dh") -> Robot:

@@ -127,3 +127,19 @@ def test_tip_link_not_below_the_base_link_is_refused(run, tmp_path):
     toml = run("simulate", "--robot", "kr10-paper", "--tip-link", "tool0", "--out", tmp_path / "m.csv")
     assert toml.returncode == 2 and "URDF" in toml.stderr
     assert not (tmp_path / "m.csv").exists()
+
+
+def test_simulated_twin_with_zero_errors_measures_what_yourdfpy_computes(run, tmp_path):
+    """calsim's MuJoCo world of the URDF chain, target 100 mm along the tip link's z (--tool-offset is
+    in the tip link frame for a URDF robot), noise-free: equal to yourdfpy's chain of the same file."""
+    yourdfpy = pytest.importorskip("yourdfpy")
+    out = tmp_path / "z.csv"
+    result = run("simulate", "--robot", TIAGO, "--tip-link", TIP, "--tool-offset", "0,0,100", "--errors", "zero", "--poses", "8", "--noise-mm", "0", "--out", out)
+    assert result.returncode == 0, result.stderr
+    data = read_dataset(out)
+    reference = yourdfpy.URDF.load(str(TIAGO), load_meshes=False, load_collision_meshes=False, build_collision_scene_graph=False)
+    names = load_robot(TIAGO, tip_link=TIP).joint_names
+    for q, point in zip(data.q, data.points_mm):
+        reference.update_cfg({n: (v / 1000.0 if i == 0 else v) for i, (n, v) in enumerate(zip(names, q))})
+        pose = reference.get_transform(TIP, "base_footprint")
+        assert np.abs((pose[:3, :3] @ [0.0, 0.0, 0.1] + pose[:3, 3]) * 1000.0 - point).max() < 1e-6  # MuJoCo: quaternion bodies
