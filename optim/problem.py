@@ -30,6 +30,18 @@ def default_bounds(n_joints: int, length_mm: float = SEED_LENGTH_MM, angle_rad: 
     return -half, half
 
 
+def check_joint_units(robot: Robot, dataset: Dataset) -> None:
+    """A prismatic joint's column must be mm (``qi_mm``), a revolute one's degrees: never guessed."""
+    if dataset.joint_units == robot.joint_units:
+        return
+    i = next(k for k, (a, b) in enumerate(zip(dataset.joint_units, robot.joint_units)) if a != b)
+    kind = "prismatic (mm of travel)" if robot.joint_units[i] == "mm" else "revolute (degrees)"
+    raise InputError(
+        f"joint {i + 1} ({robot.joint_names[i]}) of robot {robot.name} is {kind}, but the data give it in "
+        f"{dataset.joint_units[i]} (column q{i + 1}_{dataset.joint_units[i]}; expected q{i + 1}_{robot.joint_units[i]})"
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     robot: Robot  # nominal robot, including the tool offset
@@ -58,6 +70,7 @@ class Problem:
         """
         if dataset.n_joints != robot.n_joints:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {robot.name} has {robot.n_joints}")
+        check_joint_units(robot, dataset)
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
         if dataset.targets_mm is not None and model.name != "dh":
@@ -80,6 +93,7 @@ class Problem:
         """The same model (robot, frame blocks and their prior registration) on other data, e.g. held-out poses."""
         if dataset.n_joints != self.robot.n_joints:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {self.robot.name} has {self.robot.n_joints}")
+        check_joint_units(self.robot, dataset)
         poses = kinematics.prepare_poses(self.robot, dataset.q, dataset.targets_mm)
         return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float))
 

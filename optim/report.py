@@ -31,7 +31,8 @@ def calsim_version() -> str:
 def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityReport, list[str]]:
     """Reject data no identifier can use; return the identifiability report and any warnings."""
     warnings = []
-    turns = float(np.max(np.abs(dataset.q_deg), initial=0.0))
+    angular = np.array(dataset.joint_units) == "deg"  # a prismatic joint's column is mm of travel
+    turns = float(np.max(np.abs(dataset.q_deg[:, angular]), initial=0.0))
     if turns > MAX_JOINT_DEG:
         raise InputError(f"joint angles reach {turns:.3g} deg, beyond {MAX_JOINT_DEG:g} deg: not joint readings in degrees")
     zero = np.zeros(problem.n_params)

@@ -135,7 +135,7 @@ def test_distance_objectives_map_measured_points_through_the_base(robot):
     assert np.allclose(kinematics.squared_sum(robot, errors, poses, measured), ((predicted - measured) ** 2).sum(axis=(-1, -2)), rtol=1e-12)
 
 
-@pytest.mark.parametrize("name", ["dh", "dh-hayati", "joint-frames"])
+@pytest.mark.parametrize("name", ["dh", "dh-hayati", "joint-frames", "dh+compliance", "joint-frames+compliance"])
 def test_model_jacobians_equal_central_differences(robot, name):
     model = build_model(name, robot)
     rng = np.random.default_rng(2)

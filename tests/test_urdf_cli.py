@@ -143,3 +143,13 @@ def test_simulated_twin_with_zero_errors_measures_what_yourdfpy_computes(run, tm
         reference.update_cfg({n: (v / 1000.0 if i == 0 else v) for i, (n, v) in enumerate(zip(names, q))})
         pose = reference.get_transform(TIP, "base_footprint")
         assert np.abs((pose[:3, :3] @ [0.0, 0.0, 0.1] + pose[:3, 3]) * 1000.0 - point).max() < 1e-6  # MuJoCo: quaternion bodies
+
+
+def test_a_degree_column_for_the_prismatic_torso_is_refused(run, tmp_path):
+    out = tmp_path / "m.csv"
+    assert run("simulate", "--robot", TIAGO, "--tip-link", TIP, "--errors", "zero", "--poses", "12", "--out", out).returncode == 0
+    text = out.read_text().replace("q1_mm", "q1_deg", 1)
+    (tmp_path / "deg.csv").write_text(text)
+    result = run("calibrate", tmp_path / "deg.csv", "--robot", TIAGO, "--tip-link", TIP, "--method", "lm", "--out", tmp_path / "r.json")
+    assert result.returncode == 2 and "torso_lift_joint" in result.stderr and "q1_mm" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and not (tmp_path / "r.json").exists()
