@@ -28,6 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import InputError
+from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
+from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
 
 DEFAULT_ROBOT = "kr10-paper"
 PRESET_DIR = Path(__file__).parent / "presets"
@@ -36,9 +38,7 @@ _OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm", "type", "name")
 _PRISMATIC_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_mm", "max_mm")
 JOINT_TYPES = ("revolute", "prismatic")
 _TOP_KEYS = ("name", "joint", "tool", "convention", "base")
-_BASE_KEYS = ("translation_mm", "rotation", "placement")
 CONVENTIONS = ("standard", "modified")
-MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
 MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
 MAX_MASS_KG = 100_000.0  # 100 t: beyond this a link mass is a typo (and overflows the compliance model)
 
@@ -222,40 +222,6 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
-# A URDF robot is named by a *robot reference*: the file path plus the chosen links,
-# ``FILE.urdf#tip=NAME`` or ``FILE.urdf#tip=NAME,base=NAME``. Sidecars, result.json and study.json
-# record that string (``Robot.source``), so a later command (or a resumed study) loads the same chain.
-URDF_SUFFIX = ".urdf"
-
-
-def robot_ref(robot: str, tip_link: str | None = None, base_link: str | None = None) -> str:
-    """``robot`` with the chain's links appended (``FILE.urdf#tip=...,base=...``); unchanged without links."""
-    path, tip0, base0 = split_robot_ref(str(robot))
-    tip, base = tip_link or tip0, base_link or base0
-    if not tip and not base:
-        return path
-    if not path.lower().endswith(URDF_SUFFIX):
-        raise InputError(f"--tip-link / --base-link choose the chain of a URDF robot (FILE.urdf); {path} is not one")
-    return path + "#" + ",".join(f"{k}={v}" for k, v in (("tip", tip), ("base", base)) if v)
-
-
-def split_robot_ref(text: str) -> tuple[str, str | None, str | None]:
-    """(path or preset, tip link, base link) of a robot reference."""
-    path, sep, fragment = str(text).partition("#")
-    if not sep or not path.lower().endswith(URDF_SUFFIX):
-        return str(text), None, None
-    fields = dict(part.split("=", 1) for part in fragment.split(",") if "=" in part)
-    unknown = set(fields) - {"tip", "base"}
-    if unknown or not fields:
-        raise InputError(f"robot reference {text!r}: after '#' give tip=LINK[,base=LINK]")
-    return path, fields.get("tip"), fields.get("base")
-
-
-def robot_file(text: str) -> str:
-    """The file (or preset name) part of a robot reference."""
-    return split_robot_ref(text)[0]
-
-
 def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None = None, base_link: str | None = None) -> Robot:
     """A preset by name (``kr10-paper``, ``kr10r1420``), any robot TOML file by path, or a URDF file
     (``*.urdf``, or a reference ``FILE.urdf#tip=NAME[,base=NAME]``) with the measured chain from
@@ -324,93 +290,10 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
         raise InputError(f"{source}: {exc}") from None
 
 
-# ---- the target's frame: [tool] frame / flange_rotation -------------------------------------
-# A target offset is measured in DH frame J unless [tool] frame = "flange": then it is in the
-# manufacturer's flange frame (KUKA $TOOL, ROS tool0), which the file relates to DH frame J by
-# flange_rotation R (rows; p_dh = R p_flange).
-TOOL_FRAMES = ("dh", "flange")
-_TOOL_KEYS = ("offset_mm", "frame", "flange_rotation", "flange_translation_mm")
-
-
-def _three(value) -> bool:
-    return isinstance(value, list) and len(value) == 3 and all(_is_number(v) for v in value)
-
-
-def _rotation_rows(rows, what: str, source: str) -> np.ndarray:
-    ok = isinstance(rows, list) and len(rows) == 3 and all(_three(r) for r in rows)
-    rot = np.array(rows, dtype=float) if ok else None
-    if rot is None or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
-        raise InputError(f"{source}: {what} must be a 3x3 rotation matrix (orthonormal rows, determinant +1)")
-    return rot
-
-
-def _parse_base(table, source: str):
-    """[base] as (3, 4) rows [R | t mm], or None (DH frame 0 is the robot base frame)."""
-    if table is None:
-        return None
-    if not isinstance(table, dict) or set(table) - set(_BASE_KEYS):
-        raise InputError(f"{source}: [base] must be a table with translation_mm and rotation, or placement (keys {', '.join(_BASE_KEYS)})")
-    if "placement" in table:
-        if set(table) != {"placement"}:
-            raise InputError(f"{source}: [base] takes placement or translation_mm + rotation, not both")
-        p = table["placement"]
-        if not (isinstance(p, list) and len(p) == 6 and all(_is_number(v) for v in p)):
-            raise InputError(f"{source}: [base] placement must be six numbers [x, y, z mm, rx, ry, rz deg]")
-        from .transforms import placement
-
-        m = placement(np.array(p[:3] + [math.radians(v) for v in p[3:]], dtype=float))
-        rot, shift = m[:3, :3], m[:3, 3]
-    else:
-        shift = table.get("translation_mm", [0.0, 0.0, 0.0])
-        if not _three(shift):
-            raise InputError(f"{source}: [base] translation_mm must be a list of three numbers")
-        rot = _rotation_rows(table.get("rotation", [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "[base] rotation", source)
-    if any(abs(v) > MAX_LENGTH_MM for v in shift):
-        raise InputError(f"{source}: [base] translation {list(shift)} is beyond {MAX_LENGTH_MM:g} mm")
-    return tuple(tuple(float(v) for v in list(r) + [t]) for r, t in zip(rot, shift))
-
-
-def _parse_flange_translation(table: dict, source: str):
-    shift = table.get("flange_translation_mm")
-    if shift is None:
-        return None
-    if not _three(shift) or any(abs(v) > MAX_LENGTH_MM for v in shift):
-        raise InputError(f"{source}: [tool] flange_translation_mm must be three numbers within {MAX_LENGTH_MM:g} mm")
-    if table.get("flange_rotation") is None:
-        raise InputError(f"{source}: [tool] flange_translation_mm needs flange_rotation")
-    return tuple(float(v) for v in shift)
-
-
-def _tool_frame(table: dict, source: str) -> str:
-    unknown = set(table) - set(_TOOL_KEYS)
-    if unknown:
-        raise InputError(f"{source}: unknown key(s) in [tool]: {', '.join(sorted(unknown))}; [tool] has {', '.join(_TOOL_KEYS)}")
-    frame = table.get("frame", "dh")
-    if frame not in TOOL_FRAMES:
-        raise InputError(f"{source}: [tool] frame must be one of {', '.join(TOOL_FRAMES)}, got {frame!r}")
-    return frame
-
-
-def _parse_flange_rotation(table: dict, source: str):
-    """The 3x3 rotation as a tuple of rows, or None; it must be a proper rotation (to 1e-9)."""
-    rows = table.get("flange_rotation")
-    if rows is None:
-        return None
-    ok = isinstance(rows, list) and len(rows) == 3 and all(isinstance(r, list) and len(r) == 3 and all(_is_number(v) for v in r) for r in rows)
-    rot = np.array(rows, dtype=float) if ok else None
-    if rot is None or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
-        raise InputError(f"{source}: [tool] flange_rotation must be a 3x3 rotation matrix (orthonormal rows, determinant +1)")
-    return tuple(tuple(float(v) for v in r) for r in rows)
-
-
 def _frozen(array: np.ndarray) -> np.ndarray:
     """Read-only: the robot's arrays are computed once (cached_property) and shared by every caller."""
     array.setflags(write=False)
     return array
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _parse_joint(row: dict, index: int, source: str) -> Joint:

@@ -214,3 +214,19 @@ def test_pose_sampling_stays_inside_the_travel_in_mm():
     q = sample_poses(VirtualTracker(tiago, np.zeros((8, 4))), 40, np.random.default_rng(9), margin_deg=5.0)
     assert q[:, 0].min() >= 5.0 and q[:, 0].max() <= 345.0
     assert q[:, 0].max() - q[:, 0].min() > 150.0  # spread over the travel, not over a few "degrees"
+
+
+@pytest.mark.parametrize(
+    "edit,message",
+    [
+        (("min_mm = 0.0", "min_deg = 0.0"), "min_mm / max_mm"),
+        (('type = "prismatic"', 'type = "helical"'), "'type' must be one of"),
+        (("max_mm = 400.0", "max_mm = -1.0"), "not below max_mm"),
+        (("placement = [10.0, -20.0, 30.0, 5.0, -10.0, 90.0]", "placement = [10.0, -20.0]"), "six numbers"),
+        (("placement = [10.0, -20.0, 30.0, 5.0, -10.0, 90.0]", "rotation = [[1, 0, 0], [0, 1, 0], [0, 0, 2]]"), "rotation matrix"),
+        (("[base]", "[bass]"), "unknown key"),
+    ],
+)
+def test_bad_prismatic_or_base_entries_are_input_errors(edit, message):
+    with pytest.raises(InputError, match=message):
+        parse_robot(ROBOT_TOML.replace(*edit), source="bad.toml")
