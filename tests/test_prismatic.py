@@ -170,9 +170,9 @@ def test_world_and_mujoco_model_agree_with_the_kinematics(robot):
     world = World(robot, rng.normal(0, 0.1, (3, 4)), rng.normal(0, 0.5, 6), rng.normal(0, 0.5, (3, 6)))
     q = _q(robot, 10, 6)
     mujoco_mm = VirtualTracker(world).true_positions(q)
-    assert np.abs(mujoco_mm - world.target_positions(q)).max() < 1e-6
+    assert np.abs(mujoco_mm - world.target_positions(q)).max() < 1e-9
     nominal = World.from_error_table(robot, np.zeros((3, 4)))
-    assert np.abs(VirtualTracker(nominal).true_positions(q) - kinematics.positions(robot, np.zeros(robot.n_params), q)).max() < 1e-6
+    assert np.abs(VirtualTracker(nominal).true_positions(q) - kinematics.positions(robot, np.zeros(robot.n_params), q)).max() < 1e-9
 
 
 def test_gravity_on_a_slide_is_the_weight_it_carries_along_its_axis(robot):

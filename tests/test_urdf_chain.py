@@ -94,7 +94,7 @@ def test_chain_forward_kinematics_equals_mujocos_compile_of_the_urdf(path, tip, 
         # MuJoCo places the URDF root at the world origin; the base link is that root here
         assert base == model.body(1).name
         tip_mm = data.xpos[model.body(tip).id] * 1000.0
-        assert np.abs(points[k] - tip_mm).max() < 1e-6  # MuJoCo composes body frames as quaternions
+        assert np.abs(points[k] - tip_mm).max() < FK_TOL_MM
 
 
 def test_kr10_urdf_chain_matches_the_kr10r1420_preset_flange():

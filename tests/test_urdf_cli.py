@@ -142,7 +142,7 @@ def test_simulated_twin_with_zero_errors_measures_what_yourdfpy_computes(run, tm
     for q, point in zip(data.q, data.points_mm):
         reference.update_cfg({n: (v / 1000.0 if i == 0 else v) for i, (n, v) in enumerate(zip(names, q))})
         pose = reference.get_transform(TIP, "base_footprint")
-        assert np.abs((pose[:3, :3] @ [0.0, 0.0, 0.1] + pose[:3, 3]) * 1000.0 - point).max() < 1e-6  # MuJoCo: quaternion bodies
+        assert np.abs((pose[:3, :3] @ [0.0, 0.0, 0.1] + pose[:3, 3]) * 1000.0 - point).max() < 1e-9
 
 
 def test_a_degree_column_for_the_prismatic_torso_is_refused(run, tmp_path):
