@@ -121,8 +121,11 @@ def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None) -> tu
     arm = load_robot(options.dataset_robot(robot, data, path))
     if data.n_joints != arm.n_joints:
         raise InputError(f"{path}: has {data.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
+    from calsim.optim.problem import check_joint_units
+
+    check_joint_units(arm, data)
     if tool_offset is not None:
-        arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"))
+        arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"), options.tool_frame_of(arm, "dh"))
     elif "tool_offset_mm" in data.meta:
         offset = data.meta["tool_offset_mm"]
         if not isinstance(offset, list):
