@@ -230,3 +230,18 @@ def test_pose_sampling_stays_inside_the_travel_in_mm():
 def test_bad_prismatic_or_base_entries_are_input_errors(edit, message):
     with pytest.raises(InputError, match=message):
         parse_robot(ROBOT_TOML.replace(*edit), source="bad.toml")
+
+
+def test_modified_dh_prismatic_robot_equals_its_hand_built_chain():
+    """convention = "modified": T_i = Rx(alpha) Tx(a) Rz(theta) Tz(d + s q) for the slide."""
+    robot = parse_robot('convention = "modified"\n' + ROBOT_TOML, source="modified.toml")
+    d = np.radians
+    q = _q(robot, 8, 10)
+    for row, got in zip(q, kinematics.positions(robot, np.zeros(robot.n_params), q)):
+        t = _tr(10, -20, 30) @ _rz(d(90)) @ _ry(d(-10)) @ _rx(d(5))
+        t = t @ _rx(d(90)) @ _tr(100, 0, 0) @ _rz(d(30)) @ _tr(0, 0, 50 - row[0])
+        t = t @ _rx(0.0) @ _tr(300, 0, 0) @ _rz(row[1])
+        t = t @ _rx(d(-90)) @ _tr(40, 0, 0) @ _rz(d(10) + row[2]) @ _tr(0, 0, 120)
+        assert np.abs(got - (t @ np.array([10.0, 20.0, 30.0, 1.0]))[:3]).max() < 1e-9
+    model = build_model("joint-frames", robot)
+    assert np.abs(model.positions(np.zeros(model.n_params), q) - kinematics.positions(robot, np.zeros(robot.n_params), q)).max() < 1e-9
