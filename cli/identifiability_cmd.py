@@ -36,6 +36,8 @@ FromOpt = Annotated[Optional[Path], typer.Option("--from", help="Take the joint 
 @app.command("identifiability")
 def identifiability(
     robot: RobotOpt = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     poses: Annotated[Optional[int], typer.Option(help=f"Number of random poses (default {DEFAULT_POSES}).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the random poses.")] = 0,
     tool_offset: ToolOpt = None,
@@ -54,6 +56,7 @@ def identifiability(
 ) -> None:
     """Rank, identifiable basis, dependencies and observability indices of a model's parameters (default: the DH errors)."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     # numba, scipy and MuJoCo: imported when the command runs, not for --help
     from calsim.models import kinematics
     from calsim.optim.frames import FrameModel, distinct_targets, parse_estimate
@@ -82,7 +85,7 @@ def identifiability(
         # the nominal arm is enough for collision checks: the sampler only needs plausible poses
         tracker = VirtualTracker(arm, np.zeros((arm.n_joints, 4)))
         pose_rng, _ = campaign_rngs(seed)  # the same poses `calsim simulate --seed` measures
-        q_rad = np.radians(sample_poses(tracker, n, pose_rng))
+        q_rad = arm.q_from_file(sample_poses(tracker, n, pose_rng))
         source = f"{n} random poses, seed {seed}"
         if targets is not None:
             offsets = options.parse_targets(targets, arm)
@@ -147,8 +150,11 @@ def _dataset_poses(path: Path, robot: str | None, tool_offset: str | None, colum
     arm = load_robot(options.dataset_robot(robot, data, path))
     if data.n_joints != arm.n_joints:
         raise InputError(f"{path}: has {data.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
+    from calsim.optim.problem import check_joint_units
+
+    check_joint_units(arm, data)
     if tool_offset is not None:
-        arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"))
+        arm = arm.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset"), options.tool_frame_of(arm, "dh"))
     elif "tool_offset_mm" in data.meta:
         offset = data.meta["tool_offset_mm"]
         if not isinstance(offset, list):

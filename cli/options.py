@@ -15,7 +15,7 @@ from calsim.models.dataset import Dataset, read_dataset, read_sidecar, sidecar_p
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
 from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_SEED, POSES_WHY
-from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names
+from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, robot_file, robot_ref
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 
@@ -102,7 +102,20 @@ def robot_inputs(robot: str | None, label: str = "--robot") -> list[tuple[str, P
     """The robot file among a command's inputs (none for a preset name)."""
     if not robot or robot in preset_names():
         return []
-    return [(label, Path(robot))]
+    return [(label, Path(robot_file(robot)))]
+
+
+TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the measured link, end of the chain (models/urdf_chain.py).")]
+BaseLinkOpt = Annotated[Optional[str], typer.Option("--base-link", help="URDF robot: the chain's first link (default the URDF's root).")]
+
+
+def robot_choice(robot: str | None, tip_link: str | None, base_link: str | None) -> str | None:
+    """``--robot`` with ``--tip-link`` / ``--base-link`` as one robot reference (``FILE.urdf#tip=...``)."""
+    if robot is None:
+        if tip_link or base_link:
+            raise InputError("--tip-link / --base-link need --robot FILE.urdf")
+        return None
+    return robot_ref(robot, tip_link, base_link)
 
 
 def parse_vector(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -124,7 +137,12 @@ def robot_with_tool(robot: str, tool_offset: str | None, tool_frame: str = "dh")
         if tool_frame != "dh":
             raise InputError("--tool-frame names the frame of --tool-offset (or --targets); give --tool-offset too")
         return loaded
-    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame)
+    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame_of(loaded, tool_frame))
+
+
+def tool_frame_of(robot: Robot, tool_frame: str) -> str:
+    """A URDF robot's offsets are in its tip link's frame (``flange``): DH frame J is calsim's construction."""
+    return "flange" if robot.links[1] else tool_frame
 
 
 def dataset_robot(robot: str | None, dataset, source) -> str:
@@ -136,8 +154,8 @@ def dataset_robot(robot: str | None, dataset, source) -> str:
     named = (dataset if isinstance(dataset, dict) else dataset.meta).get("robot")
     if not named:
         return robot or DEFAULT_ROBOT
-    candidates = [str(named)] if str(named) in preset_names() or Path(named).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
-    found = next((c for c in candidates if c in preset_names() or Path(c).is_file()), None)
+    candidates = [str(named)] if str(named) in preset_names() or Path(robot_file(named)).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
+    found = next((c for c in candidates if c in preset_names() or Path(robot_file(c)).is_file()), None)
     if robot is None:
         if found is None:
             raise InputError(f"{sidecar_path(source)}: names robot {named!r}, which is neither a preset nor a file; give --robot")
@@ -206,7 +224,8 @@ def parse_targets(text: str, robot: Robot, tool_frame: str = "dh") -> np.ndarray
     parts = [p for p in text.split(";") if p.strip()]
     if len(parts) < 2:
         raise InputError(f"--targets needs at least two 'x,y,z' offsets separated by ';', got {text!r} (one target: --tool-offset)")
-    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), tool_frame) for p in parts])
+    frame = tool_frame_of(robot, tool_frame)
+    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), frame) for p in parts])
 
 
 def robot_for_dataset(robot: str | None, tool_offset: str | None, dataset, source, tool_frame: str = "dh") -> Robot:

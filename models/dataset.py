@@ -1,9 +1,11 @@
 """Measurement datasets: a CSV of joint angles and measured points plus a JSON sidecar.
 
-CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm`` (``q{i}_mm`` for a prismatic joint), one row per
-pose, positions in the robot base frame. Reading finds the columns by name (models/columns.py:
-any order and case, other layouts through a ``Columns`` mapping with units, ``#`` comments,
-``,`` / ``;`` / tab); the Dataset holds degrees (mm for a slide) and mm whatever the file's units. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
+CSV header ``q1_deg,...,qJ_deg,x_mm,y_mm,z_mm`` (``q{i}_mm`` for a prismatic joint: its travel in
+mm), one row per pose, positions in the robot base frame. Reading finds the columns by name
+(models/columns.py: any order and case, other layouts through a ``Columns`` mapping with units,
+``#`` comments, ``,`` / ``;`` / tab); the Dataset holds degrees (mm for a slide) and mm whatever
+the file's units, and its ``meta["joint_units"]`` ("deg" / "mm" per joint) says which, in memory
+and in the sidecar. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offset_mm``, ``noise``, ``seed`` and,
 for simulated data, ``true_world`` (the measured World's description, docs/world.md) and, when
 that world is only DH errors, ``true_error_table``. Target offsets are in DH frame J.
 
@@ -40,19 +42,23 @@ MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounde
 
 @dataclass(frozen=True, eq=False)
 class Dataset:
-    q_deg: np.ndarray  # (N, J) joint variables: degrees, mm for a prismatic joint (``prismatic``)
+    q_deg: np.ndarray  # (N, J) joint variables: degrees, mm for a prismatic joint (meta["joint_units"])
     points_mm: np.ndarray  # (N, 3) measured target positions, base frame, mm
     meta: dict = field(default_factory=dict)  # sidecar content
-    prismatic: np.ndarray | None = None  # (J,) bool, True where column j is a length (mm); None: all angles
     sigma_mm: np.ndarray | None = None  # (N,) per-row measurement sigma from --sigma-column, mm; None: none given
     columns: dict = field(default_factory=dict)  # which file columns and units the values came from (models/columns.py)
 
     @property
+    def joint_units(self) -> tuple[str, ...]:
+        """(J,) "deg" or "mm" per joint column (sidecar / header ``joint_units``; default all degrees)."""
+        return tuple(self.meta.get("joint_units") or ("deg",) * self.n_joints)
+
+    @property
     def q(self) -> np.ndarray:
         """(N, J) joint variables: rad, mm for a prismatic joint."""
-        if self.prismatic is None or not np.any(self.prismatic):
+        if "mm" not in self.meta.get("joint_units", ()):
             return np.deg2rad(self.q_deg)
-        return np.where(self.prismatic, self.q_deg, np.deg2rad(self.q_deg))
+        return np.where(np.array(self.joint_units) == "mm", self.q_deg, np.deg2rad(self.q_deg))
 
     @property
     def n(self) -> int:
@@ -116,13 +122,26 @@ def in_millimetres(dataset: Dataset, units: str) -> Dataset:
     return replace(dataset, points_mm=dataset.points_mm * LENGTH_UNITS[units], meta={**dataset.meta, "converted_from_units": units})
 
 
-def header(n_joints: int, n_targets: int = 1) -> list[str]:
-    """CSV columns: q1_deg..qJ_deg, then x_mm,y_mm,z_mm, or x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm for K >= 2 targets."""
+def header(n_joints: int, n_targets: int = 1, joint_units=None) -> list[str]:
+    """CSV columns: q1_deg..qJ_deg (``qi_mm`` where ``joint_units[i]`` is "mm": a prismatic joint),
+    then x_mm,y_mm,z_mm, or x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm for K >= 2 targets."""
     if n_targets == 1:
         points = ["x_mm", "y_mm", "z_mm"]
     else:
         points = [f"{axis}{k + 1}_mm" for k in range(n_targets) for axis in "xyz"]
-    return [f"q{i + 1}_deg" for i in range(n_joints)] + points
+    units = joint_units or ("deg",) * n_joints
+    return [f"q{i + 1}_{units[i]}" for i in range(n_joints)] + points
+
+
+def header_units(names: list[str], n_joints: int) -> tuple[str, ...] | None:
+    """The joint units a header's q columns declare (``qi_deg`` / ``qi_mm``), None if any column is neither."""
+    units = []
+    for i, name in enumerate(names[:n_joints]):
+        unit = next((u for u in ("deg", "mm") if name == f"q{i + 1}_{u}"), None)
+        if unit is None:
+            return None
+        units.append(unit)
+    return tuple(units)
 
 
 def sidecar_path(csv_path: Path) -> Path:
@@ -167,7 +186,7 @@ def dataset_texts(path: Path, dataset: Dataset) -> dict[Path, str]:
     q_deg, points = dataset.q_deg[::k], dataset.points_mm.reshape(-1, 3 * k)  # one line per pose
     if k > 1 and not np.array_equal(np.repeat(q_deg, k, axis=0), dataset.q_deg):
         raise ValueError("rows of a several-target dataset must repeat each pose once per target")
-    lines = [",".join(header(dataset.n_joints, k))]
+    lines = [",".join(header(dataset.n_joints, k, dataset.joint_units))]
     for q_row, p_row in zip(q_deg, points):
         lines.append(",".join(repr(float(v)) for v in (*q_row, *p_row)))
     files = {path: "\n".join(lines) + "\n"}
@@ -316,10 +335,17 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
             f"{given if 'tool_offsets_mm' in meta else 'no'} tool_offsets_mm"
             + ("; give the targets' offsets with --targets 'x,y,z;x,y,z;...' or name one point with --point-columns" if "tool_offsets_mm" not in meta else "")
         )
-    prismatic = np.array(mapping.prismatic, bool) if any(mapping.prismatic) else None
+    units = ["mm" if p else "deg" for p in mapping.prismatic]
+    side = sidecar_path(path)
+    if "mm" in units:  # the header is authoritative; a sidecar that says otherwise describes other data
+        if meta.get("joint_units") not in (None, units):
+            raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} ({', '.join(units)})")
+        meta = {**meta, "joint_units": units}
+    elif meta.get("joint_units") is not None and "mm" in meta["joint_units"]:
+        raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} (all degrees)")
     # several targets: one row per (pose, target), pose-major
     return Dataset(
-        np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta, prismatic=prismatic,
+        np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta,
         sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
     )
 

@@ -9,7 +9,11 @@ standard DH link T_i = Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i); ``"modified"`` (
 T_i = Rx(alpha_{i-1}) Tx(a_{i-1}) Rz(theta_i) Tz(d_i), i.e. a row's ``a_mm`` / ``alpha_deg`` are
 those of the link before the joint. Optional per-joint ``mass_kg`` and ``com_mm`` (centre of mass
 of the link moved by the joint, in its DH frame i) describe the mass model (models/masses.py).
-Unknown keys anywhere are an error.
+A joint with ``type = "prismatic"`` slides: its variable q (mm) moves d, d_i = d_offset + s_i q,
+and its range is ``min_mm`` / ``max_mm``; ``name`` gives a joint its own name. ``[base]`` places
+DH frame 0 in the robot base frame (default the identity; a URDF chain's base link, see
+models/urdf_chain.py): ``translation_mm`` + ``rotation`` (rows), or ``placement = [x, y, z mm,
+rx, ry, rz deg]`` (docs/design.md convention). Unknown keys anywhere are an error.
 """
 
 from __future__ import annotations
@@ -24,14 +28,17 @@ from pathlib import Path
 import numpy as np
 
 from .exceptions import InputError
+from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
+from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
 
 DEFAULT_ROBOT = "kr10-paper"
 PRESET_DIR = Path(__file__).parent / "presets"
 _JOINT_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_deg", "max_deg")
-_OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm")
-_TOP_KEYS = ("name", "joint", "tool", "convention")
+_OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm", "type", "name")
+_PRISMATIC_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_mm", "max_mm")
+JOINT_TYPES = ("revolute", "prismatic")
+_TOP_KEYS = ("name", "joint", "tool", "convention", "base")
 CONVENTIONS = ("standard", "modified")
-MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
 MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
 MAX_MASS_KG = 100_000.0  # 100 t: beyond this a link mass is a typo (and overflows the compliance model)
 
@@ -42,7 +49,7 @@ class Joint:
     alpha_rad: float  # twist about x_i
     d_mm: float  # offset along z_{i-1}
     theta_offset_rad: float  # DH angle at q = 0
-    min_rad: float  # joint range, in the joint variable's convention
+    min_rad: float  # joint range, in the joint variable's convention (rad; mm for a prismatic joint)
     max_rad: float
     sign: int = 1  # theta = theta_offset + sign * q
     mass_kg: float | None = None  # mass of the link this joint moves (models/masses.py); None: unknown
@@ -57,8 +64,53 @@ class Robot:
     joints: tuple[Joint, ...]
     tool_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)  # target in the flange (DH frame J)
     source: str = field(default="", compare=False)  # preset name or file path it came from
-    flange_rotation: tuple[tuple[float, ...], ...] | None = None  # R: p_dh = R p_flange (manufacturer's flange frame), or None
+    flange_rotation: tuple[tuple[float, ...], ...] | None = None  # R: p_dh = R p_flange + t (manufacturer's flange frame), or None
     convention: str = "standard"  # "standard" or "modified" (Craig) DH, see the module docstring
+    base_frame: tuple[tuple[float, ...], ...] | None = None  # (3, 4) rows [R | t mm]: DH frame 0 in the robot base frame; None: identity
+    flange_translation_mm: tuple[float, float, float] | None = None  # t of the flange placement (with flange_rotation); None: zero
+    links: tuple[str, str] = field(default=("", ""), compare=False)  # (base link, tip link) of a URDF chain, else ("", "")
+
+    @property
+    def has_base(self) -> bool:
+        """True when DH frame 0 is not the robot base frame (models/kinematics.py applies ``base``)."""
+        return self.base_frame is not None
+
+    @cached_property
+    def base(self) -> np.ndarray:
+        """(4, 4) DH frame 0 in the robot base frame, mm (the identity unless [base] says otherwise)."""
+        out = np.eye(4)
+        if self.base_frame is not None:
+            out[:3] = np.array(self.base_frame, dtype=float)
+        return _frozen(out)
+
+    @cached_property
+    def flange(self) -> np.ndarray:
+        """(4, 4) the flange (a URDF chain's tip link) in DH frame J, mm: p_dh = R p_flange + t."""
+        out = np.eye(4)
+        if self.flange_rotation is not None:
+            out[:3, :3] = np.array(self.flange_rotation, dtype=float)
+        if self.flange_translation_mm is not None:
+            out[:3, 3] = self.flange_translation_mm
+        return _frozen(out)
+
+    @property
+    def has_prismatic(self) -> bool:
+        return any(j.kind == "prismatic" for j in self.joints)
+
+    def q_from_file(self, q_file) -> np.ndarray:
+        """(..., J) joint variables as files hold them (deg; mm for prismatic joints) -> rad / mm."""
+        q_file = np.asarray(q_file, dtype=float)
+        return np.where(self.prismatic, q_file, np.radians(q_file)) if self.has_prismatic else np.radians(q_file)
+
+    def q_to_file(self, q) -> np.ndarray:
+        """(..., J) joint variables rad / mm -> file units (deg; mm for prismatic joints)."""
+        q = np.asarray(q, dtype=float)
+        return np.where(self.prismatic, q, np.degrees(q)) if self.has_prismatic else np.degrees(q)
+
+    @property
+    def joint_units(self) -> tuple[str, ...]:
+        """(J,) unit of each joint variable in files: "deg" (revolute) or "mm" (prismatic)."""
+        return tuple("mm" if j.kind == "prismatic" else "deg" for j in self.joints)
 
     @property
     def modified(self) -> bool:
@@ -98,7 +150,7 @@ class Robot:
 
     @cached_property
     def limits(self) -> np.ndarray:
-        """(J, 2) joint ranges, rad, [min, max] per joint."""
+        """(J, 2) joint ranges, [min, max] per joint: rad, mm for prismatic joints."""
         return _frozen(np.array([[j.min_rad, j.max_rad] for j in self.joints]))
 
     @cached_property
@@ -121,24 +173,33 @@ class Robot:
             return offset_mm
         if self.flange_rotation is None:
             raise InputError(f"robot {self.name} has no [tool] flange_rotation, so a target cannot be given in its flange frame")
-        return np.array(self.flange_rotation) @ offset_mm
+        out = np.array(self.flange_rotation) @ offset_mm
+        return out if self.flange_translation_mm is None else out + np.array(self.flange_translation_mm)
 
     def to_toml(self) -> str:
         """The robot file (docs/design.md schema); numbers as ``repr(float)``, so they read back exactly."""
         lines = [f"name = {json.dumps(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
+        if self.base_frame is not None:
+            rows = ", ".join("[" + ", ".join(_num(v) for v in row[:3]) + "]" for row in self.base_frame)
+            lines += ["[base]", f"translation_mm = [{', '.join(_num(row[3]) for row in self.base_frame)}]", f"rotation = [{rows}]", ""]
         for j in self.joints:
             extra = ([f"mass_kg = {_num(j.mass_kg)}"] if j.mass_kg is not None else []) + (
                 [f"com_mm = [{', '.join(_num(v) for v in j.com_mm)}]"] if j.com_mm is not None else []
             )
+            prismatic = j.kind == "prismatic"
+            scale = (lambda v: v) if prismatic else math.degrees
+            unit = "mm" if prismatic else "deg"
             lines += [
                 "[[joint]]",
+                *([f"name = {json.dumps(j.name)}"] if j.name else []),
+                *(['type = "prismatic"'] if prismatic else []),
                 f"a_mm = {_num(j.a_mm)}",
                 f"alpha_deg = {_num(math.degrees(j.alpha_rad))}",
                 f"d_mm = {_num(j.d_mm)}",
                 f"theta_offset_deg = {_num(math.degrees(j.theta_offset_rad))}",
                 f"sign = {int(j.sign)}",
-                f"min_deg = {_num(math.degrees(j.min_rad))}",
-                f"max_deg = {_num(math.degrees(j.max_rad))}",
+                f"min_{unit} = {_num(scale(j.min_rad))}",
+                f"max_{unit} = {_num(scale(j.max_rad))}",
                 *extra,
                 "",
             ]
@@ -146,6 +207,8 @@ class Robot:
         if self.flange_rotation is not None:
             rows = ", ".join("[" + ", ".join(_num(v) for v in row) + "]" for row in self.flange_rotation)
             lines.append(f"flange_rotation = [{rows}]")
+        if self.flange_translation_mm is not None:
+            lines.append(f"flange_translation_mm = [{', '.join(_num(v) for v in self.flange_translation_mm)}]")
         lines.append("")
         return "\n".join(lines)
 
@@ -159,9 +222,19 @@ def preset_names() -> list[str]:
     return sorted(p.stem for p in PRESET_DIR.glob("*.toml"))
 
 
-def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> Robot:
-    """A preset by name (``kr10-paper``, ``kr10r1420``) or any robot TOML file by path."""
-    text_name = str(name_or_path)
+def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None = None, base_link: str | None = None) -> Robot:
+    """A preset by name (``kr10-paper``, ``kr10r1420``), any robot TOML file by path, or a URDF file
+    (``*.urdf``, or a reference ``FILE.urdf#tip=NAME[,base=NAME]``) with the measured chain from
+    ``base_link`` (default its root) to ``tip_link`` (models/urdf_chain.py). Link names with a
+    TOML robot are an InputError."""
+    text_name = robot_ref(str(name_or_path), tip_link, base_link)
+    path, tip, base = split_robot_ref(text_name)
+    if path.lower().endswith(URDF_SUFFIX):
+        from .urdf_chain import load_urdf_robot  # here: only URDF robots pay for the XML parser
+
+        return load_urdf_robot(path, tip_link=tip, base_link=base)
+    if tip_link or base_link:
+        raise InputError(f"--tip-link / --base-link choose the chain of a URDF robot (FILE.urdf); {text_name} is a DH robot")
     if text_name in preset_names():
         text = (PRESET_DIR / f"{text_name}.toml").read_text()
         return parse_robot(text, source=text_name)
@@ -206,42 +279,15 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
         raise InputError(f"{source}: [tool] offset_mm must be a list of three numbers")
     if any(abs(v) > MAX_LENGTH_MM for v in tool):
         raise InputError(f"{source}: [tool] offset_mm {tool} is beyond {MAX_LENGTH_MM:g} mm")
-    robot = Robot(name, joints, (0.0, 0.0, 0.0), source, flange_rotation=_parse_flange_rotation(tool_table, source), convention=convention)
+    robot = Robot(
+        name, joints, (0.0, 0.0, 0.0), source, flange_rotation=_parse_flange_rotation(tool_table, source), convention=convention,
+        base_frame=_parse_base(doc.get("base"), source), flange_translation_mm=_parse_flange_translation(tool_table, source),
+    )
     frame = _tool_frame(tool_table, source)  # its messages name the source already
     try:
         return robot.with_tool(tool, frame)
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
-
-
-# ---- the target's frame: [tool] frame / flange_rotation -------------------------------------
-# A target offset is measured in DH frame J unless [tool] frame = "flange": then it is in the
-# manufacturer's flange frame (KUKA $TOOL, ROS tool0), which the file relates to DH frame J by
-# flange_rotation R (rows; p_dh = R p_flange).
-TOOL_FRAMES = ("dh", "flange")
-_TOOL_KEYS = ("offset_mm", "frame", "flange_rotation")
-
-
-def _tool_frame(table: dict, source: str) -> str:
-    unknown = set(table) - set(_TOOL_KEYS)
-    if unknown:
-        raise InputError(f"{source}: unknown key(s) in [tool]: {', '.join(sorted(unknown))}; [tool] has {', '.join(_TOOL_KEYS)}")
-    frame = table.get("frame", "dh")
-    if frame not in TOOL_FRAMES:
-        raise InputError(f"{source}: [tool] frame must be one of {', '.join(TOOL_FRAMES)}, got {frame!r}")
-    return frame
-
-
-def _parse_flange_rotation(table: dict, source: str):
-    """The 3x3 rotation as a tuple of rows, or None; it must be a proper rotation (to 1e-9)."""
-    rows = table.get("flange_rotation")
-    if rows is None:
-        return None
-    ok = isinstance(rows, list) and len(rows) == 3 and all(isinstance(r, list) and len(r) == 3 and all(_is_number(v) for v in r) for r in rows)
-    rot = np.array(rows, dtype=float) if ok else None
-    if rot is None or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-9) or np.linalg.det(rot) < 0:
-        raise InputError(f"{source}: [tool] flange_rotation must be a 3x3 rotation matrix (orthonormal rows, determinant +1)")
-    return tuple(tuple(float(v) for v in r) for r in rows)
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:
@@ -250,12 +296,16 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool) and math.isfinite(value)
-
-
 def _parse_joint(row: dict, index: int, source: str) -> Joint:
     where = f"{source}: joint {index}"
+    kind = row.get("type", "revolute")
+    if kind not in JOINT_TYPES:
+        raise InputError(f"{where}: 'type' must be one of {', '.join(JOINT_TYPES)}, got {kind!r}")
+    name = row.get("name", "")
+    if not isinstance(name, str):
+        raise InputError(f"{where}: 'name' must be a string, got {name!r}")
+    if kind == "prismatic":
+        return _parse_prismatic(row, where, name)
     for key in _JOINT_KEYS:
         if key not in row:
             raise InputError(f"{where}: missing field '{key}'")
@@ -294,4 +344,22 @@ def _parse_joint(row: dict, index: int, source: str) -> Joint:
         sign=int(sign),
         mass_kg=None if mass is None else float(mass),
         com_mm=None if com is None else tuple(float(v) for v in com),
+        name=name,
     )
+
+
+def _parse_prismatic(row: dict, where: str, name: str) -> Joint:
+    """A sliding joint: q (mm) moves d; its range is min_mm / max_mm (no min_deg / max_deg)."""
+    angular_range = [k for k in ("min_deg", "max_deg") if k in row]
+    if angular_range:
+        raise InputError(f"{where}: a prismatic joint's range is min_mm / max_mm (mm of travel), not {', '.join(angular_range)}")
+    as_revolute = {**{k: v for k, v in row.items() if k not in ("min_mm", "max_mm", "type", "name")}, "min_deg": 0.0, "max_deg": 1.0}
+    for key in ("min_mm", "max_mm"):
+        if key not in row:
+            raise InputError(f"{where}: missing field '{key}'")
+        if not _is_number(row[key]) or abs(row[key]) > MAX_LENGTH_MM:
+            raise InputError(f"{where}: '{key}' must be a finite number within {MAX_LENGTH_MM:g} mm, got {row[key]!r}")
+    if row["min_mm"] >= row["max_mm"]:
+        raise InputError(f"{where}: min_mm {row['min_mm']} is not below max_mm {row['max_mm']}")
+    joint = _parse_joint(as_revolute, int(where.rsplit(" ", 1)[-1]), where.rsplit(": joint", 1)[0])
+    return replace(joint, min_rad=float(row["min_mm"]), max_rad=float(row["max_mm"]), kind="prismatic", name=name)
