@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.models import outputs
-from calsim.models.dataset import check_units, dataset_inputs, in_millimetres, read_dataset, write_dataset
+from calsim.models.dataset import dataset_inputs, read_dataset, write_dataset
 from calsim.models.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
@@ -19,7 +19,8 @@ from calsim.sim.noise import IsotropicNoise
 from . import options
 from .options import ToolFrameOpt
 from .app import app
-from .defaults import DEFAULT_BUDGET, DEFAULT_METHOD, DEFAULT_MODEL, QUIET_HELP
+from .campaign_check import check_same_campaign_arm
+from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP, QUIET_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
 MethodOpt = Annotated[str, typer.Option(help="Identification method (see `calsim methods`).")]
@@ -32,9 +33,11 @@ ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+c
 
 @app.command()
 def calibrate(
-    data: Annotated[Path, typer.Argument(help="Measurement CSV (q1_deg..qN_deg,x_mm,y_mm,z_mm).")],
+    data: Annotated[Path, typer.Argument(help="Measurement CSV, columns by name (default q1_deg..qN_deg,x_mm,y_mm,z_mm; see --joint-columns, --point-columns).")],
     out: Annotated[Path, typer.Option("--out", help="Result JSON to write.")] = Path("result.json"),
-    robot: Annotated[Optional[str], typer.Option(help="Preset name or robot TOML file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
+    robot: Annotated[Optional[str], typer.Option(help="Preset name, robot TOML or URDF file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     method: MethodOpt = DEFAULT_METHOD,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
@@ -52,11 +55,19 @@ def calibrate(
     export_urdf: UrdfOpt = None,
     robust: RobustOpt = False,
     tool_frame: ToolFrameOpt = "dh",
-    units: Annotated[str, typer.Option(help="Unit of the CSV's position columns: mm (the format's) or m (a tracker export in metres, converted).")] = "mm",
+    units: options.UnitsOpt = "mm",
     budget: BudgetOpt = str(DEFAULT_BUDGET),
+    joint_columns: options.JointColumnsOpt = None,
+    point_columns: options.PointColumnsOpt = None,
+    angle_units: options.AngleUnitsOpt = "deg",
+    sigma_column: options.SigmaColumnOpt = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
+    targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     options.check_ranges(locals())
+    robot = options.robot_choice(robot, tip_link, base_link)
     # numba, scipy (and rerun with --rrd): imported when the command runs, not for --help
     from calsim.optim.frames import parse_estimate
     from calsim.optim.idmodels import get_model
@@ -69,23 +80,27 @@ def calibrate(
     evaluations = options.budget(budget)
     spec = get_model(model)
     blocks = parse_estimate(estimate)
-    check_units(units)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
-    dataset = in_millimetres(read_dataset(data), units)
-    arm = options.robot_for_dataset(robot, tool_offset, dataset, data, tool_frame)
+    if targets is not None and tool_offset is not None:
+        raise InputError("give --tool-offset (one target) or --targets (several), not both")
+    dataset = options.read_measurements(data, robot, columns, targets, tool_frame)
+    arm = options.robot_for_dataset(robot, tool_offset, dataset, data, "dh" if targets is not None else tool_frame)  # --targets took the frame
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
     check_export_formats(spec.name, export_urdf)
     joints = _joint_list(compliance_joints)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    held_out = in_millimetres(read_dataset(validate, n_joints=arm.n_joints), units) if validate is not None else None
+    held_out = read_dataset(validate, robot=arm, columns=columns, targets_mm=dataset.targets_mm[: dataset.n_targets] if targets else None) if validate is not None else None  # the same mapping
     if held_out is not None:
+        check_same_campaign_arm(arm, dataset, data, held_out, validate)
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
+    notes = options.column_warnings((data, dataset), (validate, held_out))
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
         extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations,
+        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
     )
     doc, problem = cal.document, cal.problem
     files = calibration_files(cal, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
@@ -121,14 +136,16 @@ def _model_bounds(model, bound_mm: float | None, bound_rad: float | None):
 @app.command()
 def run(
     out: Annotated[Optional[Path], typer.Option("--out", help="Run folder (default runs/<timestamp>).")] = None,
-    robot: Annotated[str, typer.Option(help="Preset name or robot TOML file.")] = DEFAULT_ROBOT,
+    robot: Annotated[str, typer.Option(help="Preset name, robot TOML or URDF file (with --tip-link).")] = DEFAULT_ROBOT,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
     errors: Annotated[str, typer.Option(help="Error set: table2, zero, random or realistic (docs/world.md).")] = "table2",
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
     method: MethodOpt = DEFAULT_METHOD,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
-    error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random / realistic error set (default: --seed).")] = None,
+    error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,
     error_angle_rad: Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
@@ -145,27 +162,31 @@ def run(
     payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the simulated world's joint_effects, else 0).")] = None,
     mass_scale: Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")] = 1.0,
     compliance_joints: Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")] = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
     execute_run(
-        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=robot, errors=errors, poses=poses,
+        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=options.robot_choice(robot, tip_link, base_link), errors=errors, poses=poses,
         validation_poses=validation_poses, noise_mm=noise_mm, method=method, seed=seed, error_seed=error_seed,
         error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
         export_mjcf=export_mjcf, export_urdf=export_urdf, robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets,
         budget=options.budget(budget), model=model, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=compliance_joints,
+        fix=fix, free=free,
     )
 
 
 def execute_run(
     folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
-    method=DEFAULT_METHOD, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
+    method=DEFAULT_METHOD, seed=0, error_seed=DEFAULT_ERROR_SEED, error_length_mm=None, error_angle_rad=None, tool_offset=None,
     record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None, robust=False, outliers=None, tool_frame="dh", targets=None,
-    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None,
+    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None, fix=None, free=None,
 ) -> dict:
     """The body of ``calsim run``; returns the result document.
 
     ``model`` (with ``payload_kg``, ``mass_scale``, ``compliance_joints`` for +compliance): the
-    identification model, as ``calsim calibrate --model`` (optim/idmodels)."""
+    identification model, as ``calsim calibrate --model`` (optim/idmodels); ``fix`` / ``free``: the
+    parameters held at nominal / searched, glob patterns (optim/selection.py)."""
     options.check_ranges({"poses": poses, "validation_poses": validation_poses, "noise_mm": noise_mm, "seed": seed, "error_seed": error_seed,
                           "payload_kg": payload_kg, "mass_scale": mass_scale})
     from calsim.optim.idmodels import get_model
@@ -190,13 +211,13 @@ def execute_run(
     check_export_formats(spec.name, export_urdf)
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
-    world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
+    world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
     noise = options.noise_model(None, noise_mm)
     meta = {"error_set": errors}
     ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets)
     held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets)
     ident_model = spec.build(arm, meta=ident.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    problem = Problem.from_dataset(arm, ident, model=ident_model)
+    problem = Problem.from_dataset(arm, ident, model=ident_model, fix=fix, free=free)
     check_dataset(problem, ident)  # reject before anything is written
     check_method_budget(method, budget, problem.n_free)
     outputs.make_folder(folder, "run folder")
@@ -204,7 +225,7 @@ def execute_run(
         _check_run_folder(folder)  # again, now that no other run can start in it
         return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
                           method=method, seed=seed, record=record, quiet=quiet, echo=echo,
-                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model)
+                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model, fix=fix, free=free)
 
 
 def _check_run_folder(folder: Path) -> None:
@@ -216,7 +237,7 @@ def _check_run_folder(folder: Path) -> None:
         raise InputError(f"run folder {folder} exists and is not empty")
 
 
-def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model) -> dict:
+def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model, fix=None, free=None) -> dict:
     from .exports import calibration_files
     from .output import calibrate_and_record, print_summary, write_json
 
@@ -232,7 +253,7 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
     cal = calibrate_and_record(
         arm, ident, method, seed, validation=held_out, show_progress=not quiet,
         extra={**_robot_entries(arm), "noise": noise.describe()}, rrd=rrd, title=title, budget=budget,
-        bounds=model.default_bounds(None, None), model=model,
+        bounds=model.default_bounds(None, None), model=model, fix=fix, free=free,
     )
     doc = cal.document
     files = calibration_files(cal, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)

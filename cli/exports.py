@@ -30,7 +30,7 @@ def viewing_xml(world: World) -> str:
 
 
 def exportable(doc_or_model: dict | str) -> bool:
-    """True: every identification model's result is exported (models/calibrated.py)."""
+    """True: every identification model's result is exported (models/calibrated.py), offsets included."""
     return True
 
 

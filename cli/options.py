@@ -3,18 +3,19 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import numpy as np
 import typer
 
-from calsim.models.dataset import Dataset, sidecar_path
+from calsim.models.columns import Columns
+from calsim.models.dataset import Dataset, read_dataset, read_sidecar, sidecar_path
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
 from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_SEED, POSES_WHY
-from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names
+from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, robot_file, robot_ref
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 
@@ -24,6 +25,13 @@ if TYPE_CHECKING:
 MAX_VECTOR_MM = 100_000.0  # --tool-offset, --targets, --tracker-pos: coordinates within 100 m
 MAX_OUTLIER_MM = 1000.0  # a gross error above 1 m is no tracker reading
 
+JointColumnsOpt = Annotated[Optional[str], typer.Option(help="Joint columns of the CSV by name, 'a,b,...' in chain order (default: q1_deg..qJ_deg, else the robot's joint names).")]
+PointColumnsOpt = Annotated[Optional[str], typer.Option(help="Point columns by name, 'x,y,z', several targets 'x1,y1,z1;x2,y2,z2;...' (default: x_mm,y_mm,z_mm, else x1_mm,y1_mm,z1_mm,...).")]
+UnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's points and prismatic joints: mm (the format's) or m (converted).")]
+AngleUnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's revolute joint columns: deg (the format's) or rad (converted).")]
+SigmaColumnOpt = Annotated[Optional[str], typer.Option(help="A column of per-row measurement sigmas to carry (mm, or --units unless its name ends in _mm / _m); not used by the fit yet.")]
+FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
+FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]
 ToolFrameOpt = Annotated[str, typer.Option(help="Frame of --tool-offset: dh (DH frame J) or flange (the manufacturer's, e.g. KUKA $TOOL / ROS tool0).")]
 
 
@@ -63,6 +71,8 @@ LIMITS = {  # parameter name -> range; option --name-with-dashes (check_ranges)
     "tool_error_mm": Limit(0, 10_000.0),
     "payload_kg": Limit(0, 10_000.0, why="a payload above 10 t is no robot's"),
     "mass_scale": Limit(0, 1000.0, why="a factor above 1000 on the link masses describes no robot"),
+    "encoder_step_deg": Limit(0, 10.0, why="an encoder step above 10 deg describes no robot joint"),
+    "backlash_deg": Limit(0, 10.0, why="a backlash above 10 deg describes no robot joint"),
 }
 
 
@@ -92,7 +102,20 @@ def robot_inputs(robot: str | None, label: str = "--robot") -> list[tuple[str, P
     """The robot file among a command's inputs (none for a preset name)."""
     if not robot or robot in preset_names():
         return []
-    return [(label, Path(robot))]
+    return [(label, Path(robot_file(robot)))]
+
+
+TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the measured link, end of the chain (models/urdf_chain.py).")]
+BaseLinkOpt = Annotated[Optional[str], typer.Option("--base-link", help="URDF robot: the chain's first link (default the URDF's root).")]
+
+
+def robot_choice(robot: str | None, tip_link: str | None, base_link: str | None) -> str | None:
+    """``--robot`` with ``--tip-link`` / ``--base-link`` as one robot reference (``FILE.urdf#tip=...``)."""
+    if robot is None:
+        if tip_link or base_link:
+            raise InputError("--tip-link / --base-link need --robot FILE.urdf")
+        return None
+    return robot_ref(robot, tip_link, base_link)
 
 
 def parse_vector(text: str, n: int, what: str) -> tuple[float, ...]:
@@ -114,20 +137,25 @@ def robot_with_tool(robot: str, tool_offset: str | None, tool_frame: str = "dh")
         if tool_frame != "dh":
             raise InputError("--tool-frame names the frame of --tool-offset (or --targets); give --tool-offset too")
         return loaded
-    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame)
+    return loaded.with_tool(parse_vector(tool_offset, 3, "--tool-offset"), tool_frame_of(loaded, tool_frame))
+
+
+def tool_frame_of(robot: Robot, tool_frame: str) -> str:
+    """A URDF robot's offsets are in its tip link's frame (``flange``): DH frame J is calsim's construction."""
+    return "flange" if robot.links[1] else tool_frame
 
 
 def dataset_robot(robot: str | None, dataset, source) -> str:
-    """The robot of a dataset: --robot, else the sidecar's; a --robot that disagrees with the sidecar is refused.
+    """The robot of a dataset (or of its sidecar content, a dict): --robot, else the sidecar's; a --robot that disagrees with the sidecar is refused.
 
     A sidecar's robot is a preset name or a path (as given to ``simulate``, else beside the sidecar).
     Two robots agree when they describe the same arm (``same_arm``).
     """
-    named = dataset.meta.get("robot")
+    named = (dataset if isinstance(dataset, dict) else dataset.meta).get("robot")
     if not named:
         return robot or DEFAULT_ROBOT
-    candidates = [str(named)] if str(named) in preset_names() or Path(named).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
-    found = next((c for c in candidates if c in preset_names() or Path(c).is_file()), None)
+    candidates = [str(named)] if str(named) in preset_names() or Path(robot_file(named)).is_absolute() else [str(named), str(sidecar_path(source).parent / named)]
+    found = next((c for c in candidates if c in preset_names() or Path(robot_file(c)).is_file()), None)
     if robot is None:
         if found is None:
             raise InputError(f"{sidecar_path(source)}: names robot {named!r}, which is neither a preset nor a file; give --robot")
@@ -160,12 +188,44 @@ def same_arm(a: Robot, b: Robot) -> bool:
     return True
 
 
+def column_spec(joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm", angle_units: str = "deg", sigma_column: str | None = None) -> Columns:
+    """The column options of a command that reads measurement files (models/columns.py)."""
+    return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column)
+
+
+def read_measurements(path: Path, robot: str | None, columns: Columns, targets: str | None = None, tool_frame: str = "dh", load=load_robot) -> Dataset:
+    """A measurement CSV read by column names against its robot (--robot, else the sidecar's).
+
+    The sidecar is read first: it may name the robot, whose joint count, prismatic joints and
+    joint names the columns are matched with. ``targets`` (--targets 'x,y,z;...', in
+    ``tool_frame``): the offsets of a file's several point groups when its sidecar has none.
+    ``load(name) -> Robot``: how the robot is built from its name (a URDF chain needs its tip link).
+    """
+    meta = read_sidecar(path)
+    if "robot" in meta and not isinstance(meta["robot"], str):
+        raise InputError(f"{sidecar_path(path)}: robot must be a preset name or a path")
+    chain = load(dataset_robot(robot, meta, path))
+    offsets = None if targets is None else parse_targets(targets, chain, tool_frame)
+    return read_dataset(path, robot=chain, columns=columns, targets_mm=offsets)
+
+
+def column_warnings(*files: tuple[Path, Dataset | None]) -> list[str]:
+    """One line per distinct set of ignored columns among the files read, naming the files."""
+    seen: dict[tuple[str, ...], list[str]] = {}
+    for path, data in files:
+        ignored = tuple((data.columns if data is not None else {}).get("ignored", ()))
+        if ignored:
+            seen.setdefault(ignored, []).append(str(path))
+    return [f"{' and '.join(paths)}: ignored column(s) {', '.join(cols)}" for cols, paths in seen.items()]
+
+
 def parse_targets(text: str, robot: Robot, tool_frame: str = "dh") -> np.ndarray:
     """``--targets "x,y,z;x,y,z;..."``: (K, 3) target offsets (K >= 2), given in ``tool_frame``, as DH frame J, mm."""
     parts = [p for p in text.split(";") if p.strip()]
     if len(parts) < 2:
         raise InputError(f"--targets needs at least two 'x,y,z' offsets separated by ';', got {text!r} (one target: --tool-offset)")
-    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), tool_frame) for p in parts])
+    frame = tool_frame_of(robot, tool_frame)
+    return np.array([robot.tool_in_dh(np.array(parse_vector(p, 3, "each --targets entry")), frame) for p in parts])
 
 
 def robot_for_dataset(robot: str | None, tool_offset: str | None, dataset, source, tool_frame: str = "dh") -> Robot:
@@ -193,10 +253,12 @@ def held_out_at_its_targets(arm: Robot, identification, held_out, source, estima
     holding "tool" the identified correction belongs to the identification's targets: a held-out
     target not among them is an InputError.
     """
+    from calsim.optim.idmodels import SEVERAL_TARGETS  # numba: imported when a calibration runs, not for --help
+
     tool = held_out.meta.get("tool_offset_mm")
     if held_out.n_targets == 1 and "tool_offsets_mm" not in held_out.meta and tool is not None and not np.array_equal(np.asarray(tool, float), arm.tool):
-        held_out = Dataset(held_out.q_deg, held_out.points_mm, {**held_out.meta, "tool_offsets_mm": [list(map(float, tool))]})
-    if held_out.targets_mm is not None and model != "dh":
+        held_out = replace(held_out, meta={**held_out.meta, "tool_offsets_mm": [list(map(float, tool))]})
+    if held_out.targets_mm is not None and model not in SEVERAL_TARGETS:
         raise InputError(f"{source}: measures other targets than the robot's tool offset; model {model!r} takes the identification's one target, the dh model several")
     if "tool" in estimate:
         known = arm.tool[None] if identification.targets_mm is None else np.unique(identification.targets_mm, axis=0)
@@ -251,6 +313,9 @@ def budget(text: str) -> int | None:
         raise InputError(f"--budget must be a whole number of fitness evaluations or 'paper', got {text!r}") from None
     if value < 1:
         raise InputError(f"--budget must be at least 1, got {value}")
+    from calsim.optim.budget import check_budget_limit
+
+    check_budget_limit(value, "--budget")
     return value
 
 

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
 import sys
 from contextlib import nullcontext
 from pathlib import Path
 
 import numpy as np
 from rich.console import Console
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColumn, TextColumn, TimeElapsedColumn
+from rich.text import Text
 from rich.table import Table
 
 from calsim.models.dataset import Dataset, atomic_write_texts
@@ -27,12 +29,21 @@ from .tables import emit
 console = Console(stderr=True)
 
 
+class BestColumn(ProgressColumn):
+    """``best 3.12 mm`` once a method has reported a fitness; ``best -`` before (was "best nan mm")."""
+
+    def render(self, task) -> Text:
+        best = task.fields.get("best")
+        finite = isinstance(best, (int, float)) and math.isfinite(best)
+        return Text(f"best {best:.4g} mm" if finite else "best -")
+
+
 def progress_bar(show: bool) -> Progress:
     return Progress(
         TextColumn("{task.description}"),
         BarColumn(),
         MofNCompleteColumn(),
-        TextColumn("best {task.fields[best]:.4g} mm"),
+        BestColumn(),
         TimeElapsedColumn(),
         console=console,
         disable=not show,
@@ -55,10 +66,15 @@ def calibrate_and_record(
     bounds=None,
     budget: int | None = DEFAULT_BUDGET,
     model="dh",
+    fix=None,
+    free=None,
+    notes=(),
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
-    ``model``: an identification model's name or a built model (optim/idmodels).
+    ``model``: an identification model's name or a built model (optim/idmodels); ``fix`` / ``free``:
+    parameter-name patterns (optim/selection.py). ``notes``: warnings of the reading (ignored
+    columns), printed with the calibration's.
 
     The data are checked before the recording opens, so bad input leaves no recording behind; the
     inputs are logged before identification, so an interrupted run leaves a recording of them.
@@ -66,9 +82,11 @@ def calibrate_and_record(
     get_method(method)  # unknown method: fail before any work
     if rrd is not None:
         from .recording import log_inputs, log_result, recording  # rerun: only when a recording is asked for
-    prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
+    prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model, fix=fix, free=free)
     problem = prepared[0]
     check_method_budget(method, budget, problem.n_free)
+    for w in notes:  # before a long run, so the user sees what was left out of the file
+        console.print(f"[yellow]calsim: warning: {w}[/yellow]")
     with recording(rrd) if rrd is not None else nullcontext() as rec:
         if rec is not None:
             log_inputs(rec, problem, dataset)
@@ -78,7 +96,7 @@ def calibrate_and_record(
             cal = calibrate(
                 robot, dataset, method=method, seed=seed, validation=validation, estimate=estimate, bounds=bounds,
                 callback=lambda i, best: bar.update(task, completed=i, best=best), extra=extra, model=model, budget=budget,
-                prepared=prepared,
+                prepared=prepared, fix=fix, free=free,
             )
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")
@@ -189,6 +207,9 @@ def print_summary(robot, dataset, doc, validation, title, out=None, problem=None
         f"rank {ident['rank']}/{ident['n_params']}  not identifiable: {', '.join(ident['dependent']) or 'none'}",
         soft_wrap=True,  # one line each in a pipe: no hard breaks at 80 columns
     )
+    if doc.get("selection"):
+        fixed = doc["selection"]["fixed"]
+        con.print(f"fixed at nominal by --fix / --free ({len(fixed)}): {', '.join(fixed) or 'none'}", soft_wrap=True)
     if "robust" in doc:
         r = doc["robust"]
         rows = ", ".join(str(i) for i in r["discounted"]) or "none"

@@ -1,16 +1,22 @@
 """URDF text of a calibrated arm (models/calibrated.py) or a nominal DH arm, for ROS users.
 
-Every joint's link transform is split around its rotation, L_i(q) = A_i · Rz(s_i q) · B_i
+Every joint's link transform is split around its motion, L_i(q) = A_i · M_i(s_i q) · B_i
 (standard DH: A_i = I, B_i = Rz(theta_off) Tz(d) Tx(a) Rx(alpha); modified DH: A_i = Rx(alpha)
-Tx(a) Rz(theta_off), B_i = Tz(d)), so the world's chain E(b) prod_i [L_i(q_i) E(p_i)] tool is
+Tx(a) Rz(theta_off), B_i = Tz(d); M_i = Rz(s_i q) for a revolute joint, Tz(s_i q) for a
+prismatic one, since Rz and Tz commute), so the world's chain B E(b) prod_i [L_i(q_i) E(p_i)] F
+tool (B the robot's nominal base, F its flange placement, models/robot.py) is
 
-    world --fixed(E(b))--> base_link --joint_1(origin A_1, axis s_1 z)--> link_1
-          --joint_2(origin B_1 E(p_1) A_2)--> link_2 ... link_J --fixed(B_J E(p_J))--> flange
-          --fixed(tool offset)--> tool0 (the calibrated target point, flange orientation)
+    world --fixed(B E(b) B^-1)--> base_link --joint_1(origin B A_1, axis s_1 z)--> link_1
+          --joint_2(origin B_1 E(p_1) A_2)--> link_2 ... link_J --fixed(B_J E(p_J) F)--> flange
+          --fixed(F^-1 tool offset)--> tool0 (the calibrated target point, flange orientation)
 
-exactly: the estimated base is the fixed joint from ``world``, Hayati's beta and joint-frames'
-placements sit in the joint origins. Origins in metres, angles in rad, as ``repr`` of floats;
-roll / pitch / yaw are those of models/transforms.py (URDF's R = Rz(yaw) Ry(pitch) Rx(roll)).
+exactly: ``base_link`` is the robot base frame (a URDF chain's base link) as calibrated, the
+estimated base is the fixed joint from ``world`` (the identity for an uncalibrated nominal arm),
+Hayati's beta and joint-frames' placements sit in the joint origins, and ``flange`` is the
+manufacturer's flange (a URDF chain's tip link; DH frame J for a DH file without a flange
+placement). A prismatic joint's origin, axis and limits are in metres (calsim's q in mm / 1000).
+Origins in metres, angles in rad, as ``repr`` of floats; roll / pitch / yaw are those of
+models/transforms.py (URDF's R = Rz(yaw) Ry(pitch) Rx(roll)).
 A compliance is not expressible in URDF: ``urdf_text`` refuses an arm that has one.
 """
 
@@ -31,6 +37,8 @@ MM = 1e-3  # metres per millimetre (URDF lengths are metres)
 # right order for a 10 kg-class arm (documented in docs/workflow.md), never 0 (which planners read as "cannot move").
 VELOCITY_RAD_S = 3.0
 EFFORT_NM = 1000.0
+VELOCITY_M_S = 0.5  # a prismatic joint's placeholders (m/s, N)
+EFFORT_N = 1000.0
 LINK_RADIUS_M = (0.075, 0.065, 0.06, 0.05, 0.045, 0.035, 0.03)  # as models/mjcf.py
 
 
@@ -40,7 +48,7 @@ def xml_attr(text: str) -> str:
 
 
 def _split_link(robot: Robot, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) 4x4, mm: the parts of link ``row`` (a, alpha, theta_off, d) before and after its rotation."""
+    """(A, B) 4x4, mm: the parts of link ``row`` (a, alpha, theta_off, d) before and after its motion (Rz or Tz)."""
     a, alpha, theta, d = row
     rz = placement([0, 0, 0, 0, 0, theta])
     tz, tx, rx = placement([0, 0, d, 0, 0, 0]), placement([a, 0, 0, 0, 0, 0]), placement([0, 0, 0, alpha, 0, 0])
@@ -88,25 +96,34 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
     dh = robot.dh + arm.dh_errors
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints + 1)]
     lines = ['<?xml version="1.0"?>', f"<robot name={xml_attr(name or arm.name)}>", *_link("world"), *_link("base_link", radii[0])]
-    lines += _fixed("world_to_base", "world", "base_link", placement(arm.base))
-    parent, after = "base_link", np.eye(4)  # after: B_{i-1} E(p_{i-1}), what follows the previous rotation
+    base = placement(arm.base)
+    first = np.eye(4)  # what precedes A_1 inside base_link
+    if robot.has_base:  # base_link is the robot base frame: B E(b) = (B E(b) B^-1) B
+        base, first = robot.base @ base @ np.linalg.inv(robot.base), np.array(robot.base)
+    lines += _fixed("world_to_base", "world", "base_link", base)
+    parent, after = "base_link", first  # after: B_{i-1} E(p_{i-1}), what follows the previous motion
     for i, joint in enumerate(robot.joints):
         before, behind = _split_link(robot, dh[i])
         child = f"link_{i + 1}"
+        slide = joint.kind == "prismatic"
+        scale = MM if slide else 1.0  # limits: rad, or m for a slide
+        effort, velocity = (EFFORT_N, VELOCITY_M_S) if slide else (EFFORT_NM, VELOCITY_RAD_S)
         lines += _link(child, radii[i])
         lines += [
-            f'  <joint name={xml_attr(joint.name or f"joint_{i + 1}")} type="revolute">',
+            f'  <joint name={xml_attr(joint.name or f"joint_{i + 1}")} type="{"prismatic" if slide else "revolute"}">',
             f"    <parent link={xml_attr(parent)}/>",
             f"    <child link={xml_attr(child)}/>",
             f"    {_origin(after @ before)}",
             f'    <axis xyz="0 0 {joint.sign}"/>',
-            f'    <limit lower="{joint.min_rad!r}" upper="{joint.max_rad!r}" effort="{EFFORT_NM!r}" velocity="{VELOCITY_RAD_S!r}"/>',
+            f'    <limit lower="{joint.min_rad * scale!r}" upper="{joint.max_rad * scale!r}" effort="{effort!r}" velocity="{velocity!r}"/>',
             "  </joint>",
         ]
         parent, after = child, behind @ placement(arm.placements[i])
-    lines += _link("flange") + _fixed("flange_fixed", parent, "flange", after)  # DH frame J with its placement
     tool = np.eye(4)
-    tool[:3, 3] = robot.tool
+    tool[:3, 3] = robot.tool  # the target in DH frame J
+    if robot.flange_rotation is not None or robot.flange_translation_mm is not None:  # flange = the manufacturer's frame F
+        after, tool = after @ robot.flange, np.linalg.inv(robot.flange) @ tool
+    lines += _link("flange") + _fixed("flange_fixed", parent, "flange", after)  # DH frame J · E(p_J) · F
     lines += _link("tool0") + _fixed("tool0_fixed", "flange", "tool0", tool)  # the calibrated target point
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
@@ -123,4 +140,4 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
     return arm_urdf(arm, name=name or robot.name)
 
 
-__all__ = ["EFFORT_NM", "VELOCITY_RAD_S", "arm_urdf", "urdf_text", "xml_attr"]
+__all__ = ["EFFORT_N", "EFFORT_NM", "VELOCITY_M_S", "VELOCITY_RAD_S", "arm_urdf", "urdf_text", "xml_attr"]

@@ -13,7 +13,7 @@ command line (``calsim calibrate`` / ``run``) is this call plus printing and fil
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -23,6 +23,8 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .budget import DEFAULT_BUDGET
+from .covariance_point import covariance_point, polish_note
+from .plausibility import plausibility_warnings
 from .identifiability import IdentifiabilityReport
 from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
@@ -38,7 +40,7 @@ class Calibration:
     result: Result  # the identifier's result: x, fun, nfev, nit, status, history
     problem: Problem  # nominal robot + identification data (+ estimated frame blocks)
     identifiability: IdentifiabilityReport  # rank, identifiable basis, dependencies at the nominal model
-    uncertainty: Uncertainty  # covariance of the identifiable quantities at the result
+    uncertainty: Uncertainty  # covariance of the identifiable quantities at a least-squares optimum (the result, or a least-squares polish of it)
     document: dict  # result.json content, JSON-ready
     warnings: tuple[str, ...] = ()  # things the user should know; never printed here
 
@@ -58,23 +60,25 @@ class Calibration:
         return self.document.get("validation")
 
     def predict(self, q_deg: np.ndarray) -> np.ndarray:
-        """(N, 3) calibrated target positions, mm, at joint angles q_deg (N, J), degrees."""
-        q = np.radians(np.atleast_2d(np.asarray(q_deg, float)))
-        holder = Dataset(np.degrees(q), np.zeros((len(q), 3)), {})
+        """(N, 3) calibrated target positions, mm, at joint angles q_deg (N, J), degrees (mm for prismatic joints)."""
+        robot = self.problem.robot
+        q = robot.q_from_file(np.atleast_2d(np.asarray(q_deg, float)))
+        holder = Dataset(robot.q_to_file(q), np.zeros((len(q), 3)), {"joint_units": list(robot.joint_units)} if robot.has_prismatic else {})
         return self.problem.for_dataset(holder).predict(self.x)
 
 
 def prepare(
-    robot: Robot, dataset: Dataset, *, estimate: tuple[str, ...] = (), bounds=None, model: str | ModelBase = DEFAULT_MODEL
+    robot: Robot, dataset: Dataset, *, estimate: tuple[str, ...] = (), bounds=None, model: str | ModelBase = DEFAULT_MODEL, fix=None, free=None
 ) -> tuple[Problem, IdentifiabilityReport, list[str]]:
     """The identification problem of ``dataset``, after the checks: (problem, identifiability, warnings).
 
     ``model``: a registered identification model's name or a built model (optim/idmodels; build one
     with ``build_model(name, robot, meta=dataset.meta, payload_kg=..., mass_scale=...)`` to set
-    the compliance options). Raises InputError for data no identifier can use (too few poses,
+    the compliance options). ``fix`` / ``free``: glob patterns over the model's parameter names
+    held at nominal / searched (optim/selection.py). Raises InputError for data no identifier can use (too few poses,
     metres for millimetres, ...) and for a model that does not apply to the robot.
     """
-    problem = Problem.from_dataset(robot, dataset, estimate=tuple(estimate), bounds=bounds, model=model)
+    problem = Problem.from_dataset(robot, dataset, estimate=tuple(estimate), bounds=bounds, model=model, fix=fix, free=free)
     report, warnings = check_dataset(problem, dataset)
     return problem, report, warnings
 
@@ -104,6 +108,8 @@ def calibrate(
     model: str | ModelBase = DEFAULT_MODEL,
     budget: int | None = DEFAULT_BUDGET,
     prepared: tuple | None = None,
+    fix=None,
+    free=None,
 ) -> Calibration:
     """Identify the errors of ``robot`` from ``dataset`` with a registered ``method``.
 
@@ -115,23 +121,41 @@ def calibrate(
     ``callback(iteration, best_fitness_mm)``: progress. ``extra``: entries added to the document.
     ``budget``: fitness evaluations a global method may spend (default 40,000, the seed's 200 x
     200); None runs its configured iterations (the paper's 200 particles x 200 iterations).
+    ``fix`` / ``free``: glob patterns ('dalpha*,dd6' or a list) over the model's parameter names:
+    the parameters held at nominal / searched (optim/selection.py); frame blocks stay free.
     ``prepared``: what ``prepare`` returned for these inputs, when the caller has checked them already
     (the command line does, before it opens a recording), so the checks do not run twice.
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
     if prepared is None:
-        prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
+        prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model, fix=fix, free=free)
     problem, report, warnings = prepared
     result = identify(problem, method, seed, callback, budget)
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]
-    uncertainty = parameter_uncertainty(inliers(problem, result), result.x)
+    fit = inliers(problem, result)
+    x_cov, polish = covariance_point(fit, result, method)  # a least-squares optimum (optim/covariance_point.py)
+    uncertainty = parameter_uncertainty(fit, x_cov)
+    if polish is not None:
+        uncertainty = replace(uncertainty, notes=(*uncertainty.notes, polish_note(method, polish)))
+    if dataset.columns:  # read from a file: which of its columns, in which units (models/columns.py)
+        extra = {"columns": dataset.columns, **(extra or {})}
     doc = result_document(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,
     )
+    implausible = plausibility_warnings(problem, result.x, doc["identified"])
+    if not implausible and polish is not None:  # a swarm cannot leave its box; its least-squares polish can
+        implausible = plausibility_warnings(problem, x_cov, doc["identified"], " at the least-squares optimum near the answer")
+    warnings += implausible
+    if warnings:
+        doc["warnings"] = list(warnings)  # as printed by the command line (absent when there are none)
+    if polish is not None:
+        doc["uncertainty"]["evaluated_at"] = polish
+        if "validation" in doc:  # what the covariance predicts belongs to the polish, not to the method's answer
+            doc["validation"]["predicted"]["at"] = "the least-squares optimum (uncertainty.evaluated_at), not the method's answer"
     return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
 
 

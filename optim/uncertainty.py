@@ -224,11 +224,14 @@ def measurement_sigma(meta: dict | None) -> float | None:
 
 
 def quantity_unit(label: str) -> str:
-    """Unit of an identifiable quantity, from its first parameter: rad for DH angles and ``*_rad``, else mm.
+    """Unit of an identifiable quantity, from its first parameter: rad for DH angles and ``*_rad``,
+    µrad/(N m) for a joint compliance (``c<i>_urad_per_nm``, optim/idmodels/compliance.py), else mm.
 
     A combination is homogeneous (``da5 - 160*dtheta5`` is mm: 160 mm times rad), so its first term says.
     """
     first = re.split(r"[\s*+-]+", label.strip().lstrip("-"), maxsplit=1)[0]
+    if first.endswith("_urad_per_nm"):
+        return "µrad/(N m)"
     return "rad" if re.fullmatch(r"d(alpha|theta)\d+", first) or first.endswith("_rad") else "mm"
 
 
@@ -252,8 +255,9 @@ def format_summary(doc: dict, limit: int = 40) -> str:
         actual = doc["validation"].get("truth", doc["validation"])
         key = "truth" if "truth" in doc["validation"] else "measured"
         want = pred["truth"] if key == "truth" else pred
+        at = " at the least-squares optimum" if unc.get("evaluated_at") else ""  # a polish (optim/covariance_point.py)
         lines.append(
-            f"validation mean error ({key}): predicted {want['mean_mm']:.4g} mm "
+            f"validation mean error ({key}): predicted{at} {want['mean_mm']:.4g} mm "
             f"(5-95 %: {want['mean_mm_5_95'][0]:.4g}-{want['mean_mm_5_95'][1]:.4g}), actual {actual['mean_mm']:.4g} mm"
         )
     return "\n".join(lines)
