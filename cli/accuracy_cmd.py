@@ -58,7 +58,7 @@ def accuracy(
     arm = load_robot(robot)
     points = None
     if targets is not None:
-        points, _ = read_targets(targets, arm.n_joints)
+        points, _ = read_targets(targets, arm.n_joints, arm.joint_units)
         if points is None:
             raise InputError(f"{targets}: needs x_mm,y_mm,z_mm columns")
     world = make_world(errors, arm, seed=seed)

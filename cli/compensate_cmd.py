@@ -14,27 +14,32 @@ from calsim.models.dataset import atomic_write_texts, read_number_table
 from calsim.models.exceptions import InputError
 from calsim.models.pose_files import POSITION_COLUMNS, pose_header
 
+from . import options
 from .app import app
 
 
-def read_targets(path: Path, n_joints: int) -> tuple[np.ndarray | None, np.ndarray | None]:
-    """(positions (N, 3) mm or None, joint angles (N, J) deg or None) of a targets / program CSV."""
+def read_targets(path: Path, n_joints: int, joint_units=None) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """(positions (N, 3) mm or None, joint variables (N, J) in file units or None) of a targets / program CSV.
+
+    Joint columns are q1_deg..qJ_deg, ``qi_mm`` for a prismatic joint (``joint_units``, the robot's)."""
     names, values = read_number_table(path, "targets file")  # NaN / inf / ragged rows: one-line errors
     joints = [n for n in names if n.startswith("q")]
-    if joints and joints != pose_header(len(joints)):
-        raise InputError(f"{path}: joint columns must be q1_deg..qN_deg, got {','.join(joints)}")
+    expected = pose_header(n_joints, joint_units)
     if joints and len(joints) != n_joints:
         raise InputError(f"{path}: has {len(joints)} joint columns, the robot has {n_joints} joints")
+    if joints and joints != expected:
+        raise InputError(f"{path}: joint columns must be {','.join(expected)}, got {','.join(joints)}")
     has_xyz = all(c in names for c in POSITION_COLUMNS)
     if names not in (POSITION_COLUMNS + joints, joints + POSITION_COLUMNS, joints) or not names:
-        raise InputError(f"{path}: header must be x_mm,y_mm,z_mm (optionally with q1_deg..q{n_joints}_deg) or q1_deg..q{n_joints}_deg (a program), got {','.join(names)}")
+        raise InputError(f"{path}: header must be x_mm,y_mm,z_mm (optionally with {','.join(expected)}) or {','.join(expected)} (a program), got {','.join(names)}")
     xyz = values[:, [names.index(c) for c in POSITION_COLUMNS]] if has_xyz else None
     q = values[:, [names.index(c) for c in joints]] if joints else None
     return xyz, q
 
 
-def commands_csv(q_deg: np.ndarray, status) -> str:
-    lines = [",".join(pose_header(q_deg.shape[1]) + ["status"])]
+def commands_csv(q_deg: np.ndarray, status, joint_units=None) -> str:
+    """q1_deg..qJ_deg (qi_mm for a prismatic joint),status rows."""
+    lines = [",".join(pose_header(q_deg.shape[1], joint_units) + ["status"])]
     lines += [",".join([*(repr(float(v)) for v in row), s]) for row, s in zip(q_deg, status)]
     return "\n".join(lines) + "\n"
 
@@ -59,17 +64,19 @@ def _arm_of_toml(path: Path, robot: str | None):
 
 @app.command()
 def compensate(
-    targets: Annotated[Path, typer.Argument(help="CSV of x_mm,y_mm,z_mm targets (optionally q1_deg.. nominal solutions), or of q1_deg.. nominal joint targets (a program).")],
+    targets: Annotated[Path, typer.Argument(help="CSV of x_mm,y_mm,z_mm targets (optionally q1_deg.. nominal solutions; qi_mm for a prismatic joint), or of q1_deg.. nominal joint targets (a program).")],
     calibration: Annotated[Path, typer.Option("--calibration", help="result.json of calsim calibrate / run, or its calibrated.toml.")],
-    out: Annotated[Path, typer.Option("--out", help="Commands CSV to write: q1_deg..qJ_deg,status, same row order.")],
+    out: Annotated[Path, typer.Option("--out", help="Commands CSV to write: q1_deg..qJ_deg,status (qi_mm for a prismatic joint), same row order.")],
     robot: Annotated[Optional[str], typer.Option(help="The nominal robot (default: the result's); must be the one it was identified on.")] = None,
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
 ) -> None:
     """Joint commands that reach the targets on the calibrated model (a program: the nominal flange poses)."""
     from calsim.optim.compensation import compensate_program, compensate_targets
 
     from .exports import arm_for_result, read_result, robot_for_result
-    from . import options
 
+    robot = options.robot_choice(robot, tip_link, base_link)
     outputs.check_outputs([("--out", out)], [("TARGETS", targets), ("--calibration", calibration)] + options.robot_inputs(robot))
     if calibration.suffix == ".toml":
         arm = _arm_of_toml(calibration, robot)
@@ -78,16 +85,17 @@ def compensate(
         if "calibrated_arm" not in doc:
             raise InputError(f"{calibration}: has no calibrated_arm (written by calsim calibrate / run of this version); calibrate again")
         arm = arm_for_result(doc, robot_for_result(doc, robot, calibration), calibration)
-    xyz, q_deg = read_targets(targets, arm.n_joints)
-    if q_deg is not None:
-        lower, upper = np.degrees(arm.nominal.limits.T)
-        outside = np.flatnonzero(np.any((q_deg < lower - 1e-9) | (q_deg > upper + 1e-9), axis=1))
+    nominal = arm.nominal
+    xyz, q_file = read_targets(targets, arm.n_joints, nominal.joint_units)
+    if q_file is not None:
+        lower, upper = nominal.q_to_file(nominal.limits.T)  # deg, or mm for a prismatic joint
+        outside = np.flatnonzero(np.any((q_file < lower - 1e-9) | (q_file > upper + 1e-9), axis=1))
         if outside.size:
-            raise InputError(f"{targets}: row {outside[0] + 1} has joint angles outside the robot's ranges")
+            raise InputError(f"{targets}: row {outside[0] + 1} has joint values outside the robot's ranges")
     if xyz is None:
-        result = compensate_program(arm, np.radians(q_deg))
+        result = compensate_program(arm, nominal.q_from_file(q_file))
     else:
-        result, _ = compensate_targets(arm, xyz, None if q_deg is None else np.radians(q_deg))
-    atomic_write_texts({out: commands_csv(np.degrees(result.q_rad), result.status)})
+        result, _ = compensate_targets(arm, xyz, None if q_file is None else nominal.q_from_file(q_file))
+    atomic_write_texts({out: commands_csv(nominal.q_to_file(result.q_rad), result.status, nominal.joint_units)})
     bad = sum(s != "ok" for s in result.status)
     typer.echo(f"wrote {out}: {len(result.status)} rows, {len(result.status) - bad} ok" + (f", {bad} not reached (see the status column)" if bad else ""))

@@ -4,12 +4,15 @@ A calibration of any model (dh, dh-hayati, joint-frames, each optionally +compli
 base / tool frames estimated or not) is written in the world's convention (models/world.py,
 docs/world.md):
 
-    target(q) = E(b) · prod_i [ DH_i(nominal_i + ddh_i, q_link_i) · E(p_i) ] · [tool; 1]
+    target(q) = B · E(b) · prod_i [ DH_i(nominal_i + ddh_i, q_link_i) · E(p_i) ] · [tool; 1]
     q_link = q - c ⊙ g(q)        (+compliance only; g from the *nominal* geometry and the assumed masses)
 
-b: the robot's frame 0 in the measurement frame (the estimated base block composed with the
-model's own base error); p_i: per-frame placements (Hayati's beta is p_i = (0, 0, 0, 0, beta, 0),
-joint-frames' p_i are its own); c: compliance, urad per N m. ``CalibratedArm`` holds these
+B: the robot's nominal base (``Robot.base``: DH frame 0 in the robot base frame, a URDF chain's
+base link; the identity for DH files without [base]); b: the placement of DH frame 0, B · E(b) in
+the measurement frame (the estimated base block R composed with the model's own base error b_m:
+B E(b) = R B E(b_m)); p_i: per-frame placements (Hayati's beta is p_i = (0, 0, 0, 0, beta, 0),
+joint-frames' p_i are its own); c: compliance, urad per N m (prismatic joints are rigid, 0).
+A prismatic joint's q is mm; the tool is in DH frame J (``Robot.tool``, flange placement applied). ``CalibratedArm`` holds these
 terms and evaluates them; its positions are the calibration's predictions exactly.
 
 Robot TOML (docs/workflow.md "from measurements to an accurate robot"): the ``[[joint]]`` rows are
@@ -20,7 +23,7 @@ hold goes in an optional ``[calibration]`` table, written only when needed:
     model = "joint-frames+compliance"          # what was identified (information)
     dh_errors = [[da_mm, dalpha_deg, dtheta_deg, dd_mm], ...]   # already in the rows; rows - these = nominal
     base_placement = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg] # E(b)
-    registration = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]   # the nominal base in the measurement frame (part of E(b))
+    registration = [x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg]   # R: the robot base frame in the measurement frame (part of b)
     gravity = [gx, gy, gz]                     # unit direction of gravity in the measurement frame
     frame_placements = [[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], ...]   # E(p_i), one per joint
     compliance_urad_per_nm = [c_1, ..., c_J]   # 0: rigid
@@ -54,7 +57,7 @@ class CalibratedArm:
 
     nominal: Robot  # the identifier's nominal robot, its tool the calibrated target (DH frame J)
     dh_errors: np.ndarray  # (J, 4) da mm, dalpha rad, dtheta rad, dd mm
-    base: np.ndarray = None  # (6,) E(b): frame 0 in the measurement frame
+    base: np.ndarray = None  # (6,) b: B E(b) is DH frame 0 in the measurement frame
     placements: np.ndarray = None  # (J, 6) E(p_i)
     compliance_urad_per_nm: np.ndarray | None = None  # (J,) c, or None: rigid
     masses: object | None = None  # models.masses.MassModel the compliance's g uses
@@ -62,7 +65,7 @@ class CalibratedArm:
     not_determined: tuple[str, ...] = ()
     name: str = ""
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction in the measurement frame (masses.py)
-    registration: np.ndarray = None  # (6,) the nominal robot base in the measurement frame (the --estimate base block); part of ``base``
+    registration: np.ndarray = None  # (6,) R: the robot base frame in the measurement frame (the --estimate base block); part of ``base``
 
     def __post_init__(self):
         j = self.nominal.n_joints

@@ -2,8 +2,8 @@
 
 The geometry is ``mjcf.build_spec`` of the arm's World (base, DH errors, placements: exact,
 docs/world.md), named after the calibration. ``spec.to_xml()`` keeps about six significant
-digits (docs/design.md), so every body / joint / site placement is rewritten afterwards with
-``repr`` floats: the file's kinematics equal the calibration's to rounding (tests: 1e-9 mm).
+digits (docs/design.md), so every body / joint / site placement (and joint ranges, stiffnesses and
+the assumed masses) is rewritten afterwards with ``repr`` floats: the file's kinematics equal the calibration's to rounding (tests: 1e-9 mm).
 
 A compliance (model +compliance) becomes what MuJoCo can express: joint ``stiffness`` k_i = 1e6 /
 c_i N m/rad on the joints with c_i > 0 (joints with c_i = 0 carry no spring: rigid, held by
@@ -62,9 +62,11 @@ def _text(values) -> str:
 
 
 def full_precision_xml(spec: mujoco.MjSpec) -> str:
-    """``spec.to_xml()`` with every named body's pos / quat, joint's pos / axis and site's pos in ``repr`` floats."""
+    """``spec.to_xml()`` with every named body's pos / quat (and its inertial's pos / mass), joint's pos /
+    axis (and range / stiffness where written) and site's pos in ``repr`` floats."""
     root = ET.fromstring(spec.to_xml())
     fields = {"body": ("pos", "quat"), "joint": ("pos", "axis"), "site": ("pos",)}
+    optional = {"joint": ("range", "stiffness")}  # only where to_xml wrote them (a slide's range in m, a spring)
     lookup = {"body": spec.body, "joint": spec.joint, "site": spec.site}
     for tag, attributes in fields.items():
         for element in root.iter(tag):
@@ -74,6 +76,13 @@ def full_precision_xml(spec: mujoco.MjSpec) -> str:
                 continue
             for attribute in attributes:
                 element.set(attribute, _text(getattr(item, attribute)))
+            for attribute in optional.get(tag, ()):
+                if element.get(attribute) is not None:
+                    element.set(attribute, _text(getattr(item, attribute)))
+            inertial = element.find("inertial") if tag == "body" else None
+            if inertial is not None:  # the assumed masses of a compliance, as identified
+                inertial.set("pos", _text(item.ipos))
+                inertial.set("mass", _text(item.mass))
     return ET.tostring(root, encoding="unicode") + "\n"
 
 

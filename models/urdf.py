@@ -106,7 +106,7 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
         before, behind = _split_link(robot, dh[i])
         child = f"link_{i + 1}"
         slide = joint.kind == "prismatic"
-        scale = MM if slide else 1.0  # limits: rad, or m for a slide
+        scale = 1000.0 if slide else 1.0  # limits: rad, or m for a slide (divided: 350 mm is 0.35 m, not 0.35000000000000003)
         effort, velocity = (EFFORT_N, VELOCITY_M_S) if slide else (EFFORT_NM, VELOCITY_RAD_S)
         lines += _link(child, radii[i])
         lines += [
@@ -115,7 +115,7 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
             f"    <child link={xml_attr(child)}/>",
             f"    {_origin(after @ before)}",
             f'    <axis xyz="0 0 {joint.sign}"/>',
-            f'    <limit lower="{joint.min_rad * scale!r}" upper="{joint.max_rad * scale!r}" effort="{effort!r}" velocity="{velocity!r}"/>',
+            f'    <limit lower="{joint.min_rad / scale!r}" upper="{joint.max_rad / scale!r}" effort="{effort!r}" velocity="{velocity!r}"/>',
             "  </joint>",
         ]
         parent, after = child, behind @ placement(arm.placements[i])

@@ -11,12 +11,18 @@ Two forms (docs/workflow.md "from measurements to an accurate robot"):
   damped least squares, which ends near its seed), the flange orientation the nominal model has
   there is kept and the pose is solved on the calibrated model, seeded from q_nom.
 
+An arm of fewer than six joints (a SCARA, a slide and three axes) cannot hold both a position and
+an orientation in general: both forms then solve the target position only, from the same seed.
+An arm with more (a torso slide and a 7-axis arm) holds both; the damped solve ends near its seed.
+
 The solve is Levenberg-Marquardt on the pose residual (position mm; orientation as a rotation
 vector, rad, weighted by ROT_WEIGHT_MM so 1 mrad counts as 1 mm), vectorised over rows, with
 central-difference Jacobians (the calibrated arm may include compliance, whose sag depends on q),
-steps clipped to the joint ranges. Per row a status: ``ok`` (|position| < TOL_MM and the
+steps clipped to the joint ranges (rad; mm for a prismatic joint, whose finite-difference step is
+then FD_STEP_RAD mm). Per row a status: ``ok`` (|position| < TOL_MM and the
 orientation within TOL_RAD), ``joint-limit`` (not reached with a joint on its range's end),
-``unreachable`` (not reached otherwise). Everything in rad / mm; the CLI speaks degrees.
+``unreachable`` (not reached otherwise). Everything in rad / mm; the CLI speaks degrees (mm for a
+prismatic joint's q, as every joint file, models/pose_files.py).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calsim.models.calibrated import CalibratedArm
+from calsim.models.transforms import placement, rotation_angles
 
 ROT_WEIGHT_MM = 1000.0  # mm per rad in the pose residual
 TOL_MM = 1e-6  # a reached position, mm
@@ -33,6 +40,7 @@ TOL_RAD = 1e-9  # a reached orientation, rad
 MAX_ITER = 100
 FD_STEP_RAD = 1e-7
 STATUSES = ("ok", "joint-limit", "unreachable")
+POSE_JOINTS = 6  # an arm with fewer joints cannot hold a position and an orientation: position only
 
 
 @dataclass(frozen=True)
@@ -47,7 +55,12 @@ def nominal_arm(calibrated: CalibratedArm) -> CalibratedArm:
     """The nominal robot, rigid and without errors, at the calibration's registration (the estimated base
     block: so targets share the measurement frame); a model's own base error (joint-frames' f0) is not nominal."""
     j = calibrated.n_joints
-    return CalibratedArm(calibrated.nominal, np.zeros((j, 4)), calibrated.registration, np.zeros((j, 6)), name=calibrated.nominal.name)
+    base = calibrated.registration  # the robot base frame in the measurement frame
+    robot = calibrated.nominal
+    if robot.has_base:  # as the world's b, inside the nominal base B: B E(b) = E(registration) B
+        inner = np.linalg.inv(robot.base) @ placement(base) @ robot.base
+        base = np.concatenate([inner[:3, 3], rotation_angles(inner[:3, :3])])
+    return CalibratedArm(robot, np.zeros((j, 4)), base, np.zeros((j, 6)), name=robot.name)
 
 
 def flange_poses(arm: CalibratedArm, q_rad) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +132,12 @@ def compensate_program(calibrated: CalibratedArm, q_nominal_rad) -> Commands:
     """Corrected joint targets: the flange pose the nominal model gives at q_nominal_rad (N, J), on the calibrated arm."""
     q_nom = np.atleast_2d(np.asarray(q_nominal_rad, float))
     position, rotation = flange_poses(nominal_arm(calibrated), q_nom)
-    return solve(calibrated, position, q_nom, rotation)
+    return solve(calibrated, position, q_nom, _kept(calibrated, rotation))
+
+
+def _kept(calibrated: CalibratedArm, rotation: np.ndarray) -> np.ndarray | None:
+    """The flange orientation to hold, or None for an arm of fewer than six joints (it cannot hold both)."""
+    return rotation if calibrated.n_joints >= POSE_JOINTS else None
 
 
 def home_pose(arm: CalibratedArm) -> np.ndarray:
@@ -146,7 +164,7 @@ def compensate_targets(calibrated: CalibratedArm, position_mm, q_nominal_rad=Non
         q_nominal_rad = first.q_rad
     q_nom = np.atleast_2d(np.asarray(q_nominal_rad, float))
     _, rotation = flange_poses(nominal_arm(calibrated), q_nom)
-    out = solve(calibrated, position, q_nom, rotation)
+    out = solve(calibrated, position, q_nom, _kept(calibrated, rotation))
     if first is not None:
         status = tuple(s if f == "ok" else f for s, f in zip(out.status, first.status))
         out = Commands(out.q_rad, status, out.position_error_mm, out.orientation_error_rad)

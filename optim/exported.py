@@ -14,6 +14,8 @@ singular directions of the scaled Jacobian at the current point:
     z <- V_L V_L^T z + V_L S_L^-1 U_L^T (f(x_identified) - f(x))
 
 At the fixed point the residual is zero and z lies in the row space (no null-space component).
+Only the free parameters (``Problem.free``, ``--fix`` / ``--free``) take part: the fixed ones stay
+at nominal, and the minimum norm is over the free ones.
 The predictions on the identification poses are kept to ~1e-12 mm (checked, tests); on other
 poses they change only at second order in the removed null-space part (e.g. dd2 <-> dd3 once the
 axes are not exactly parallel), which ``MinimumNorm.held_out_shift_mm`` lets a caller measure.
@@ -47,7 +49,8 @@ def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
 
     ``rank``: directions kept; default the rank of the scaled Jacobian at the current point
     (RANK_RTOL, as the identifiability report): at an identified x an exact dependency of the
-    nominal geometry (dd2 = dd3) may have become a weak but real one the fit relies on."""
+    nominal geometry (dd2 = dd3) may have become a weak but real one the fit relies on.
+    Only ``problem.free`` parameters move: the ``--fix``'ed ones keep their value (nominal, 0)."""
     x0 = np.asarray(x, float).reshape(-1)
     target = problem.predict(x0).reshape(-1)
     x = x0.copy()
@@ -55,8 +58,10 @@ def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
     for it in range(1, MAX_ITER + 1):
         jac = problem.jacobian(x)
         scale, observed = _column_scales(jac, problem.length_mask)
-        obs = np.flatnonzero(observed)
-        x[~observed] = 0.0  # no effect on the data at all: nominal
+        obs = np.flatnonzero(observed & problem.free)  # a --fix'ed parameter never moves (it stays at nominal)
+        x[~observed & problem.free] = 0.0  # no effect on the data at all: nominal
+        if obs.size == 0:
+            break
         js = jac[:, obs] / scale[obs]
         u, s, vt = np.linalg.svd(js, full_matrices=False)
         keep = int(np.sum(s > RANK_RTOL * s[0])) if rank is None else rank
@@ -92,6 +97,8 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
         registration = np.concatenate([outer[:3, 3], rotation_angles(outer[:3, :3])])
         nominal = nominal.with_tool(tool)
     gravity = (base @ np.linalg.inv(placement(terms["base"])))[:3, :3] @ np.array([0.0, 0.0, -1.0])  # the base frame's -z, measurement frame
+    if nominal.has_base and frames.n_extra:  # the world's b sits inside the nominal base B: B E(b) = outer B E(b_model)
+        base = np.linalg.inv(nominal.base) @ outer @ nominal.base @ placement(terms["base"])
     base6 = np.concatenate([base[:3, 3], rotation_angles(base[:3, :3])])
     compliance = masses = None
     if hasattr(model, "compliance") and hasattr(model, "masses"):

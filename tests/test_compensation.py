@@ -5,8 +5,10 @@ import json
 import numpy as np
 import pytest
 
+from calsim.models import kinematics
 from calsim.models.calibrated import CalibratedArm
-from calsim.models.robot import load_robot
+from calsim.models.robot import load_robot, parse_robot
+from calsim.models.transforms import placement, rotation_angles
 from calsim.optim.compensation import compensate_program, compensate_targets, flange_poses, nominal_arm
 from calsim.optim.studies.accuracy import iso_cube_points, iso_figures
 
@@ -39,6 +41,120 @@ def test_targets_are_reached_and_far_ones_get_a_status():
     np.testing.assert_allclose(arm.positions(out.q_rad[:2]), targets[:2], atol=1e-6)
     lower, upper = arm.nominal.limits.T
     assert np.all(out.q_rad >= lower) and np.all(out.q_rad <= upper)
+
+
+TIAGO = "data/real/tiago-mocap/tiago_48_schunk.urdf"
+SLIDER = """
+name = "slider-scara"
+[base]
+placement = [100.0, 50.0, 400.0, 0.0, 0.0, 30.0]
+[[joint]]
+type = "prismatic"
+a_mm = 0.0
+alpha_deg = 0.0
+d_mm = 100.0
+theta_offset_deg = 0.0
+min_mm = 0.0
+max_mm = 300.0
+[[joint]]
+a_mm = 350.0
+alpha_deg = 0.0
+d_mm = 0.0
+theta_offset_deg = 0.0
+min_deg = -150.0
+max_deg = 150.0
+[[joint]]
+a_mm = 300.0
+alpha_deg = 0.0
+d_mm = 0.0
+theta_offset_deg = 0.0
+min_deg = -150.0
+max_deg = 150.0
+[[joint]]
+a_mm = 0.0
+alpha_deg = 180.0
+d_mm = 0.0
+theta_offset_deg = 0.0
+min_deg = -170.0
+max_deg = 170.0
+[tool]
+offset_mm = [20.0, 0.0, 80.0]
+"""
+
+
+def _with_base_arm(robot, registration):
+    """A calibrated arm of ``robot`` (nominal base B) whose registration R and own base error b_m compose
+    as B E(b) = E(R) B E(b_m) (models/calibrated.py)."""
+    j = robot.n_joints
+    rng = np.random.default_rng(7)
+    own = rng.normal(0, 0.3, 6) * [1, 1, 1, 0.001, 0.001, 0.001]
+    inner = np.linalg.inv(robot.base) @ placement(registration) @ robot.base @ placement(own)
+    base = np.concatenate([inner[:3, 3], rotation_angles(inner[:3, :3])])
+    return CalibratedArm(robot, rng.normal(0, 0.1, (j, 4)) * [1, 0.001, 0.001, 1], base, rng.normal(0, 0.05, (j, 6)) * [1, 1, 1, 0.001, 0.001, 0.001],
+                         registration=np.asarray(registration, float))
+
+
+def _mid_poses(robot, n, seed):
+    lower, upper = robot.limits.T
+    return np.random.default_rng(seed).uniform(lower + 0.2 * (upper - lower), upper - 0.2 * (upper - lower), (n, robot.n_joints))
+
+
+def test_a_prismatic_robot_with_a_base_is_compensated_with_its_slide_in_mm():
+    robot = load_robot(TIAGO, tip_link="wrist_ft_tool_link").with_tool((20.0, -10.0, 80.0))
+    registration = np.array([5.0, -3.0, 10.0, 0.01, -0.02, 0.03])
+    arm = _with_base_arm(robot, registration)
+    q = _mid_poses(robot, 4, 1)
+    # the nominal arm is the robot's own kinematics (robot base frame) carried by the registration
+    in_base = kinematics.positions(robot, np.zeros(robot.n_params), q)
+    reg = placement(registration)
+    np.testing.assert_allclose(nominal_arm(arm).positions(q), in_base @ reg[:3, :3].T + reg[:3, 3], rtol=0, atol=1e-9)
+    out = compensate_program(arm, q)
+    assert out.status == ("ok",) * 4
+    want_p, want_r = flange_poses(nominal_arm(arm), q)
+    got_p, got_r = flange_poses(arm, out.q_rad)
+    np.testing.assert_allclose(got_p, want_p, atol=1e-6)
+    np.testing.assert_allclose(got_r, want_r, atol=1e-9)
+    assert np.all(out.q_rad[:, 0] >= 0.0) and np.all(out.q_rad[:, 0] <= 350.0)  # the torso's range, mm
+    assert np.abs(out.q_rad[:, 0] - q[:, 0]).max() > 0.01  # the slide takes part (mm)
+    targets, _ = compensate_targets(arm, want_p, q)
+    assert targets.status == ("ok",) * 4
+    np.testing.assert_allclose(arm.positions(targets.q_rad), want_p, atol=1e-6)
+
+
+def test_an_arm_of_fewer_than_six_joints_is_compensated_in_position_only():
+    robot = parse_robot(SLIDER, source="slider.toml")
+    arm = _with_base_arm(robot, np.zeros(6))
+    q = _mid_poses(robot, 5, 2)
+    out = compensate_program(arm, q)
+    assert out.status == ("ok",) * 5 and np.all(np.isnan(out.orientation_error_rad))
+    want, _ = flange_poses(nominal_arm(arm), q)
+    np.testing.assert_allclose(arm.positions(out.q_rad), want, atol=1e-6)
+    assert np.abs(arm.positions(q) - want).max() > 0.1  # without compensation the arm misses
+
+
+def test_compensate_command_speaks_mm_for_a_slide(cli, tmp_path):
+    robot = load_robot(TIAGO, tip_link="wrist_ft_tool_link")
+    arm = _with_base_arm(robot, np.zeros(6))
+    result = tmp_path / "result.json"
+    result.write_text(json.dumps({"robot": f"{TIAGO}#tip=wrist_ft_tool_link", "robot_name": robot.name,
+                                  "error_table": arm.dh_errors.tolist(), "calibrated_arm": arm.describe()}))
+    header = "q1_mm," + ",".join(f"q{i}_deg" for i in range(2, 9))
+    program = tmp_path / "program.csv"
+    program.write_text(f"{header}\n150,60,-20,-40,60,10,20,-30\n")
+    out = tmp_path / "commands.csv"
+    res = cli("compensate", program, "--calibration", result, "--out", out)
+    assert res.code == 0, res.err
+    lines = out.read_text().splitlines()
+    assert lines[0] == header + ",status" and lines[1].endswith(",ok")
+    got = np.array([float(v) for v in lines[1].split(",")[:-1]])
+    q_nom = np.array([[150.0, *np.radians([60, -20, -40, 60, 10, 20, -30])]])
+    np.testing.assert_allclose(arm.positions(robot.q_from_file(got[None])), nominal_arm(arm).positions(q_nom), atol=1e-6)
+    for text, message in [("q1_deg," + header[6:] + "\n1,2,3,4,5,6,7,8\n", "joint columns must be q1_mm,q2_deg"),
+                          (f"{header}\n400,60,-20,-40,60,10,20,-30\n", "outside the robot's ranges")]:
+        program.write_text(text)
+        res = cli("compensate", program, "--calibration", result, "--out", tmp_path / "x.csv")
+        assert res.code == 2 and message in res.err and len(res.err.strip().splitlines()) == 1
+        assert not (tmp_path / "x.csv").exists()
 
 
 def test_iso_cube_points_and_figures_by_hand():

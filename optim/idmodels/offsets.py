@@ -82,3 +82,7 @@ class OffsetsModel(ModelBase):
 
     def error_table(self, x):
         return self.expand(np.asarray(x, dtype=float).reshape(-1)[: self.robot.n_joints]).reshape(-1, 4)
+
+    def world_terms(self, x) -> dict:
+        """The dh table with only the zero offsets set; no base or placement terms (optim/idmodels/base.py)."""
+        return {"dh_errors": self.error_table(x), "base": np.zeros(6), "placements": np.zeros((self.robot.n_joints, 6))}
