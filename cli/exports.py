@@ -56,9 +56,12 @@ def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = Non
 
     doc = calibration.document
     notes = ()
+    fixed = calibration.problem.selection.get("fixed", ())
+    if fixed:  # --fix / --free: never identified, exported at nominal
+        notes += (f"Held at nominal by --fix / --free (not identified): {', '.join(fixed)}",)
     if calibration.problem.frames.plate:  # several targets: no single tool; the DH part, and result.json for the plate
         arm = CalibratedArm(calibration.problem.robot, np.asarray(doc["error_table"], float), not_determined=tuple(doc.get("not_identified", ())))
-        notes = ("The estimated placement of the target plate (result.json frames.tool: offsets_mm) is not part of a robot file.",)
+        notes += ("The estimated placement of the target plate (result.json frames.tool: offsets_mm) is not part of a robot file.",)
     else:
         arm, kept = calibrated_arm_of(calibration)
         doc["calibrated_arm"] = {**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}
