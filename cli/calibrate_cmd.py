@@ -54,8 +54,13 @@ def calibrate(
     tool_frame: ToolFrameOpt = "dh",
     units: Annotated[str, typer.Option(help="Unit of the CSV's position columns: mm (the format's) or m (a tracker export in metres, converted).")] = "mm",
     budget: BudgetOpt = str(DEFAULT_BUDGET),
+    noise_mm: Annotated[Optional[float], typer.Option(help="The measurement noise sigma per axis, mm, as you know it (the tracker's), for the misfit test; default: the dataset's sigma column, else its sidecar's noise.")] = None,
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
+    if noise_mm is not None:
+        from calsim.optim.misfit import check_stated_sigma  # scipy.special: only when a sigma is stated
+
+        check_stated_sigma(noise_mm)
     options.check_ranges(locals())
     # numba, scipy (and rerun with --rrd): imported when the command runs, not for --help
     from calsim.optim.frames import parse_estimate
@@ -86,7 +91,7 @@ def calibrate(
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
         extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations,
+        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, noise_mm=noise_mm,
     )
     doc, problem = cal.document, cal.problem
     files = calibration_files(arm, doc, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)

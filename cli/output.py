@@ -19,6 +19,7 @@ from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import Calibration, calibrate, prepare
 from calsim.optim.problem import Problem
 from calsim.optim.registry import check_method_budget, get_method
+from calsim.optim.misfit import format_misfit
 from calsim.optim.uncertainty import format_summary
 
 from .tables import emit
@@ -55,10 +56,12 @@ def calibrate_and_record(
     bounds=None,
     budget: int | None = DEFAULT_BUDGET,
     model="dh",
+    noise_mm: float | None = None,
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
-    ``model``: an identification model's name or a built model (optim/idmodels).
+    ``model``: an identification model's name or a built model (optim/idmodels); ``noise_mm``: the
+    stated measurement sigma for the misfit test (optim/misfit.py).
 
     The data are checked before the recording opens, so bad input leaves no recording behind; the
     inputs are logged before identification, so an interrupted run leaves a recording of them.
@@ -78,7 +81,7 @@ def calibrate_and_record(
             cal = calibrate(
                 robot, dataset, method=method, seed=seed, validation=validation, estimate=estimate, bounds=bounds,
                 callback=lambda i, best: bar.update(task, completed=i, best=best), extra=extra, model=model, budget=budget,
-                prepared=prepared,
+                prepared=prepared, noise_mm=noise_mm,
             )
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")
@@ -198,6 +201,9 @@ def print_summary(robot, dataset, doc, validation, title, out=None, problem=None
     uncertainty = format_summary(doc)
     if uncertainty:
         con.print(uncertainty, markup=False, highlight=False, soft_wrap=True)  # intervals print as [lo, hi]: not rich markup
+    misfit = format_misfit(doc)
+    if misfit:
+        con.print(misfit, markup=False, highlight=False, soft_wrap=True)
     if "validation" in doc and "truth" in doc["validation"]:
         t = doc["validation"]["truth"]
         con.print(f"validation against the true positions (no measurement noise): mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm", soft_wrap=True)

@@ -27,6 +27,7 @@ from .identifiability import IdentifiabilityReport
 from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
 from .registry import DEFAULT_METHOD, get_method
+from .misfit import held_out_at_stated, misfit_test, noise_statement, stated_uncertainty, suggest_models
 from .report import check_dataset, result_document
 from .result import Result
 from .robust import inliers
@@ -104,6 +105,7 @@ def calibrate(
     model: str | ModelBase = DEFAULT_MODEL,
     budget: int | None = DEFAULT_BUDGET,
     prepared: tuple | None = None,
+    noise_mm: float | None = None,
 ) -> Calibration:
     """Identify the errors of ``robot`` from ``dataset`` with a registered ``method``.
 
@@ -117,9 +119,12 @@ def calibrate(
     200); None runs its configured iterations (the paper's 200 particles x 200 iterations).
     ``prepared``: what ``prepare`` returned for these inputs, when the caller has checked them already
     (the command line does, before it opens a recording), so the checks do not run twice.
+    ``noise_mm``: the measurement noise sigma per axis the user states (mm, > 0), for the misfit
+    test (optim/misfit.py); default the dataset's sigma column, else its sidecar's noise.
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
+    statement, noise_note = noise_statement(dataset, noise_mm)  # a bad stated sigma: fail before any work
     if prepared is None:
         prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
     problem, report, warnings = prepared
@@ -127,12 +132,37 @@ def calibrate(
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]
-    uncertainty = parameter_uncertainty(inliers(problem, result), result.x)
+    fitted = inliers(problem, result)
+    uncertainty = parameter_uncertainty(fitted, result.x)
     doc = result_document(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,
     )
+    warnings += misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation)
     return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
+
+
+def misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation) -> list[str]:
+    """Add the misfit test (``misfit``) and the stated-sigma prediction to ``doc``; its warning, if any."""
+    robust = fitted is not problem
+    if statement is not None and robust:
+        keep = np.ones(problem.n_poses, bool)
+        keep[result.robust["discounted"]] = False
+        statement = statement.subset(keep)
+    misfit = misfit_test(
+        fitted, result.x, uncertainty.basis, statement, note=noise_note if statement is None else "",
+        suggestion=suggest_models(problem.model.name), meta=dataset.meta, robust=robust,
+    )
+    doc["misfit"] = misfit.to_dict()
+    if statement is not None and validation is not None and "validation" in doc:
+        at_stated = stated_uncertainty(uncertainty, fitted, statement)
+        if at_stated is not None:
+            doc["validation"]["predicted"]["parameter_sigma"] = "sigma-hat: estimated from the identification residuals"
+            doc["validation"]["predicted_at_stated_sigma"] = {
+                **held_out_at_stated(problem, result.x, validation, at_stated),
+                "parameter_sigma": f"stated: {statement.source}",
+            }
+    return [misfit.warning] if misfit.warning else []
 
 
 def bounds_warning(problem: Problem, result: Result, method: str) -> list[str]:
