@@ -22,12 +22,14 @@ from .app import app
 from .defaults import DEFAULT_BUDGET, DEFAULT_METHOD, DEFAULT_MODEL, QUIET_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
-MethodOpt = Annotated[str, typer.Option(help="Identification method (see `calsim methods`).")]
+MethodOpt = Annotated[Optional[str], typer.Option(help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, lm with --model auto or --ridge).")]
 BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global method (default 40000 = the seed's 200 x 200), or 'paper': its configured iterations whatever they cost.")]
 MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (for viewing).")]
 RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]
 UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF.")]
-ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`).")]
+ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`), or auto: the best by cross-validation on the identification data (docs/identification.md).")]
+RidgeOpt = Annotated[Optional[str], typer.Option(help="Ridge towards the nominal model: auto (chosen by cross-validation), none, or lambda >= 0 (docs/identification.md); default none, auto with --model auto. Needs --method lm.")]
+CvOpt = Annotated[str, typer.Option("--cv", help="Cross-validation of --model auto / --ridge auto: a number of folds (>= 2) or loo (leave-one-out).")]
 
 
 @app.command()
@@ -35,7 +37,7 @@ def calibrate(
     data: Annotated[Path, typer.Argument(help="Measurement CSV (q1_deg..qN_deg,x_mm,y_mm,z_mm).")],
     out: Annotated[Path, typer.Option("--out", help="Result JSON to write.")] = Path("result.json"),
     robot: Annotated[Optional[str], typer.Option(help="Preset name or robot TOML file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
-    method: MethodOpt = DEFAULT_METHOD,
+    method: MethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
@@ -55,6 +57,8 @@ def calibrate(
     units: Annotated[str, typer.Option(help="Unit of the CSV's position columns: mm (the format's) or m (a tracker export in metres, converted).")] = "mm",
     budget: BudgetOpt = str(DEFAULT_BUDGET),
     noise_mm: Annotated[Optional[float], typer.Option(help="The measurement noise sigma per axis, mm, as you know it (the tracker's), for the misfit test; default: the dataset's sigma column, else its sidecar's noise.")] = None,
+    ridge: RidgeOpt = None,
+    cv: CvOpt = "5",
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     if noise_mm is not None:
@@ -70,9 +74,10 @@ def calibrate(
     from .exports import calibrated_path, calibration_files, exportable
     from .output import calibrate_and_record, print_summary, write_json
 
+    auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust)
     method = robust_variant(method) if robust else get_method(method).name
     evaluations = options.budget(budget)
-    spec = get_model(model)
+    spec = None if auto else get_model(model)
     blocks = parse_estimate(estimate)
     check_units(units)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
@@ -80,9 +85,13 @@ def calibrate(
     dataset = in_millimetres(read_dataset(data), units)
     arm = options.robot_for_dataset(robot, tool_offset, dataset, data, tool_frame)
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
+    joints = _joint_list(compliance_joints)
+    spec, ridge_value, chosen = _choose_model(
+        arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, quiet=quiet, estimate=blocks,
+        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
+    )
     if (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
-    joints = _joint_list(compliance_joints)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     held_out = in_millimetres(read_dataset(validate, n_joints=arm.n_joints), units) if validate is not None else None
     if held_out is not None:
@@ -90,8 +99,8 @@ def calibrate(
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, noise_mm=noise_mm,
+        extra={"dataset": str(data), **_robot_entries(arm), **chosen}, rrd=rrd, title=title, estimate=blocks,
+        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, noise_mm=noise_mm, ridge=ridge_value,
     )
     doc, problem = cal.document, cal.problem
     files = calibration_files(arm, doc, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
@@ -99,6 +108,45 @@ def calibrate(
     if not quiet:
         print_summary(arm, dataset, doc, held_out, title, problem=problem)
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
+
+
+def _selection_options(model: str, ridge: str | None, cv: str, method: str | None, robust: bool):
+    """(auto, ridge choice, folds, method) of --model / --ridge / --cv / --method; the least-squares rule checked.
+
+    --model auto and a ridge fit by least squares: the method defaults to lm there and must be lm.
+    """
+    from calsim.optim.model_selection import parse_folds, parse_ridge
+
+    auto = str(model).strip().lower() == "auto"
+    choice = parse_ridge(ridge)
+    if auto and ridge is None:
+        choice = "auto"
+    folds = parse_folds(cv)
+    least_squares = auto or choice not in (None, 0.0)
+    if method is None:
+        method = "lm" if least_squares else DEFAULT_METHOD
+    if least_squares and (method.strip().lower() != "lm" or robust):
+        what = "--model auto" if auto else "--ridge"
+        raise InputError(f"{what} fits by least squares: use --method lm (or leave --method out), without --robust")
+    return auto, choice, folds, method
+
+
+def _choose_model(arm, dataset, spec, auto, ridge_choice, folds, *, seed, noise_mm, quiet, estimate, model_options):
+    """(model spec, ridge lambda, result.json entries): --model auto's winner or the named model, and the ridge to fit with."""
+    if not auto and ridge_choice != "auto":
+        return spec, float(ridge_choice or 0.0), ({"ridge": ridge_choice} if ridge_choice else {})
+    if estimate:
+        raise InputError("--model auto / --ridge auto cross-validate the model alone: leave out --estimate")
+    from calsim.optim.idmodels import get_model
+    from calsim.optim.misfit import noise_statement
+    from calsim.optim.model_selection import select
+
+    statement, _ = noise_statement(dataset, noise_mm)
+    selection = select(arm, dataset, models=None if auto else [spec.name], folds=folds, ridge=ridge_choice,
+                       seed=seed, noise=statement, model_options=model_options)
+    if not quiet:
+        typer.echo("\n".join(selection.lines()))
+    return get_model(selection.winner), float(selection.ridge), {"model_selection": selection.to_dict(), "ridge": selection.ridge}
 
 
 def _robot_entries(arm) -> dict:
@@ -132,7 +180,7 @@ def run(
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
-    method: MethodOpt = DEFAULT_METHOD,
+    method: MethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[Optional[int], typer.Option(help="Seed of a random / realistic error set (default: --seed).")] = None,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,
@@ -151,6 +199,9 @@ def run(
     payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the simulated world's joint_effects, else 0).")] = None,
     mass_scale: Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")] = 1.0,
     compliance_joints: Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")] = None,
+    gear_error: Annotated[Optional[str], typer.Option(help=options.GEAR_HELP + " Both the identification and the held-out set.")] = None,
+    ridge: RidgeOpt = None,
+    cv: CvOpt = "5",
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
     execute_run(
@@ -159,19 +210,22 @@ def run(
         error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
         export_mjcf=export_mjcf, export_urdf=export_urdf, robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets,
         budget=options.budget(budget), model=model, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=compliance_joints,
+        gear_error=gear_error, ridge=ridge, cv=cv,
     )
 
 
 def execute_run(
     folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
-    method=DEFAULT_METHOD, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
+    method=None, seed=0, error_seed=None, error_length_mm=None, error_angle_rad=None, tool_offset=None,
     record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None, robust=False, outliers=None, tool_frame="dh", targets=None,
-    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None,
+    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None, gear_error=None, ridge=None, cv="5",
 ) -> dict:
     """The body of ``calsim run``; returns the result document.
 
     ``model`` (with ``payload_kg``, ``mass_scale``, ``compliance_joints`` for +compliance): the
-    identification model, as ``calsim calibrate --model`` (optim/idmodels)."""
+    identification model, as ``calsim calibrate --model`` (optim/idmodels). ``gear_error``: the
+    ``--gear-error`` text, a cyclic transmission error of the simulated arm (docs/world.md).
+    ``model="auto"``, ``ridge``, ``cv``: model selection and regularisation, as on ``calsim calibrate``."""
     options.check_ranges({"poses": poses, "validation_poses": validation_poses, "noise_mm": noise_mm, "seed": seed, "error_seed": error_seed,
                           "payload_kg": payload_kg, "mass_scale": mass_scale})
     from calsim.optim.idmodels import get_model
@@ -182,8 +236,9 @@ def execute_run(
 
     from .exports import exportable
 
+    auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust)
     method = robust_variant(method) if robust else get_method(method).name
-    spec = get_model(model)
+    spec = None if auto else get_model(model)
     joints = _joint_list(compliance_joints)
     gross = options.parse_outliers(outliers)
     _check_run_folder(folder)
@@ -193,15 +248,22 @@ def execute_run(
     outputs.check_outputs(own + exports, options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
-    if (export_mjcf or export_urdf) and not exportable(spec.name):
+    if spec is not None and (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
     noise = options.noise_model(None, noise_mm)
+    effects = options.gear_effects(gear_error, arm.n_joints)
     meta = {"error_set": errors}
-    ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets)
-    held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets)
+    ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets, effects=effects)
+    held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets, effects=effects)
+    spec, ridge_value, chosen = _choose_model(
+        arm, ident, spec, auto, ridge_choice, folds, seed=seed, noise_mm=None, quiet=quiet or not echo, estimate=(),
+        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
+    )
+    if (export_mjcf or export_urdf) and not exportable(spec.name):
+        raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
     ident_model = spec.build(arm, meta=ident.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     problem = Problem.from_dataset(arm, ident, model=ident_model)
     check_dataset(problem, ident)  # reject before anything is written
@@ -211,7 +273,8 @@ def execute_run(
         _check_run_folder(folder)  # again, now that no other run can start in it
         return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
                           method=method, seed=seed, record=record, quiet=quiet, echo=echo,
-                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model)
+                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model,
+                          ridge=ridge_value, chosen=chosen)
 
 
 def _check_run_folder(folder: Path) -> None:
@@ -223,7 +286,7 @@ def _check_run_folder(folder: Path) -> None:
         raise InputError(f"run folder {folder} exists and is not empty")
 
 
-def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model) -> dict:
+def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model, ridge=0.0, chosen=None) -> dict:
     from .exports import calibration_files
     from .output import calibrate_and_record, print_summary, write_json
 
@@ -238,8 +301,8 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
     title = f"calsim run: {arm.name}, errors {errors}, {noise_text}{named}"
     cal = calibrate_and_record(
         arm, ident, method, seed, validation=held_out, show_progress=not quiet,
-        extra={**_robot_entries(arm), "noise": noise.describe()}, rrd=rrd, title=title, budget=budget,
-        bounds=model.default_bounds(None, None), model=model,
+        extra={**_robot_entries(arm), "noise": noise.describe(), **(chosen or {})}, rrd=rrd, title=title, budget=budget,
+        bounds=model.default_bounds(None, None), model=model, ridge=ridge,
     )
     doc = cal.document
     files = calibration_files(arm, doc, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
@@ -264,12 +327,21 @@ def _describe_noise(noise) -> str:
 
 @app.command("models")
 def models_cmd(
-    robot: Annotated[str, typer.Option(help="Robot whose parameter counts are shown.")] = DEFAULT_ROBOT,
+    robot: Annotated[Optional[str], typer.Option(help="Robot whose parameter counts are shown (with --select: default the sidecar's).")] = None,
+    select: Annotated[Optional[Path], typer.Option("--select", help="Rank the models on this measurement CSV by cross-validation (writes nothing).")] = None,
+    ridge: RidgeOpt = None,
+    cv: CvOpt = "5",
+    noise_mm: Annotated[Optional[float], typer.Option(help="--select: the measurement sigma per axis, mm, for the misfit column (default: sigma column, else sidecar).")] = None,
+    seed: Annotated[int, typer.Option(help="--select: seed of the fold assignment.")] = 0,
+    units: Annotated[str, typer.Option(help="--select: unit of the CSV's position columns, mm or m.")] = "mm",
 ) -> None:
-    """List the identification models (combine a geometric one with +compliance)."""
+    """List the identification models (combine a geometric one with +compliance); --select DATA ranks them on data."""
     from calsim.optim.idmodels import MODELS, MODIFIERS
 
-    arm = options.robot_with_tool(robot, None)
+    if select is not None:
+        _select_models(select, robot, ridge, cv, noise_mm, seed, units)
+        return
+    arm = options.robot_with_tool(robot or DEFAULT_ROBOT, None)
     for entry in MODELS.values():
         try:
             count = str(entry.build(arm).n_params)
@@ -278,6 +350,27 @@ def models_cmd(
         typer.echo(f"{entry.name:16s} {count:>4s}  {entry.summary}")
     for name, summary in MODIFIERS.items():
         typer.echo(f"{'+' + name:16s} {'+' + str(arm.n_joints):>4s}  {summary}")
+
+
+def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, units) -> None:
+    """``calsim models --select DATA``: the --model auto table, nothing fitted beyond it, nothing written."""
+    if noise_mm is not None:
+        from calsim.optim.misfit import check_stated_sigma
+
+        check_stated_sigma(noise_mm)
+    options.check_ranges({"seed": seed})
+    from calsim.optim.misfit import noise_statement
+    from calsim.optim.model_selection import parse_folds, parse_ridge, select as select_models
+
+    choice = parse_ridge(ridge)
+    folds = parse_folds(cv)
+    check_units(units)
+    dataset = in_millimetres(read_dataset(data), units)
+    arm = options.robot_for_dataset(robot, None, dataset, data)
+    statement, _ = noise_statement(dataset, noise_mm)
+    selection = select_models(arm, dataset, folds=folds, ridge="auto" if ridge is None else choice, seed=seed, noise=statement)
+    typer.echo("\n".join(selection.lines()))
+    typer.echo(f"best: --model {selection.winner}" + (f" --ridge {selection.ridge:g}" if selection.ridge else "") + f" (cross-validation {selection.wall_s:.2f} s)")
 
 
 @app.command()

@@ -73,6 +73,7 @@ def simulate(
     outliers: OutliersOpt = None,
     tool_frame: ToolFrameOpt = "dh",
     targets: Annotated[Optional[str], typer.Option(help="Measure several targets per pose, 'x,y,z;x,y,z;...' mm in the flange (--tool-frame); CSV columns x1_mm,...,xK_mm.")] = None,
+    gear_error: Annotated[Optional[str], typer.Option(help=options.GEAR_HELP)] = None,
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     options.check_ranges(locals())
@@ -86,6 +87,7 @@ def simulate(
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, seed if error_seed is None else error_seed, error_length_mm, error_angle_rad)
+    effects = options.gear_effects(gear_error, arm.n_joints)
     noise = options.noise_model(noise_model, noise_mm)
     placement = TrackerPlacement()
     if tracker_pos is not None:
@@ -99,7 +101,7 @@ def simulate(
             raise InputError(f"{poses_from}: {int(outside.sum())} poses lie outside the joint limits of {arm.name} (first: row {int(np.argmax(outside)) + 1})")
     dataset = simulate_campaign(
         world, None, poses if q_deg is None else len(q_deg), noise=noise, seed=seed, placement=placement, margin_deg=margin_deg, q_deg=q_deg,
-        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets,
+        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets, effects=effects,
     )
     write_dataset(out, dataset)
     typer.echo(f"wrote {dataset.n_poses} poses" + (f" x {dataset.n_targets} targets" if dataset.n_targets > 1 else "") + f" to {out} (+ {out.with_suffix('.json').name})")

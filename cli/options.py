@@ -274,3 +274,16 @@ def parse_outliers(text: str | None) -> GrossErrors | None:
     if gross.size_mm[1] > MAX_OUTLIER_MM:
         raise InputError(f"--outliers size must be at most {MAX_OUTLIER_MM:g} mm, got {text!r} (a gross error above 1 m is no tracker reading)")
     return gross
+
+
+GEAR_HELP = ("Gear (transmission) cyclic error, JOINT:A1_MRAD[:PHASE1_DEG[:A2_MRAD[:PHASE2_DEG]]] per joint, comma-separated: "
+             "A1 sin(q + phase1) + A2 sin(2q + phase2) added to the link angle (docs/world.md); e.g. 2:0.05,3:0.05.")
+
+
+def gear_effects(text: str | None, n_joints: int):
+    """``--gear-error`` to the JointEffects of a gear-error world, or None."""
+    if text is None:
+        return None
+    from calsim.sim.joint_effects import GearError, JointEffects  # MuJoCo-side: only when asked
+
+    return JointEffects(gear_error=GearError.parse(text, n_joints))

@@ -57,6 +57,7 @@ def calibrate_and_record(
     budget: int | None = DEFAULT_BUDGET,
     model="dh",
     noise_mm: float | None = None,
+    ridge: float = 0.0,
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
@@ -81,7 +82,7 @@ def calibrate_and_record(
             cal = calibrate(
                 robot, dataset, method=method, seed=seed, validation=validation, estimate=estimate, bounds=bounds,
                 callback=lambda i, best: bar.update(task, completed=i, best=best), extra=extra, model=model, budget=budget,
-                prepared=prepared, noise_mm=noise_mm,
+                prepared=prepared, noise_mm=noise_mm, ridge=ridge,
             )
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")

@@ -106,6 +106,7 @@ def calibrate(
     budget: int | None = DEFAULT_BUDGET,
     prepared: tuple | None = None,
     noise_mm: float | None = None,
+    ridge: float = 0.0,
 ) -> Calibration:
     """Identify the errors of ``robot`` from ``dataset`` with a registered ``method``.
 
@@ -121,6 +122,8 @@ def calibrate(
     (the command line does, before it opens a recording), so the checks do not run twice.
     ``noise_mm``: the measurement noise sigma per axis the user states (mm, > 0), for the misfit
     test (optim/misfit.py); default the dataset's sigma column, else its sidecar's noise.
+    ``ridge``: lambda >= 0 of a ridge towards the nominal model (optim/model_selection.py; method
+    ``lm`` only); 0, the default, is plain least squares.
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
@@ -128,7 +131,14 @@ def calibrate(
     if prepared is None:
         prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
     problem, report, warnings = prepared
-    result = identify(problem, method, seed, callback, budget)
+    if ridge:
+        if not (np.isfinite(ridge) and ridge > 0) or get_method(method).name != "lm":
+            raise InputError(f"a ridge (here {ridge!r}) needs --method lm and a finite lambda > 0")
+        from .model_selection import RidgeLeastSquares
+
+        result = RidgeLeastSquares(float(ridge)).solve(problem, callback=callback, method=method)
+    else:
+        result = identify(problem, method, seed, callback, budget)
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]

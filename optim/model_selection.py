@@ -1,0 +1,351 @@
+"""Model selection and regularisation by cross-validation on the identification data alone.
+
+``select(robot, dataset)`` ranks identification models (every registered geometric model that
+applies to the robot and, where the robot file has masses, its ``+compliance`` variant) by their
+cross-validated held-out RMS position error, each at the ridge strength that cross-validates
+best, and names the winner. Nothing from a validation file is used: the folds split the
+identification poses (docs/identification.md, "Model selection").
+
+Ridge towards the nominal model, in scaled parameter units. With the basis columns J_j of the
+Jacobian (the identifiable parameters, optim/local.py) and s_j = |J_j| / sqrt(n_rows) (the RMS
+displacement, mm, a unit of parameter j causes), z_j = s_j x_j and the regularised fit is
+
+    min_x  |r(x)|^2 + lambda * n_rows * |z|^2,
+
+i.e. mean squared residual (mm^2) + lambda x mean squared parameter displacement (mm^2): lambda is
+dimensionless and does not change with N. lambda = 0 is plain least squares. The effective
+degrees of freedom are sum_i s_i^2 / (s_i^2 + lambda n_rows) over the singular values s_i of
+J diag(1/s) (L for lambda = 0).
+
+Cross-validation. The model is fitted once on all identification poses (Levenberg-Marquardt,
+x_hat) and linearised there: every fold's fit is one regularised linear least-squares solve
+(SVD of the training rows, all lambdas at once), and its held-out residual is the linearised one.
+Because the model is linear in x to within its curvature over the small step x_fold - x_hat, this
+is the fold's own fit to first order; x_hat carries information from the held-out fold only
+through the curvature (second order). Folds: k-fold (default 5) over the poses in a seeded random
+order, or leave-one-out (k = N); several targets of one pose stay in one fold.
+
+The ridge fit itself (``ridge_fit``) is scipy's Levenberg-Marquardt on the residuals augmented by
+sqrt(lambda n_rows) z, with the scales s fixed at the nominal geometry.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from calsim.models.dataset import Dataset
+from calsim.models.exceptions import InputError
+from calsim.models.robot import Robot
+
+from .idmodels import COMPLIANCE, MODELS, get_model
+from .local import LevenbergMarquardt, identifiable_basis
+from .misfit import NoiseStatement, misfit_test
+from .problem import Problem
+from .result import HistoryRecorder, Result, StopReason
+
+RIDGE_GRID = (0.0, *(float(v) for v in 10.0 ** np.arange(-9.0, 0.25, 0.5)))  # lambda candidates of --ridge auto
+DEFAULT_FOLDS = 5
+RANK_RTOL = 1e-10  # singular values below this fraction of the largest count as zero in an unregularised solve
+
+
+def parse_ridge(text) -> float | str | None:
+    """``--ridge``: 'auto' (chosen by cross-validation), 'none' / None (no ridge: None), or a number >= 0."""
+    if text is None:
+        return None
+    if isinstance(text, str):
+        word = text.strip().lower()
+        if word == "auto":
+            return "auto"
+        if word == "none":
+            return None
+        try:
+            text = float(word)
+        except ValueError:
+            raise InputError(f"--ridge must be auto, none or a number >= 0, got {text!r}") from None
+    if not (math.isfinite(text) and text >= 0):
+        raise InputError(f"--ridge must be auto, none or a finite number >= 0, got {text!r}")
+    return float(text)
+
+
+def parse_folds(text) -> int | None:
+    """``--cv``: a fold count k >= 2, or 'loo' (leave-one-out: None)."""
+    if isinstance(text, str) and text.strip().lower() == "loo":
+        return None
+    try:
+        k = int(text)
+    except (TypeError, ValueError):
+        raise InputError(f"--cv must be a number of folds (>= 2) or loo, got {text!r}") from None
+    if k < 2:
+        raise InputError(f"--cv must be at least 2 folds (or loo), got {text!r}")
+    return k
+
+
+def candidate_names(robot: Robot) -> list[str]:
+    """Registered models that apply to ``robot``, simplest first, each followed by +compliance when the robot has masses."""
+    names = []
+    for name, entry in MODELS.items():
+        try:
+            entry.build(robot)
+        except InputError:
+            continue  # e.g. dh-hayati on an arm without parallel axes
+        names.append(name)
+        if robot.has_masses:
+            names.append(f"{name}+{COMPLIANCE}")
+    return names
+
+
+def fold_of_poses(n_poses: int, folds: int | None, seed: int = 0) -> np.ndarray:
+    """(n_poses,) fold index of each pose: a seeded random order dealt round-robin; folds None: one pose each."""
+    if folds is None:
+        return np.arange(n_poses)
+    order = np.random.default_rng(np.random.SeedSequence([seed, 0x43564B46])).permutation(n_poses)
+    out = np.empty(n_poses, int)
+    out[order] = np.arange(n_poses) % folds
+    return out
+
+
+@dataclass(frozen=True)
+class Linearised:
+    """A model's fit on all poses, linearised for the fold solves: rows r (3n,), scaled basis Jacobian A (3n, L)."""
+
+    residual: np.ndarray  # (3n,) r(x_hat), mm
+    scaled: np.ndarray  # (3n, L) J_B diag(1/s) at x_hat
+    z_hat: np.ndarray  # (L,) s * x_hat on the basis
+    scale: np.ndarray  # (L,) s_j, mm per unit of parameter j (RMS over the rows)
+
+
+def linearise(problem: Problem, x_hat: np.ndarray, basis: np.ndarray, scale: np.ndarray) -> Linearised:
+    jac = problem.jacobian(x_hat)[:, basis]
+    return Linearised(problem.residuals(x_hat), jac / scale, scale * x_hat[basis], scale)
+
+
+def basis_scale(problem: Problem, basis: np.ndarray) -> np.ndarray:
+    """(L,) s_j = |J_j| / sqrt(n_rows) at the nominal geometry (the ridge's units)."""
+    jac = problem.jacobian(np.zeros(problem.n_params))[:, basis]
+    s = np.linalg.norm(jac, axis=0) / math.sqrt(jac.shape[0])
+    return np.where(s > 0, s, 1.0)
+
+
+def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray) -> np.ndarray:
+    """(R, L) w minimising |b + a w|^2 + mu |w|^2 for each mu (R,); mu 0: the pseudo-inverse solution."""
+    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    ub = u.T @ b
+    keep = s > RANK_RTOL * (s[0] if s.size else 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(mus[:, None] > 0, s / (s**2 + mus[:, None]), np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0))
+    return -(gain * ub) @ vt
+
+
+def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, ridges) -> tuple[np.ndarray, np.ndarray]:
+    """(R,) CV RMS position error, mm, and (R,) flags 'every training fold is overdetermined', per lambda.
+
+    pose_rows: (n,) pose index of each measured point (row of 3 coordinates); fold: (n_poses,).
+    """
+    ridges = np.asarray(ridges, float)
+    n_points = len(pose_rows)
+    row_fold = np.repeat(fold[pose_rows], 3)
+    b_all = lin.residual - lin.scaled @ lin.z_hat  # r + A (w - z_hat) = b + A w
+    squared = np.zeros(len(ridges))
+    determined = np.ones(len(ridges), bool)
+    for f in np.unique(fold):
+        test = row_fold == f
+        train = ~test
+        n_train = int(train.sum())
+        w = _solve(lin.scaled[train], b_all[train], ridges * n_train)  # (R, L)
+        if n_train <= lin.scaled.shape[1]:
+            determined &= ridges > 0
+        err = b_all[test][None, :] + w @ lin.scaled[test].T  # (R, rows)
+        squared += np.sum(err**2, axis=1)
+    n_poses_counted = n_points  # RMS over measured points (pose x target), as error_stats' rms_mm
+    return np.sqrt(squared / n_poses_counted), determined
+
+
+def effective_dof(lin: Linearised, ridge: float) -> float:
+    """sum s_i^2 / (s_i^2 + lambda n_rows) of the scaled Jacobian: L at lambda 0, falling as lambda grows."""
+    s = np.linalg.svd(lin.scaled, compute_uv=False)
+    if ridge == 0:
+        return float(np.sum(s > RANK_RTOL * s[0])) if s.size else 0.0
+    return float(np.sum(s**2 / (s**2 + ridge * lin.scaled.shape[0])))
+
+
+@dataclass(frozen=True)
+class Row:
+    model: str
+    n_params: int
+    identifiable: int  # L, the rank
+    ridge: float | None  # lambda chosen (None: the model could not be cross-validated)
+    edof: float | None
+    cv_rms_mm: float | None
+    fit_rms_mm: float
+    sigma_ratio: float | None
+    p_value: float | None
+    note: str = ""
+
+    def to_dict(self) -> dict:
+        return {
+            "model": self.model, "n_params": self.n_params, "identifiable": self.identifiable, "ridge": self.ridge,
+            "edof": self.edof, "cv_rms_mm": self.cv_rms_mm, "fit_rms_mm": self.fit_rms_mm,
+            "misfit_sigma_ratio": self.sigma_ratio, "misfit_p_value": self.p_value, "note": self.note,
+        }
+
+
+@dataclass(frozen=True)
+class Selection:
+    rows: tuple[Row, ...]
+    winner: str
+    ridge: float
+    folds: int | None  # None: leave-one-out
+    ridge_mode: str  # "auto" (chosen per model), "fixed"
+    wall_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "criterion": "cross-validated RMS position error on the identification poses (linearised fold fits)",
+            "folds": "leave-one-out" if self.folds is None else self.folds,
+            "ridge": self.ridge_mode,
+            "ridge_units": "lambda: |r|^2 + lambda n_rows |s x|^2, s = RMS displacement (mm) per unit parameter",
+            "winner": self.winner,
+            "winner_ridge": self.ridge,
+            "table": [r.to_dict() for r in self.rows],
+            "wall_s": self.wall_s,
+        }
+
+    def lines(self) -> list[str]:
+        """The console table."""
+        folds = "leave-one-out" if self.folds is None else f"{self.folds}-fold"
+        out = [f"model selection ({folds} cross-validation on the identification poses, ridge {self.ridge_mode}):",
+               f"  {'model':28s} {'params':>6s} {'ident.':>6s} {'ridge':>8s} {'edof':>6s} {'CV rms mm':>10s} {'fit rms mm':>10s} {'misfit':>14s}"]
+        for r in self.rows:
+            misfit = "-" if r.sigma_ratio is None else f"{r.sigma_ratio:.3g}x p={r.p_value:.2g}"
+            cv = "-" if r.cv_rms_mm is None else f"{r.cv_rms_mm:.5g}"
+            ridge = "-" if r.ridge is None else f"{r.ridge:.3g}"
+            edof = "-" if r.edof is None else f"{r.edof:.1f}"
+            mark = " <- chosen" if r.model == self.winner else (f" ({r.note})" if r.note else "")
+            out.append(f"  {r.model:28s} {r.n_params:6d} {r.identifiable:6d} {ridge:>8s} {edof:>6s} {cv:>10s} {r.fit_rms_mm:10.5g} {misfit:>14s}{mark}")
+        return out
+
+
+def minimum_poses(folds: int | None, rank: int, n_targets: int = 1) -> int:
+    """Fewest poses whose every training fold has more equations than ``rank`` (and at least k poses)."""
+    n = max(2, folds or 2)
+    while True:
+        held = 1 if folds is None else math.ceil(n / folds)
+        if 3 * n_targets * (n - held) > rank:
+            return n
+        n += 1
+
+
+def select(
+    robot: Robot, dataset: Dataset, *, models: list[str] | None = None, folds: int | None = DEFAULT_FOLDS, ridge="auto",
+    seed: int = 0, noise: NoiseStatement | None = None, model_options: dict | None = None,
+) -> Selection:
+    """Rank ``models`` (default ``candidate_names(robot)``) on ``dataset``; ridge 'auto', None (0) or a lambda >= 0.
+
+    Raises InputError when the data are too few for the folds (the message gives the minimum).
+    ``model_options``: ModelSpec.build options (payload_kg, mass_scale, compliance_joints) for the compliance variants.
+    """
+    start = time.perf_counter()
+    names = candidate_names(robot) if models is None else list(models)
+    if dataset.targets_mm is not None and models is None:
+        names = ["dh"]  # several targets per pose: the dh model only (optim/problem.py)
+    ridge = parse_ridge(ridge) if isinstance(ridge, str) or ridge is None else parse_ridge(float(ridge))
+    grid = np.array(RIDGE_GRID if ridge == "auto" else [0.0 if ridge is None else ridge])
+    n_poses, k = dataset.n_poses, dataset.n_targets
+    if folds is not None and n_poses < folds:
+        raise InputError(f"--model auto with {folds}-fold cross-validation needs at least {folds} poses; the data have {n_poses}")
+    pose_rows = np.arange(dataset.n) // k
+    fold = fold_of_poses(n_poses, folds, seed)
+    from .report import check_dataset  # the checks every calibration runs
+
+    rows, refused = [], []
+    for name in names:
+        spec = get_model(name)
+        model = spec.build(robot, meta=dataset.meta, **((model_options or {}) if spec.compliance else {}))
+        problem = Problem.from_dataset(robot, dataset, model=model)
+        try:
+            check_dataset(problem, dataset)
+        except InputError as exc:
+            refused.append(exc)
+            rows.append(Row(name, problem.n_params, 0, None, None, None, math.nan, None, None, "too few poses for this model"))
+            continue
+        basis = identifiable_basis(problem)
+        fit = LevenbergMarquardt().solve(problem)
+        lin = linearise(problem, fit.x, basis, basis_scale(problem, basis))
+        cv, determined = cross_validate(lin, pose_rows, fold, grid)
+        cv = np.where(determined, cv, np.inf)
+        fit_rms = float(np.sqrt(np.mean(np.sum(problem.residuals(fit.x).reshape(-1, 3) ** 2, axis=1))))
+        test = misfit_test(problem, fit.x, basis, noise) if noise is not None else None
+        ratio, p = (test.sigma_ratio, test.p_value) if test is not None and test.tested else (None, None)
+        if not np.isfinite(cv).any():
+            need = minimum_poses(folds, int(basis.sum()), k)
+            rows.append(Row(name, problem.n_params, int(basis.sum()), None, None, None, fit_rms, ratio, p, f"needs >= {need} poses unregularised"))
+            continue
+        best = int(np.argmin(cv))  # the first minimum: the weaker ridge, the simpler model on ties
+        rows.append(Row(name, problem.n_params, int(basis.sum()), float(grid[best]), effective_dof(lin, float(grid[best])), float(cv[best]), fit_rms, ratio, p))
+    if len(refused) == len(rows):
+        raise refused[0]
+    scored = [r for r in rows if r.cv_rms_mm is not None]
+    if not scored:
+        smallest = min(rows, key=lambda r: r.identifiable)
+        need = minimum_poses(folds, smallest.identifiable, k)
+        how = "leave-one-out" if folds is None else f"{folds}-fold"
+        raise InputError(
+            f"--model auto with {how} cross-validation needs at least {need} poses (each training fold must identify the "
+            f"{smallest.identifiable} parameters of {smallest.model}); the data have {n_poses} (or use --ridge auto)"
+        )
+    winner = min(scored, key=lambda r: r.cv_rms_mm)
+    return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start)
+
+
+@dataclass(frozen=True)
+class RidgeLeastSquares:
+    """Levenberg-Marquardt on the identifiable basis with a ridge towards nominal (module docstring)."""
+
+    ridge: float
+    local: LevenbergMarquardt = LevenbergMarquardt()
+
+    def planned_iterations(self, budget=None, n_free=None):
+        return None
+
+    def minimum_budget(self, n_free=None) -> int:
+        return 0
+
+    def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm", budget=None) -> Result:
+        from scipy.optimize import least_squares  # only when it runs
+
+        start = time.perf_counter()
+        basis = identifiable_basis(problem)
+        scale = basis_scale(problem, basis)
+        weight = math.sqrt(self.ridge * 3 * problem.n_poses) * scale
+        recorder = HistoryRecorder(callback)
+        x_full = np.zeros(problem.n_params)
+
+        def full(z):
+            x = x_full.copy()
+            x[basis] = z
+            return x
+
+        def residuals(z):
+            return np.concatenate([problem.residuals(full(z)), weight * z])
+
+        def jacobian(z):
+            x = full(z)
+            fit = float(problem.position_errors(x).sum())
+            recorder.record(fit, fit, x=x, nfev=len(recorder.rows) + 1)
+            return np.vstack([problem.jacobian(x)[:, basis], np.diag(weight)])
+
+        sol = least_squares(residuals, np.zeros(int(basis.sum())), jac=jacobian, method="lm", xtol=self.local.xtol, ftol=self.local.ftol, max_nfev=self.local.max_nfev)
+        x = full(sol.x)
+        fun = float(problem.position_errors(x).sum())
+        recorder.record(fun, fun, x=x, nfev=len(recorder.rows) + 1)
+        return Result(
+            method=method, x=x, fun=fun, nfev=int(sol.nfev + (sol.njev or 0)), nit=len(recorder.rows),
+            status=StopReason.CONVERGED if sol.status > 0 else StopReason.MAX_EVALUATIONS, history=recorder.history(),
+            config={"xtol": self.local.xtol, "ftol": self.local.ftol, "max_nfev": self.local.max_nfev, "estimated": int(basis.sum()),
+                    "ridge": self.ridge, "ridge_units": "lambda: |r|^2 + lambda n_rows |s x|^2 (optim/model_selection.py)"},
+            identified=basis, wall_s=time.perf_counter() - start,
+        )

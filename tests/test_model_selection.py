@@ -1,0 +1,142 @@
+"""Model selection and ridge regularisation by cross-validation (optim/model_selection.py)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from calsim.models.error_sets import make_world
+from calsim.models.exceptions import InputError
+from calsim.models.robot import load_robot
+from calsim.models.world import World
+from calsim.optim.local import LevenbergMarquardt, identifiable_basis
+from calsim.optim.misfit import noise_statement
+from calsim.optim.model_selection import (
+    RidgeLeastSquares, basis_scale, cross_validate, effective_dof, fold_of_poses, linearise, select,
+)
+from calsim.optim.problem import Problem
+from calsim.optim.robust import subset
+from calsim.sim.campaign import simulate
+from calsim.sim.noise import IsotropicNoise
+
+ROBOT = load_robot("kr10-paper")
+TABLE2 = make_world("table2", ROBOT)
+
+
+def _tilted() -> World:
+    """Table-2 DH errors plus a 1 mrad tilt of axis 3 towards axis 2 (about y of DH frame 2): Hayati's beta, no DH table."""
+    p = np.zeros((6, 6))
+    p[1, 4] = 1e-3
+    return World(ROBOT, TABLE2.dh_errors, np.zeros(6), p)
+
+
+def _data(world, n=50, seed=1, sigma=0.01):
+    return simulate(world, n_poses=n, noise=IsotropicNoise(sigma), seed=seed)
+
+
+def test_auto_picks_a_model_that_contains_a_tilted_parallel_axis():
+    data = _data(_tilted())
+    sel = select(ROBOT, data, noise=noise_statement(data)[0])
+    rows = {r.model: r for r in sel.rows}
+    assert sel.winner.split("+")[0] in ("dh-hayati", "joint-frames")
+    assert rows[sel.winner].cv_rms_mm < rows["dh"].cv_rms_mm / 5  # dh cannot hold the tilt: ~20x the noise
+    assert rows["dh"].p_value < 0.01 and rows[sel.winner].p_value > 0.01  # the misfit column agrees
+
+
+@pytest.mark.parametrize("folds", [5, None], ids=["5-fold", "loo"])
+def test_auto_on_a_dh_world_picks_the_best_cross_validated_model(folds):
+    data = _data(TABLE2)
+    sel = select(ROBOT, data, folds=folds)
+    scored = [r.cv_rms_mm for r in sel.rows if r.cv_rms_mm is not None]
+    winner = next(r for r in sel.rows if r.model == sel.winner)
+    assert winner.cv_rms_mm == min(scored)
+    assert winner.cv_rms_mm <= next(r.cv_rms_mm for r in sel.rows if r.model == "dh")
+    assert winner.fit_rms_mm < winner.cv_rms_mm < 0.01 * np.sqrt(3) * 1.3  # held out: above the fit, near the noise's 3-D RMS
+
+
+def test_linearised_fold_fits_match_refitting_each_fold():
+    """The CV figure against an independent computation: a full nonlinear LM fit per fold."""
+    data = _data(TABLE2, n=30, seed=5)
+    problem = Problem.from_dataset(ROBOT, data)
+    basis = identifiable_basis(problem)
+    fit = LevenbergMarquardt().solve(problem)
+    fold = fold_of_poses(data.n, 5, seed=0)
+    cv, determined = cross_validate(linearise(problem, fit.x, basis, basis_scale(problem, basis)), np.arange(data.n), fold, [0.0])
+    squares = 0.0
+    for f in range(5):
+        train = subset(problem, fold != f)
+        x = LevenbergMarquardt().solve(train).x
+        squares += np.sum(subset(problem, fold == f).residuals(x) ** 2)
+    assert determined[0]
+    assert cv[0] == pytest.approx(np.sqrt(squares / data.n), rel=1e-3)
+
+
+def test_ridge_shrinks_towards_nominal_and_counts_fewer_degrees_of_freedom():
+    data = _data(TABLE2, n=30)
+    problem = Problem.from_dataset(ROBOT, data)
+    basis = identifiable_basis(problem)
+    lm = LevenbergMarquardt().solve(problem)
+    scale = basis_scale(problem, basis)
+    lin = linearise(problem, lm.x, basis, scale)
+    dofs = [effective_dof(lin, lam) for lam in (0.0, 1e-6, 1e-3, 1e-1, 1e3)]
+    assert dofs[0] == basis.sum() and all(a > b for a, b in zip(dofs, dofs[1:])) and dofs[-1] < 1.0
+    tiny = RidgeLeastSquares(1e-14).solve(problem)
+    np.testing.assert_allclose(tiny.x, lm.x, atol=1e-7)
+    norms = []
+    for lam in (1e-4, 1e-2, 1.0):
+        x = RidgeLeastSquares(lam).solve(problem).x
+        z = scale * x[basis]
+        objective = lambda v: np.sum(problem.residuals(v) ** 2) + lam * 3 * data.n * np.sum((scale * v[basis]) ** 2)  # noqa: E731
+        assert objective(x) <= objective(lm.x) and objective(x) <= objective(np.zeros_like(x))
+        for k in range(3):  # a minimum: no coordinate step lowers it
+            e = np.zeros_like(x)
+            e[np.flatnonzero(basis)[k]] = 1e-6
+            assert objective(x) <= min(objective(x + e), objective(x - e)) + 1e-12
+        norms.append(np.linalg.norm(z))
+    assert norms[0] > norms[1] > norms[2]
+
+
+def test_too_few_poses_for_the_folds_is_refused_with_the_minimum():
+    with pytest.raises(InputError, match="needs at least 5 poses"):
+        select(ROBOT, _data(TABLE2, n=4), folds=5, ridge=None)
+    with pytest.raises(InputError, match=r"needs at least \d+ poses"):
+        select(ROBOT, _data(TABLE2, n=9), folds=2, ridge=None)  # training folds of 4 poses: 12 equations < 19
+
+
+def test_cli_model_auto_records_the_table_and_fits_the_winner(cli, tmp_path):
+    p = np.zeros((6, 6))
+    p[1, 4] = 1e-3
+    data = tmp_path / "m.csv"
+    assert cli("simulate", "--out", data, "--poses", 40, "--noise-mm", 0.01).code == 0
+    out = tmp_path / "r.json"
+    res = cli("calibrate", data, "--model", "auto", "--out", out)
+    assert res.code == 0, res.err
+    doc = json.loads(out.read_text())
+    sel = doc["model_selection"]
+    assert doc["method"] == "lm" and doc["model"] == sel["winner"] and sel["folds"] == 5
+    assert {r["model"] for r in sel["table"]} >= {"dh", "dh-hayati", "joint-frames", "dh+compliance"}
+    assert "model selection" in res.out and "<- chosen" in res.out
+    listing = sorted(p.name for p in tmp_path.iterdir())
+    res = cli("models", "--select", data, "--cv", "loo")
+    assert res.code == 0 and "leave-one-out" in res.out and "best: --model" in res.out
+    assert sorted(p.name for p in tmp_path.iterdir()) == listing  # --select writes nothing
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "auto", "--method", "pso"], "fits by least squares"),
+        (["--ridge", "-1"], "--ridge must be"),
+        (["--ridge", "0.01", "--method", "pso-aco"], "fits by least squares"),
+        (["--model", "auto", "--cv", "1"], "--cv must be at least 2"),
+        (["--model", "auto", "--cv", "10"], "needs at least 10 poses"),
+    ],
+)
+def test_bad_selection_options_are_one_line_errors(cli, tmp_path, args, message):
+    data = tmp_path / "m.csv"
+    assert cli("simulate", "--out", data, "--poses", 8, "--noise-mm", 0.01).code == 0
+    res = cli("calibrate", data, *args, "--out", tmp_path / "r.json")
+    assert res.code == 2 and res.err.startswith("calsim: error:") and message in res.err and len(res.err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.json").exists()
