@@ -45,6 +45,8 @@ class RunRow:
     param_rms_position_mm: float | None = None  # identifiable parameter error, first-order effect at the targets
     param_rms_length_mm: float | None = None
     param_rms_angle_rad: float | None = None
+    misfit_sigma_ratio: float | None = None  # misfit test (optim/misfit.py): sigma-hat / the noise model's sigma; empty if noise-free
+    misfit_p_value: float | None = None  # its chi-square p-value (small: the model does not explain the data)
     nfev: int | None = None
     nit: int | None = None
     identify_wall_s: float | None = None
@@ -66,7 +68,7 @@ class RunRow:
 FIELDS = tuple(f.name for f in fields(RunRow))
 INT_FIELDS = frozenset({"poses", "repeat", "data_seed", "method_seed", "nfev", "nit"})
 FLOAT_FIELDS = frozenset(
-    {"payload_kg", "encoder_step_deg", "backlash_deg", *TIMINGS}
+    {"payload_kg", "encoder_step_deg", "backlash_deg", "misfit_sigma_ratio", "misfit_p_value", *TIMINGS}
     | {f for f in FIELDS if f.endswith(("_mm", "_rad")) and f != "tool_offset_mm"}
 )
 

@@ -38,6 +38,10 @@ assert FIELDS[1 : 1 + len(AXIS_COLUMNS)] == AXIS_COLUMNS, "RunRow must list the 
 # A study that leaves the later axes at their defaults (spec.LATER_AXES) keeps the layout results.csv
 # had before those axes existed, so its files stay byte for byte what older versions wrote.
 COLUMNS_BEFORE_LATER_AXES = tuple(c for c in COLUMNS if c not in {column for column, _ in LATER_AXES.values()})
+# Columns added after the layouts above were first written: folders written before them keep (and
+# resume in) their own layout, whose rows simply lack these cells (read back as None).
+LATER_COLUMNS = ("misfit_sigma_ratio", "misfit_p_value")
+LAYOUTS = (COLUMNS, COLUMNS_BEFORE_LATER_AXES, *(tuple(c for c in cols if c not in LATER_COLUMNS) for cols in (COLUMNS, COLUMNS_BEFORE_LATER_AXES)))
 
 
 def columns_for(study: dict) -> tuple[str, ...]:
@@ -57,7 +61,7 @@ def _checksum(body: str) -> str:
 
 def _layout(header_line: str) -> tuple[str, ...] | None:
     """The columns a results.csv header line names, if it is one of the known layouts."""
-    for columns in (COLUMNS, COLUMNS_BEFORE_LATER_AXES):
+    for columns in LAYOUTS:
         if header_line == _csv_line(columns):
             return columns
     return None
@@ -114,7 +118,7 @@ def _columns_of(line: str | None, expected: tuple[str, ...] = COLUMNS_BEFORE_LAT
     if exact is not None:
         return exact
     count = None if line is None else len(line.rstrip("\n").split(","))
-    return next((c for c in (COLUMNS, COLUMNS_BEFORE_LATER_AXES) if len(c) == count), expected)
+    return next((c for c in LAYOUTS if len(c) == count), expected)
 
 
 def _other_version(path: Path) -> InputError:

@@ -21,12 +21,14 @@ from calsim.models import kinematics
 from calsim.models.dataset import Dataset
 from calsim.models.error_sets import length_mask
 from calsim.optim.identifiability import identifiable_error
-from calsim.optim.local import LevenbergMarquardt
+from calsim.optim.local import LevenbergMarquardt, identifiable_basis
+from calsim.optim.misfit import misfit_test, noise_statement
 from calsim.optim.metrics import error_stats, position_errors
 from calsim.optim.problem import Problem
 from calsim.optim.idmodels import DEFAULT_MODEL
 from calsim.optim.registry import get_method
 from calsim.optim.result import StopReason
+from calsim.optim.robust import inliers
 from calsim.optim.uncertainty import parameter_uncertainty
 from calsim.sim.compliance import Compliance
 from calsim.sim.joint_effects import JointEffects
@@ -137,8 +139,11 @@ def _measure_and_identify(run: Run) -> dict:
     if world.is_dh_only and model == DEFAULT_MODEL:
         truth = world.dh_errors.reshape(-1)
         param = identifiable_error(result.x, truth, problem.jacobian(np.zeros(problem.n_params)), length_mask(robot.n_joints))
+    misfit = _misfit(problem, result, ident)
     return {
         "status": result.status,
+        "misfit_sigma_ratio": misfit.sigma_ratio,
+        "misfit_p_value": misfit.p_value,
         "fitness_mm": result.fun,
         "rms_mm": ident_stats["rms_mm"],
         "val_mean_mm": val["mean_mm"],
@@ -153,6 +158,17 @@ def _measure_and_identify(run: Run) -> dict:
         "nit": result.nit,
         "identify_wall_s": result.wall_s,
     }
+
+
+def _misfit(problem: Problem, result, ident: Dataset):
+    """The misfit test of the run's fit against its noise model (optim/misfit.py); untested for noise-free data."""
+    statement, _ = noise_statement(ident)
+    fitted = inliers(problem, result)
+    if statement is not None and fitted is not problem:
+        keep = np.ones(problem.n_poses, bool)
+        keep[result.robust["discounted"]] = False
+        statement = statement.subset(keep)
+    return misfit_test(fitted, result.x, identifiable_basis(fitted), statement, robust=fitted is not problem)
 
 
 def predicted_floor_mm(run: Run, sigma_mm: float) -> float | None:
