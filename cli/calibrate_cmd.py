@@ -336,7 +336,7 @@ def models_cmd(
     units: Annotated[str, typer.Option(help="--select: unit of the CSV's position columns, mm or m.")] = "mm",
 ) -> None:
     """List the identification models (combine a geometric one with +compliance); --select DATA ranks them on data."""
-    from calsim.optim.idmodels import MODELS, MODIFIERS
+    from calsim.optim.idmodels import MODELS, MODIFIERS, get_model
 
     if select is not None:
         _select_models(select, robot, ridge, cv, noise_mm, seed, units)
@@ -349,7 +349,8 @@ def models_cmd(
             count = "-"  # does not apply to this robot (e.g. dh-hayati without parallel axes)
         typer.echo(f"{entry.name:16s} {count:>4s}  {entry.summary}")
     for name, summary in MODIFIERS.items():
-        typer.echo(f"{'+' + name:16s} {'+' + str(arm.n_joints):>4s}  {summary}")
+        extra = get_model(f"{DEFAULT_MODEL}+{name}").build(arm).n_params - arm.n_params if arm.has_masses or name != "compliance" else arm.n_joints
+        typer.echo(f"{'+' + name:16s} {'+' + str(extra):>4s}  {summary}")
 
 
 def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, units) -> None:

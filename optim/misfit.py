@@ -271,7 +271,7 @@ def suggest_models(model_name: str) -> str:
     """What to try after a flagged fit of ``model_name``: automatic selection, then the richer models."""
     geometric, _, modifier = model_name.partition("+")
     richer = {"dh": ["dh-hayati", "joint-frames"], "dh-hayati": ["joint-frames"], "joint-frames": []}.get(geometric, [])
-    options = [*richer, *([] if modifier else [f"{geometric}+compliance"])]
+    options = [*richer, *([] if modifier else [f"{geometric}+compliance", f"{geometric}+gravity"])]
     return "--model auto" + (f" (cross-validated choice), or --model {' / '.join(options)}" if options else "")
 
 

@@ -41,7 +41,7 @@ from calsim.models.dataset import Dataset
 from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
-from .idmodels import COMPLIANCE, MODELS, get_model
+from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model
 from .local import LevenbergMarquardt, identifiable_basis
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
@@ -85,7 +85,7 @@ def parse_folds(text) -> int | None:
 
 
 def candidate_names(robot: Robot) -> list[str]:
-    """Registered models that apply to ``robot``, simplest first, each followed by +compliance when the robot has masses."""
+    """Registered models that apply to ``robot``, simplest first, each followed by +compliance (when the robot has masses) and +gravity."""
     names = []
     for name, entry in MODELS.items():
         try:
@@ -95,6 +95,7 @@ def candidate_names(robot: Robot) -> list[str]:
         names.append(name)
         if robot.has_masses:
             names.append(f"{name}+{COMPLIANCE}")
+        names.append(f"{name}+{GRAVITY}")
     return names
 
 

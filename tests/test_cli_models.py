@@ -75,7 +75,7 @@ def _bare_kr10(tmp_path):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (lambda t: ["--model", "dh+gravity"], "unknown model"),
+        (lambda t: ["--model", "dh+stiffness"], "unknown model"),
         (lambda t: ["--model", "dh+compliance", "--robot", _bare_kr10(t)], "has no masses"),
         (lambda t: ["--model", "dh-hayati", "--robot", _kr10_twisted(t)], "no nominally parallel"),
         (lambda t: ["--robot", _robot_file(t, "favourite = 1\n" + load_robot("kr10-paper").to_toml())], "unknown key"),

@@ -139,3 +139,34 @@ def test_gravity_torque_is_the_gradient_of_the_potential_energy(convention):
     numeric = np.array([[(potential(row + e) - potential(row - e)) / 2e-6 for e in np.eye(6) * 1e-6] for row in q])
     ours = gravity_torque(robot, masses, q)
     np.testing.assert_allclose(ours, numeric, atol=1e-6 * np.abs(numeric).max())
+
+
+@pytest.mark.slow
+def test_lumped_gravity_holds_the_sag_of_wrong_masses_without_a_mass_model():
+    """+gravity (optim/idmodels/gravity.py) against MuJoCo's sag: link masses 0.7-1.3x the robot file's, payload
+    centre 30 mm off. Noise-free, the lumped model leaves only the second-order sag (< 1 um held out) where
+    +compliance with the robot file's masses leaves micrometres and no compliance term a third of a millimetre."""
+    from dataclasses import replace
+
+    from calsim.models.error_sets import make_world
+    from calsim.optim.local import LevenbergMarquardt
+    from calsim.sim.campaign import simulate
+    from calsim.sim.compliance import KR10
+    from calsim.sim.joint_effects import JointEffects
+    from calsim.sim.noise import IsotropicNoise
+
+    robot = load_robot("kr10-paper")
+    nominal_com = (0.0, 0.0, 100.0)
+    masses = tuple(m * f for m, f in zip(KR10.link_mass_kg, (1.3, 0.7, 1.25, 0.8, 1.3, 0.7)))
+    effects = JointEffects(compliance=replace(KR10, link_mass_kg=masses, payload_com_mm=(21.2, -21.2, 100.0)))  # 30 mm off
+    world = make_world("realistic", robot, seed=0)
+    data = simulate(world, n_poses=60, noise=IsotropicNoise(0.0), seed=0, effects=effects)
+    held = simulate(world, n_poses=40, noise=IsotropicNoise(0.0), seed=99, effects=effects)
+    held_out = {}
+    for name in ("joint-frames", "joint-frames+compliance", "joint-frames+gravity"):
+        problem = Problem.from_dataset(robot, data, model=build_model(name, robot, payload_kg=10.0, payload_com_mm=nominal_com))
+        fit = LevenbergMarquardt().solve(problem)
+        held_out[name] = problem.for_dataset(held).position_errors(fit.x).mean()
+        if name.endswith("gravity"):
+            assert int(fit.identified.sum()) == 53  # 25 geometric + 28 lumped gravity combinations on the KR10
+    assert held_out["joint-frames+gravity"] < 1e-3 < held_out["joint-frames+compliance"] < 0.1 < held_out["joint-frames"]

@@ -13,7 +13,7 @@ from calsim.optim.idmodels import MODELS, build_model, get_model
 from calsim.optim.problem import Problem, default_bounds
 from calsim.optim.registry import METHODS as METHODS_REGISTRY
 
-ALL = [name + suffix for name in MODELS for suffix in ("", "+compliance")]
+ALL = [name + suffix for name in MODELS for suffix in ("", "+compliance", "+gravity")]
 PRESETS = ("kr10-paper", "kr10r1420")
 
 
@@ -183,9 +183,10 @@ def test_pose_selection_runs_on_every_model():
     q = _random_q(robot, 120, np.random.default_rng(7))
     for name in ALL:
         model = build_model(name, robot, payload_kg=10.0)
-        chosen = select_poses(model.jacobian(np.zeros(model.n_params), q), model.names, model.length_mask, 15)
         rank = analyse_model(model, q).rank
-        assert chosen.rank == rank and chosen.set_rank == rank  # 15 chosen poses identify all the pool can
+        k = max(15, -(-rank // 3))  # +gravity identifies more than 15 poses' 45 equations can hold
+        chosen = select_poses(model.jacobian(np.zeros(model.n_params), q), model.names, model.length_mask, k)
+        assert chosen.rank == rank and chosen.set_rank == rank  # k chosen poses identify all the pool can
 
 
 def _small(identifier):

@@ -1,7 +1,8 @@
-"""The one table of identification models: name -> geometric model, plus the ``+compliance`` option.
+"""The one table of identification models: name -> geometric model, plus the ``+compliance`` / ``+gravity`` options.
 
-A model name is ``<geometric>[+compliance]``: ``dh`` (default; the seed's 24 DH errors),
-``dh-hayati``, ``joint-frames``, each optionally ``+compliance``. The CLI, studies and tests read
+A model name is ``<geometric>[+compliance|+gravity]``: ``dh`` (default; the seed's 24 DH errors),
+``dh-hayati``, ``joint-frames``, each optionally ``+compliance`` (assumed masses) or ``+gravity``
+(lumped compliance x mass moments, no masses; gravity.py). The CLI, studies and tests read
 MODELS; ``get_model`` parses and checks a name, ``build_model`` makes the model for a robot (and a
 dataset's sidecar, which may name the payload). Every model offers the interface of
 optim/idmodels/base.py; docs/models.md describes each.
@@ -18,10 +19,12 @@ from calsim.models.robot import Robot
 from .base import ModelBase
 from .compliance import CompliantModel, assumed_masses, compliant_model
 from .dh import DHModel, HayatiModel, hayati_model, parallel_links
+from .gravity import GravityModel, gravity_model
 from .joint_frames import JointFramesModel
 
 DEFAULT_MODEL = "dh"
 COMPLIANCE = "compliance"
+GRAVITY = "gravity"
 
 
 @dataclass(frozen=True)
@@ -37,23 +40,29 @@ _ENTRIES = [
     ModelEntry("joint-frames", JointFramesModel, "6-D placement error of the base and each DH frame, 6(J+1), reduced by QR"),
 ]
 MODELS: dict[str, ModelEntry] = {e.name: e for e in _ENTRIES}
-MODIFIERS = {COMPLIANCE: "gravity-driven joint compliance, one c (urad per N m) per joint; needs masses in the robot file"}
+MODIFIERS = {
+    COMPLIANCE: "gravity-driven joint compliance, one c (urad per N m) per joint; needs masses in the robot file",
+    GRAVITY: "lumped gravity compliance: compliance x link mass-moment products, 4J(J+1)/2, no masses needed (identifiable basis by QR)",
+}
 
 
 @dataclass(frozen=True)
 class ModelSpec:
-    """A parsed model name: a geometric entry and whether compliance is added."""
+    """A parsed model name: a geometric entry and whether compliance (assumed masses) or lumped gravity compliance is added."""
 
     geometric: ModelEntry
     compliance: bool = False
+    gravity: bool = False
 
     @property
     def name(self) -> str:
-        return self.geometric.name + (f"+{COMPLIANCE}" if self.compliance else "")
+        return self.geometric.name + (f"+{COMPLIANCE}" if self.compliance else "") + (f"+{GRAVITY}" if self.gravity else "")
 
     def build(self, robot: Robot, *, meta: dict | None = None, payload_kg=None, payload_com_mm=None, mass_scale: float = 1.0, compliance_joints=None) -> ModelBase:
         """The model for ``robot``; the compliance part's assumed masses as ``assumed_masses`` says."""
         geometric = self.geometric.build(robot)
+        if self.gravity:
+            return gravity_model(geometric)
         if not self.compliance:
             return geometric
         masses = assumed_masses(robot, meta, payload_kg=payload_kg, payload_com_mm=payload_com_mm, mass_scale=mass_scale)
@@ -61,13 +70,13 @@ class ModelSpec:
 
 
 def get_model(name: str) -> ModelSpec:
-    """Parse ``<geometric>[+compliance]``; an unknown name is an InputError listing the choices."""
+    """Parse ``<geometric>[+compliance|+gravity]``; an unknown name is an InputError listing the choices."""
     text = str(name).strip().lower()
     base, plus, modifier = text.partition("+")
-    if base not in MODELS or (plus and modifier != COMPLIANCE):
-        choices = ", ".join(list(MODELS) + [f"{m}+{COMPLIANCE}" for m in MODELS])
+    if base not in MODELS or (plus and modifier not in MODIFIERS):
+        choices = ", ".join(list(MODELS) + [f"{m}+{mod}" for mod in MODIFIERS for m in MODELS])
         raise InputError(f"unknown model {name!r}; choose from {choices}")
-    return ModelSpec(MODELS[base], bool(plus))
+    return ModelSpec(MODELS[base], modifier == COMPLIANCE, modifier == GRAVITY)
 
 
 def build_model(name: str, robot: Robot, **options) -> ModelBase:
@@ -76,7 +85,7 @@ def build_model(name: str, robot: Robot, **options) -> ModelBase:
 
 
 __all__ = [
-    "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "HayatiModel", "JointFramesModel", "MODELS", "MODIFIERS",
+    "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "JointFramesModel", "MODELS", "MODIFIERS",
     "ModelBase", "ModelEntry", "ModelSpec", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
     "parallel_links",
 ]
