@@ -140,3 +140,16 @@ def test_bad_selection_options_are_one_line_errors(cli, tmp_path, args, message)
     res = cli("calibrate", data, *args, "--out", tmp_path / "r.json")
     assert res.code == 2 and res.err.startswith("calsim: error:") and message in res.err and len(res.err.strip().splitlines()) == 1
     assert not (tmp_path / "r.json").exists()
+
+
+def test_run_model_auto_fits_the_winner_of_its_own_identification_data(cli, tmp_path):
+    folder = tmp_path / "run"
+    res = cli("run", "--out", folder, "--model", "auto", "--errors", "realistic", "--poses", 40, "--validation-poses", 30,
+              "--noise-mm", 0.01, "--no-record", "--quiet")
+    assert res.code == 0, res.err
+    doc = json.loads((folder / "result.json").read_text())
+    rows = {r["model"]: r for r in doc["model_selection"]["table"]}
+    assert doc["model"] == doc["model_selection"]["winner"] and doc["method"] == "lm"
+    assert doc["model"].startswith("joint-frames")  # a realistic world has base and flange placements no DH model holds
+    assert rows[doc["model"]]["cv_rms_mm"] < rows["dh"]["cv_rms_mm"] / 3
+    assert doc["misfit"]["p_value"] > 0.01 and rows["dh"]["misfit_p_value"] < 0.01
