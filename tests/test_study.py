@@ -84,6 +84,15 @@ def test_small_study_holds_exactly_its_runs(reference):
     assert len({r.method_seed for r in rows}) == 24
 
 
+def test_each_run_carries_its_misfit_test(reference):
+    header = (reference / "results.csv").read_text().splitlines()[0].split(",")
+    assert "misfit_sigma_ratio" in header and "misfit_p_value" in header
+    rows = read_results(reference)
+    assert all(r.misfit_p_value is None and r.misfit_sigma_ratio is None for r in rows if r.noise == 0.0)  # noise-free: no test
+    noisy = [r for r in rows if r.noise == 0.02 and r.method == "lm"]
+    assert noisy and all(0 < r.misfit_p_value <= 1 and 0.5 < r.misfit_sigma_ratio < 1.6 for r in noisy)  # table2: the dh model holds it
+
+
 def test_killed_study_resumes_to_the_same_results(reference, tmp_path):
     folder = tmp_path / "killed"
     killed = run_in_subprocess(["study", *SMALL, "--out", folder, "--quiet"], "torn-kill-after:7", tmp_path)
