@@ -153,3 +153,26 @@ def test_false_alarm_rate_is_the_nominal_level(noise):
     assert alarms <= 7  # Binomial(200, 0.01): P(>= 8) ~ 1e-3
     assert 0.43 < p.mean() < 0.57  # uniform: mean 0.5, sd of the mean 0.02
     assert 0.06 < np.mean(p < 0.1) < 0.15
+
+
+def test_a_per_row_sigma_column_weights_the_test():
+    """The named-column CSV's per-row sigma (``dataset.sigma_mm``, mm per axis): heteroscedastic noise tested row by row."""
+    from dataclasses import dataclass
+
+    from calsim.models.dataset import Dataset
+
+    @dataclass(frozen=True)
+    class WithSigma(Dataset):  # what a dataset read with a sigma column offers
+        sigma_mm: np.ndarray | None = None
+
+    world = make_world("table2", ROBOT, seed=0)
+    clean = simulate(world, n_poses=60, noise=IsotropicNoise(0.0), seed=7)
+    sigma = np.where(np.arange(60) % 2 == 0, 0.005, 0.05)  # two instruments, 10x apart
+    noisy = clean.points_mm + sigma[:, None] * np.random.default_rng(3).standard_normal((60, 3))
+    data = WithSigma(clean.q_deg, noisy, {}, sigma)
+    m = calibrate(ROBOT, data, method="lm").document["misfit"]
+    assert m["noise_source"] == "per-row sigma column" and m["p_value"] > 0.01 and 0.7 < m["sigma_ratio"] < 1.3
+    flat = calibrate(ROBOT, data, method="lm", noise_mm=0.005).document["misfit"]  # the small sigma for every row: misfit
+    assert flat["p_value"] < 1e-6
+    with pytest.raises(InputError, match="sigma column"):
+        calibrate(ROBOT, WithSigma(clean.q_deg, noisy, {}, np.where(sigma > 0.01, 0.0, sigma)), method="lm")
