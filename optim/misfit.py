@@ -293,7 +293,7 @@ def format_misfit(doc: dict) -> str:
         return ""
     if not m["tested"]:
         return "misfit test: not run (" + "; ".join(m["notes"]) + ")"
-    verdict = "the model does NOT explain the data" if m["p_value"] < m["threshold"] else "consistent with the stated noise"
+    verdict = "the model does NOT explain the data" if m["p_value"] < m["threshold"] else "the model is consistent with the stated noise"
     lines = [
         f"misfit test: residual {m['sigma_ratio']:.3g}x the stated noise ({m['noise_source']}, sigma {m['stated_sigma_mm']:.3g} mm), "
         f"p = {m['p_value']:.3g} on {m['dof']} dof: {verdict}"
@@ -304,7 +304,7 @@ def format_misfit(doc: dict) -> str:
     if hat and stated and hat.get("truth", {}).get("mean_mm") is not None and stated.get("truth", {}).get("mean_mm") is not None:
         lines.append(
             f"predicted held-out mean error (truth): {stated['truth']['mean_mm']:.4g} mm at the stated sigma, "
-            f"{hat['truth']['mean_mm']:.4g} mm at sigma-hat (estimated from the residuals, which a misfit inflates)"
+            f"{hat['truth']['mean_mm']:.4g} mm at sigma-hat (estimated from the residuals, which a misfit or an unconverged fit inflates)"
         )
     elif hat and stated and hat.get("mean_mm") is not None and stated.get("mean_mm") is not None:
         lines.append(
