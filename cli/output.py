@@ -21,6 +21,7 @@ from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import Calibration, calibrate, prepare
 from calsim.optim.problem import Problem
 from calsim.optim.registry import check_method_budget, get_method
+from calsim.optim.misfit import format_misfit
 from calsim.optim.uncertainty import format_summary
 
 from .tables import emit
@@ -69,12 +70,15 @@ def calibrate_and_record(
     fix=None,
     free=None,
     notes=(),
+    noise_mm: float | None = None,
+    ridge: float = 0.0,
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
     ``model``: an identification model's name or a built model (optim/idmodels); ``fix`` / ``free``:
     parameter-name patterns (optim/selection.py). ``notes``: warnings of the reading (ignored
-    columns), printed with the calibration's.
+    columns), printed with the calibration's. ``noise_mm``: the stated measurement sigma for the
+    misfit test (optim/misfit.py); ``ridge``: lambda of a ridge towards nominal (optim/model_selection.py).
 
     The data are checked before the recording opens, so bad input leaves no recording behind; the
     inputs are logged before identification, so an interrupted run leaves a recording of them.
@@ -96,7 +100,7 @@ def calibrate_and_record(
             cal = calibrate(
                 robot, dataset, method=method, seed=seed, validation=validation, estimate=estimate, bounds=bounds,
                 callback=lambda i, best: bar.update(task, completed=i, best=best), extra=extra, model=model, budget=budget,
-                prepared=prepared, fix=fix, free=free,
+                prepared=prepared, fix=fix, free=free, noise_mm=noise_mm, ridge=ridge,
             )
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")
@@ -219,6 +223,9 @@ def print_summary(robot, dataset, doc, validation, title, out=None, problem=None
     uncertainty = format_summary(doc)
     if uncertainty:
         con.print(uncertainty, markup=False, highlight=False, soft_wrap=True)  # intervals print as [lo, hi]: not rich markup
+    misfit = format_misfit(doc)
+    if misfit:
+        con.print(misfit, markup=False, highlight=False, soft_wrap=True)
     if "validation" in doc and "truth" in doc["validation"]:
         t = doc["validation"]["truth"]
         con.print(f"validation against the true positions (no measurement noise): mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm", soft_wrap=True)
