@@ -175,7 +175,7 @@ def calibrate(
     return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
 
 
-def misfit_entries(doc, problem, fit, result, uncertainty, statement, noise_note, dataset, validation) -> list[str]:
+def misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation) -> list[str]:
     """Add the misfit test (``misfit``) and the stated-sigma prediction to ``doc``; its warning, if any."""
     robust = fitted is not problem
     if statement is not None and robust:

@@ -291,7 +291,10 @@ def select(
         raise refused[0]
     scored = [r for r in rows if r.cv_rms_mm is not None]
     if not scored:
-        smallest = min(rows, key=lambda r: r.identifiable)
+        sized = [r for r in rows if r.identifiable > 0]  # rows refused outright have no identifiable count
+        if not sized:
+            raise refused[0]
+        smallest = min(sized, key=lambda r: r.identifiable)
         need = minimum_poses(folds, smallest.identifiable, k)
         how = "leave-one-out" if folds is None else f"{folds}-fold"
         raise InputError(

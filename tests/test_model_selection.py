@@ -102,7 +102,7 @@ def test_too_few_poses_for_the_folds_is_refused_with_the_minimum():
     with pytest.raises(InputError, match="needs at least 5 poses"):
         select(ROBOT, _data(TABLE2, n=4), folds=5, ridge=None)
     with pytest.raises(InputError, match=r"needs at least \d+ poses"):
-        select(ROBOT, _data(TABLE2, n=9), folds=2, ridge=None)  # training folds of 4 poses: 12 equations < 19
+        select(ROBOT, _data(TABLE2, n=3), folds=2, ridge=None)  # training folds of 1-2 poses: at most 6 equations, offsets has 5
 
 
 def test_cli_model_auto_records_the_table_and_fits_the_winner(cli, tmp_path):
