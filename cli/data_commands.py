@@ -91,6 +91,7 @@ def simulate(
     payload_kg: Annotated[Optional[float], typer.Option(help="With --compliance: payload on the flange, kg (default: the preset's, kr10 10 kg).")] = None,
     encoder_step_deg: Annotated[float, typer.Option(help="Encoder resolution of the recorded joint angles, deg (0: exact).")] = 0.0,
     backlash_deg: Annotated[float, typer.Option(help="Dead band of every joint's transmission, deg (0: none).")] = 0.0,
+    gear_error: Annotated[Optional[str], typer.Option(help=options.GEAR_HELP)] = None,
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     options.check_ranges(locals())
@@ -105,7 +106,7 @@ def simulate(
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
-    effects = _joint_effects(arm, compliance, payload_kg, encoder_step_deg, backlash_deg)
+    effects = _joint_effects(arm, compliance, payload_kg, encoder_step_deg, backlash_deg, gear_error)
     noise = options.noise_model(noise_model, noise_mm)
     placement = TrackerPlacement()
     if tracker_pos is not None:
@@ -125,7 +126,7 @@ def simulate(
     typer.echo(f"wrote {dataset.n_poses} poses" + (f" x {dataset.n_targets} targets" if dataset.n_targets > 1 else "") + f" to {out} (+ {out.with_suffix('.json').name})")
 
 
-def _joint_effects(arm, compliance: str, payload_kg: float | None, encoder_step_deg: float, backlash_deg: float):
+def _joint_effects(arm, compliance: str, payload_kg: float | None, encoder_step_deg: float, backlash_deg: float, gear_error: str | None = None):
     """The non-geometric effects ``simulate`` measures with (sim/joint_effects.py), as a study's axes give them."""
     from calsim.sim.compliance import PRESETS
     from calsim.sim.joint_effects import JointEffects
@@ -141,7 +142,8 @@ def _joint_effects(arm, compliance: str, payload_kg: float | None, encoder_step_
             spring = spring.with_payload(payload_kg)
     elif payload_kg is not None:
         raise InputError("--payload-kg loads a compliant arm: give --compliance too (e.g. --compliance kr10)")
-    return JointEffects(encoder_step_deg, backlash_deg, spring)
+    gear = options.gear_effects(gear_error, arm.n_joints)
+    return JointEffects(encoder_step_deg, backlash_deg, spring, gear.gear_error if gear is not None else None)
 
 
 @app.command("export-mjcf")

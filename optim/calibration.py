@@ -29,6 +29,7 @@ from .identifiability import IdentifiabilityReport
 from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
 from .registry import DEFAULT_METHOD, get_method
+from .misfit import held_out_at_stated, misfit_test, noise_statement, stated_uncertainty, suggest_models
 from .report import check_dataset, result_document
 from .result import Result
 from .robust import inliers
@@ -110,6 +111,8 @@ def calibrate(
     prepared: tuple | None = None,
     fix=None,
     free=None,
+    noise_mm: float | None = None,
+    ridge: float = 0.0,
 ) -> Calibration:
     """Identify the errors of ``robot`` from ``dataset`` with a registered ``method``.
 
@@ -125,13 +128,25 @@ def calibrate(
     the parameters held at nominal / searched (optim/selection.py); frame blocks stay free.
     ``prepared``: what ``prepare`` returned for these inputs, when the caller has checked them already
     (the command line does, before it opens a recording), so the checks do not run twice.
+    ``noise_mm``: the measurement noise sigma per axis the user states (mm, > 0), for the misfit
+    test (optim/misfit.py); default the dataset's sigma column, else its sidecar's noise.
+    ``ridge``: lambda >= 0 of a ridge towards the nominal model (optim/model_selection.py; method
+    ``lm`` only); 0, the default, is plain least squares.
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
+    statement, noise_note = noise_statement(dataset, noise_mm)  # a bad stated sigma: fail before any work
     if prepared is None:
         prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model, fix=fix, free=free)
     problem, report, warnings = prepared
-    result = identify(problem, method, seed, callback, budget)
+    if ridge:
+        if not (np.isfinite(ridge) and ridge > 0) or get_method(method).name != "lm":
+            raise InputError(f"a ridge (here {ridge!r}) needs --method lm and a finite lambda > 0")
+        from .model_selection import RidgeLeastSquares
+
+        result = RidgeLeastSquares(float(ridge)).solve(problem, callback=callback, method=method)
+    else:
+        result = identify(problem, method, seed, callback, budget)
     if not (np.isfinite(result.fun) and np.all(np.isfinite(result.x))):
         raise InputError(f"{method} ended with non-finite values (fitness {result.fun}); the data are outside any range it can fit")
     warnings = [*warnings, *bounds_warning(problem, result, method)]
@@ -150,6 +165,7 @@ def calibrate(
     if not implausible and polish is not None:  # a swarm cannot leave its box; its least-squares polish can
         implausible = plausibility_warnings(problem, x_cov, doc["identified"], " at the least-squares optimum near the answer")
     warnings += implausible
+    warnings += misfit_entries(doc, problem, fit, result, uncertainty, statement, noise_note, dataset, validation)
     if warnings:
         doc["warnings"] = list(warnings)  # as printed by the command line (absent when there are none)
     if polish is not None:
@@ -157,6 +173,29 @@ def calibrate(
         if "validation" in doc:  # what the covariance predicts belongs to the polish, not to the method's answer
             doc["validation"]["predicted"]["at"] = "the least-squares optimum (uncertainty.evaluated_at), not the method's answer"
     return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
+
+
+def misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation) -> list[str]:
+    """Add the misfit test (``misfit``) and the stated-sigma prediction to ``doc``; its warning, if any."""
+    robust = fitted is not problem
+    if statement is not None and robust:
+        keep = np.ones(problem.n_poses, bool)
+        keep[result.robust["discounted"]] = False
+        statement = statement.subset(keep)
+    misfit = misfit_test(
+        fitted, result.x, uncertainty.basis, statement, note=noise_note if statement is None else "",
+        suggestion=suggest_models(problem.model.name), meta=dataset.meta, robust=robust,
+    )
+    doc["misfit"] = misfit.to_dict()
+    if statement is not None and validation is not None and "validation" in doc:
+        at_stated = stated_uncertainty(uncertainty, fitted, statement)
+        if at_stated is not None:
+            doc["validation"]["predicted"]["parameter_sigma"] = "sigma-hat: estimated from the identification residuals"
+            doc["validation"]["predicted_at_stated_sigma"] = {
+                **held_out_at_stated(problem, result.x, validation, at_stated),
+                "parameter_sigma": f"stated: {statement.source}",
+            }
+    return [misfit.warning] if misfit.warning else []
 
 
 def bounds_warning(problem: Problem, result: Result, method: str) -> list[str]:
