@@ -99,13 +99,13 @@ def calibrate(
     arm = options.robot_for_dataset(robot, tool_offset, dataset, data, "dh" if targets is not None else tool_frame)  # --targets took the frame
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
     if spec is not None:
-        check_export_formats(spec.name, export_urdf)  # before any work; --model auto: once chosen
+        check_export_formats(spec.name, export_urdf, export_mjcf)  # before any work; --model auto: once chosen
     joints = _joint_list(compliance_joints)
     spec, ridge_value, chosen = _choose_model(
         arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, quiet=quiet, estimate=blocks,
         model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
     )
-    check_export_formats(spec.name, export_urdf)
+    check_export_formats(spec.name, export_urdf, export_mjcf)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     held_out = read_dataset(validate, robot=arm, columns=columns, targets_mm=dataset.targets_mm[: dataset.n_targets] if targets else None) if validate is not None else None  # the same mapping
     if held_out is not None:
@@ -271,7 +271,7 @@ def execute_run(
     if targets is not None and tool_offset is not None:
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
     if spec is not None:
-        check_export_formats(spec.name, export_urdf)
+        check_export_formats(spec.name, export_urdf, export_mjcf)
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
     offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
     world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
@@ -284,7 +284,7 @@ def execute_run(
         arm, ident, spec, auto, ridge_choice, folds, seed=seed, noise_mm=None, quiet=quiet or not echo, estimate=(),
         model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
     )
-    check_export_formats(spec.name, export_urdf)  # --model auto: once chosen
+    check_export_formats(spec.name, export_urdf, export_mjcf)  # --model auto: once chosen
     ident_model = spec.build(arm, meta=ident.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
     problem = Problem.from_dataset(arm, ident, model=ident_model, fix=fix, free=free)
     check_dataset(problem, ident)  # reject before anything is written

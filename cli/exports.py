@@ -34,10 +34,13 @@ def exportable(doc_or_model: dict | str) -> bool:
     return True
 
 
-def check_export_formats(model_name: str, urdf) -> None:
-    """A compliance term URDF cannot express is refused before any work (one line, never dropped)."""
+def check_export_formats(model_name: str, urdf, mjcf=None) -> None:
+    """A sag term a format cannot express is refused before any work (one line, never dropped)."""
     if urdf is not None and model_name.endswith("+compliance"):
         raise InputError(f"--export-urdf: URDF cannot express the joint compliance of model {model_name!r}; use --export-mjcf (joint stiffness) or the calibrated.toml")
+    if model_name.endswith("+gravity") and (urdf is not None or mjcf is not None):
+        which = "--export-urdf" if urdf is not None else "--export-mjcf"
+        raise InputError(f"{which}: URDF and MJCF cannot express the lumped gravity sag of model {model_name!r} (no stiffness and masses behind it); it is in the calibrated.toml")
 
 
 def calibrated_arm_of(calibration):

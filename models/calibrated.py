@@ -6,6 +6,7 @@ docs/world.md):
 
     target(q) = B · E(b) · prod_i [ DH_i(nominal_i + ddh_i, q_link_i) · E(p_i) ] · [tool; 1]
     q_link = q - c ⊙ g(q)        (+compliance only; g from the *nominal* geometry and the assumed masses)
+    q_link = q - 1e-6 Phi(q) theta   (+gravity instead: lumped terms, Phi of optim/idmodels/gravity.py; TOML only)
 
 B: the robot's nominal base (``Robot.base``: DH frame 0 in the robot base frame, a URDF chain's
 base link; the identity for DH files without [base]); b: the placement of DH frame 0, B · E(b) in
@@ -28,6 +29,7 @@ hold goes in an optional ``[calibration]`` table, written only when needed:
     frame_placements = [[x_mm, y_mm, z_mm, rx_deg, ry_deg, rz_deg], ...]   # E(p_i), one per joint
     compliance_urad_per_nm = [c_1, ..., c_J]   # 0: rigid
     link_mass_kg = [...]; link_com_mm = [[...], ...]; payload_kg = ...; payload_com_mm = [...]
+    gravity_terms_urad = [...]                 # +gravity: lumped theta, q_link = q - 1e-6 Phi(q) theta (optim/idmodels/gravity.py)
     not_determined = ["dd3", ...]              # directions the data did not determine (held at nominal)
 
 Numbers are ``repr`` floats, so a file reads back to the same arm to rounding (1e-12 mm).
@@ -47,7 +49,7 @@ from .robot import Joint, Robot
 C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmodels/compliance.py
 _BLOCK_KEYS = (
     "model", "dh_errors", "base_placement", "registration", "gravity", "frame_placements", "compliance_urad_per_nm",
-    "link_mass_kg", "link_com_mm", "payload_kg", "payload_com_mm", "not_determined",
+    "link_mass_kg", "link_com_mm", "payload_kg", "payload_com_mm", "not_determined", "gravity_terms_urad",
 )
 
 
@@ -66,6 +68,7 @@ class CalibratedArm:
     name: str = ""
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction in the measurement frame (masses.py)
     registration: np.ndarray = None  # (6,) R: the robot base frame in the measurement frame (the --estimate base block); part of ``base``
+    gravity_terms_urad: np.ndarray | None = None  # (4J(J+1)/2,) a +gravity model's lumped theta (optim/idmodels/gravity.py), or None
 
     def __post_init__(self):
         j = self.nominal.n_joints
@@ -74,6 +77,8 @@ class CalibratedArm:
         set_(self, "base", _array(np.zeros(6) if self.base is None else self.base, (6,), "base"))
         set_(self, "placements", _array(np.zeros((j, 6)) if self.placements is None else self.placements, (j, 6), "placements"))
         set_(self, "registration", _array(np.zeros(6) if self.registration is None else self.registration, (6,), "registration"))
+        if self.gravity_terms_urad is not None:
+            set_(self, "gravity_terms_urad", _array(self.gravity_terms_urad, (2 * j * (j + 1),), "gravity_terms_urad"))
         if self.compliance_urad_per_nm is not None:
             set_(self, "compliance_urad_per_nm", _array(self.compliance_urad_per_nm, (j,), "compliance"))
             if self.masses is None:
@@ -90,9 +95,14 @@ class CalibratedArm:
         return self.compliance_urad_per_nm is not None and bool(np.any(self.compliance_urad_per_nm))
 
     @property
+    def has_lumped_gravity(self) -> bool:
+        """True for a +gravity model's sag q - 1e-6 Phi(q) theta (no mass model: TOML only)."""
+        return self.gravity_terms_urad is not None and bool(np.any(self.gravity_terms_urad))
+
+    @property
     def is_dh_table(self) -> bool:
-        """True when the arm is exactly its calibrated DH table (no base, placements or compliance)."""
-        return not (self.base.any() or self.placements.any() or self.has_compliance)
+        """True when the arm is exactly its calibrated DH table (no base, placements or sag term)."""
+        return not (self.base.any() or self.placements.any() or self.has_compliance or self.has_lumped_gravity)
 
     def world(self):
         """The geometric arm as a models.world.World (no compliance)."""
@@ -102,11 +112,15 @@ class CalibratedArm:
 
     def rigid(self) -> CalibratedArm:
         """The same geometry without the compliance term."""
-        return replace(self, compliance_urad_per_nm=None, model=self.model.split("+")[0])
+        return replace(self, compliance_urad_per_nm=None, gravity_terms_urad=None, model=self.model.split("+")[0])
 
     def link_angles(self, q_rad) -> np.ndarray:
         """(N, J) link-side angles q - c ⊙ g(q), rad (q itself for a rigid arm)."""
         q = np.atleast_2d(np.asarray(q_rad, dtype=float))
+        if self.has_lumped_gravity:  # here: the regressor lives with its model; it reads only the nominal robot
+            from calsim.optim.idmodels.gravity import G_UNIT, gravity_regressor
+
+            return q - G_UNIT * gravity_regressor(self.nominal, q) @ self.gravity_terms_urad
         if not self.has_compliance:
             return q
         from .masses import gravity_torque
@@ -150,6 +164,8 @@ class CalibratedArm:
         if self.compliance_urad_per_nm is not None:
             out["compliance_urad_per_nm"] = self.compliance_urad_per_nm.tolist()
             out["masses"] = self.masses.describe()
+        if self.gravity_terms_urad is not None:
+            out["gravity_terms_urad"] = self.gravity_terms_urad.tolist()
         return out
 
 
@@ -177,6 +193,7 @@ def arm_from_description(nominal: Robot, doc, where: str = "result.json") -> Cal
             None if "compliance_urad_per_nm" not in doc else np.asarray(doc["compliance_urad_per_nm"], float),
             masses, str(doc.get("model", "dh")), tuple(doc.get("not_determined", ())), str(doc.get("name", "")),
             np.asarray(doc.get("gravity", [0.0, 0.0, -1.0]), float), np.asarray(doc.get("registration", np.zeros(6)), float),
+            None if "gravity_terms_urad" not in doc else np.asarray(doc["gravity_terms_urad"], float),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: calibrated_arm is incomplete or malformed ({exc})") from None
@@ -249,6 +266,8 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
             f"payload_kg = {_num(m.payload_kg)}",
             f"payload_com_mm = {_vector(m.payload_com_mm)}",
         ]
+    if arm.gravity_terms_urad is not None:
+        lines.append(f"gravity_terms_urad = {_vector(arm.gravity_terms_urad)}")
     lines.append(f"not_determined = {json.dumps(list(arm.not_determined))}")
     return text + "\n".join(lines) + "\n"
 
@@ -293,6 +312,8 @@ def parse_block(table, rows: Robot, source: str) -> dict:
         out["link_com_mm"] = matrix("link_com_mm", (j, 3), None)
         out["payload_kg"] = float(matrix("payload_kg", (), 0.0))
         out["payload_com_mm"] = matrix("payload_com_mm", (3,), [0.0, 0.0, 0.0])
+    if "gravity_terms_urad" in table:
+        out["gravity_terms"] = matrix("gravity_terms_urad", (2 * j * (j + 1),), None)
     return out
 
 
@@ -314,7 +335,7 @@ def arm_of_robot(robot: Robot) -> CalibratedArm:
         masses = MassModel(tuple(block["link_mass_kg"].tolist()), tuple(tuple(c) for c in block["link_com_mm"].tolist()),
                            block["payload_kg"], tuple(block["payload_com_mm"].tolist()))
     return CalibratedArm(nominal, block["dh_errors"], block["base"], block["placements"], block.get("compliance"), masses,
-                         block["model"], block["not_determined"], robot.name, block["gravity"], block["registration"])
+                         block["model"], block["not_determined"], robot.name, block["gravity"], block["registration"], block.get("gravity_terms"))
 
 
 __all__ = ["ARM_FORMAT", "CalibratedArm", "arm_from_description", "arm_of_robot", "arm_toml", "calibrated_robot", "calibrated_toml", "parse_block"]

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from .calibrated import C_UNIT, CalibratedArm
+from .exceptions import InputError
 from .masses import GRAVITY
 from .mjcf import MM, build_spec, link_name
 from .transforms import placement
@@ -32,7 +33,11 @@ PAYLOAD_BODY = "payload"
 
 
 def arm_spec(arm: CalibratedArm) -> mujoco.MjSpec:
-    """MjSpec of the calibrated arm in the measurement frame, compliance included (module docstring)."""
+    """MjSpec of the calibrated arm in the measurement frame, compliance included (module docstring).
+
+    A +gravity model's lumped sag (no stiffness and masses behind it) is refused: it is in calibrated.toml."""
+    if arm.has_lumped_gravity:
+        raise InputError(f"MJCF cannot express the lumped gravity sag of model {arm.model!r} (no stiffness and masses behind it); it is in calibrated.toml")
     spec = build_spec(arm.world())
     spec.modelname = arm.name
     if arm.compliance_urad_per_nm is None:

@@ -92,6 +92,8 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
     """The calibrated arm as URDF (module docstring); joint limits are the nominal robot's ranges."""
     if arm.has_compliance:
         raise InputError(f"URDF cannot express the joint compliance of model {arm.model!r}; export it with --export-mjcf (joint stiffness) or calibrated.toml")
+    if arm.has_lumped_gravity:
+        raise InputError(f"URDF cannot express the lumped gravity sag of model {arm.model!r}; it is in calibrated.toml")
     robot = arm.nominal
     dh = robot.dh + arm.dh_errors
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints + 1)]

@@ -31,6 +31,7 @@ from calsim.models.calibrated import CalibratedArm
 from calsim.models.transforms import placement, rotation_angles
 
 from .identifiability import RANK_RTOL, _column_scales
+from .idmodels.gravity import GravityModel
 from .problem import Problem
 
 MAX_ITER = 30
@@ -100,11 +101,13 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
     if nominal.has_base and frames.n_extra:  # the world's b sits inside the nominal base B: B E(b) = outer B E(b_model)
         base = np.linalg.inv(nominal.base) @ outer @ nominal.base @ placement(terms["base"])
     base6 = np.concatenate([base[:3, 3], rotation_angles(base[:3, :3])])
-    compliance = masses = None
+    compliance = masses = lumped = None
     if hasattr(model, "compliance") and hasattr(model, "masses"):
         compliance, masses = model.compliance(problem.model_part(x)), model.masses
+    if isinstance(model, GravityModel):  # +gravity: its lumped theta, after the geometric part
+        lumped = problem.model_part(x)[model.n_geometric :]
     return CalibratedArm(nominal, terms["dh_errors"], base6, terms["placements"], compliance, masses, model.name,
-                         tuple(not_determined), name, gravity, registration)
+                         tuple(not_determined), name, gravity, registration, lumped)
 
 
 def exported_arm(calibration, *, minimum: bool = True) -> tuple[CalibratedArm, MinimumNorm | None]:

@@ -317,3 +317,35 @@ def test_a_compliant_prismatic_robot_exports_to_toml_exactly_and_keeps_its_slide
     model = mujoco.MjModel.from_xml_string(arm_xml(exported))
     np.testing.assert_allclose(model.jnt_stiffness, np.where(c > 0, 1e6 / np.where(c > 0, c, 1.0), 0.0), rtol=1e-12)
     np.testing.assert_allclose(_mjcf_points(arm_xml(exported.rigid()), q, arm), exported.rigid().positions(q), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("robot", ["kr10", "tiago"])
+def test_lumped_gravity_models_export_to_toml_exactly_and_are_refused_by_urdf_and_mjcf(robot):
+    arm, data = _data(compliance=robot == "kr10", robot=robot)
+    cal = calibrate(arm, data, method="lm", model="dh+gravity", estimate=("base", "tool"))
+    raw, _ = exported_arm(cal, minimum=False)
+    exported, kept = exported_arm(cal)
+    q = _held_out(arm, 6)
+    expected = cal.predict(arm.q_to_file(q))
+    np.testing.assert_allclose(raw.positions(q), expected, rtol=0, atol=1e-9)
+    assert kept.kept_mm < 1e-9 and exported.has_lumped_gravity
+    np.testing.assert_allclose(exported.positions(q), expected, rtol=0, atol=1e-6)
+    text = arm_toml(exported)
+    assert "gravity_terms_urad" in text
+    np.testing.assert_allclose(arm_of_robot(parse_robot(text)).positions(q), exported.positions(q), rtol=0, atol=1e-9)
+    if robot == "kr10":
+        assert np.abs(exported.rigid().positions(q) - expected).max() > 0.3  # the sag matters here
+    with pytest.raises(InputError, match="URDF cannot express the lumped gravity sag"):
+        arm_urdf(exported)
+    with pytest.raises(InputError, match="MJCF cannot express the lumped gravity sag"):
+        arm_xml(exported)
+
+
+def test_a_lumped_gravity_model_with_an_mjcf_export_is_refused_before_any_work(cli, tmp_path):
+    from calsim.models.dataset import write_dataset
+
+    arm, data = _data()
+    write_dataset(tmp_path / "m.csv", data)
+    res = cli("calibrate", tmp_path / "m.csv", "--model", "dh+gravity", "--method", "lm", "--out", tmp_path / "r.json", "--export-mjcf", tmp_path / "a.xml", "--quiet")
+    assert res.code == 2 and "lumped gravity sag" in res.err and len(res.err.strip().splitlines()) == 1
+    assert not (tmp_path / "r.json").exists() and not (tmp_path / "a.xml").exists()

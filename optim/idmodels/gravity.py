@@ -145,6 +145,10 @@ class GravityModel(ModelBase):
     def error_table(self, x):
         return self.geometric.error_table(self._geo(x))
 
+    def world_terms(self, x) -> dict:
+        """The geometric part's (the sag is the exported arm's ``gravity_terms_urad``, optim/exported.py)."""
+        return self.geometric.world_terms(self._geo(x))
+
     def describe(self) -> dict:
         out = super().describe()
         out["geometric"] = self.geometric.describe()
