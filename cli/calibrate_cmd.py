@@ -101,7 +101,7 @@ def calibrate(
     joints = _joint_list(compliance_joints)
     spec, ridge_value, chosen = _choose_model(
         arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, quiet=quiet, estimate=blocks,
-        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
+        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free,
     )
     if (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
@@ -147,19 +147,17 @@ def _selection_options(model: str, ridge: str | None, cv: str, method: str | Non
     return auto, choice, folds, method
 
 
-def _choose_model(arm, dataset, spec, auto, ridge_choice, folds, *, seed, noise_mm, quiet, estimate, model_options):
+def _choose_model(arm, dataset, spec, auto, ridge_choice, folds, *, seed, noise_mm, quiet, estimate, model_options, fix=None, free=None):
     """(model spec, ridge lambda, result.json entries): --model auto's winner or the named model, and the ridge to fit with."""
     if not auto and ridge_choice != "auto":
         return spec, float(ridge_choice or 0.0), ({"ridge": ridge_choice} if ridge_choice else {})
-    if estimate:
-        raise InputError("--model auto / --ridge auto cross-validate the model alone: leave out --estimate")
     from calsim.optim.idmodels import get_model
     from calsim.optim.misfit import noise_statement
     from calsim.optim.model_selection import select
 
     statement, _ = noise_statement(dataset, noise_mm)
     selection = select(arm, dataset, models=None if auto else [spec.name], folds=folds, ridge=ridge_choice,
-                       seed=seed, noise=statement, model_options=model_options)
+                       seed=seed, noise=statement, model_options=model_options, estimate=estimate, fix=fix, free=free)
     if not quiet:
         typer.echo("\n".join(selection.lines()))
     return get_model(selection.winner), float(selection.ridge), {"model_selection": selection.to_dict(), "ridge": selection.ridge}
@@ -281,7 +279,7 @@ def execute_run(
     held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets, effects=effects)
     spec, ridge_value, chosen = _choose_model(
         arm, ident, spec, auto, ridge_choice, folds, seed=seed, noise_mm=None, quiet=quiet or not echo, estimate=(),
-        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints},
+        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free,
     )
     if (export_mjcf or export_urdf) and not exportable(spec.name):
         raise InputError(f"--export-mjcf / --export-urdf write a DH robot; model {spec.name!r} is not one (its result is in result.json)")
@@ -354,13 +352,23 @@ def models_cmd(
     cv: CvOpt = "5",
     noise_mm: Annotated[Optional[float], typer.Option(help="--select: the measurement sigma per axis, mm, for the misfit column (default: sigma column, else sidecar).")] = None,
     seed: Annotated[int, typer.Option(help="--select: seed of the fold assignment.")] = 0,
-    units: Annotated[str, typer.Option(help="--select: unit of the CSV's position columns, mm or m.")] = "mm",
+    units: options.UnitsOpt = "mm",
+    tip_link: options.TipLinkOpt = None,
+    base_link: options.BaseLinkOpt = None,
+    joint_columns: options.JointColumnsOpt = None,
+    point_columns: options.PointColumnsOpt = None,
+    angle_units: options.AngleUnitsOpt = "deg",
+    sigma_column: options.SigmaColumnOpt = None,
+    estimate: Annotated[Optional[str], typer.Option(help="--select: frame blocks fitted with every model, e.g. base,tool (never regularised).")] = None,
+    fix: options.FixOpt = None,
+    free: options.FreeOpt = None,
 ) -> None:
     """List the identification models (combine a geometric one with +compliance); --select DATA ranks them on data."""
     from calsim.optim.idmodels import MODELS, MODIFIERS, get_model
 
     if select is not None:
-        _select_models(select, robot, ridge, cv, noise_mm, seed, units)
+        columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
+        _select_models(select, options.robot_choice(robot, tip_link, base_link), ridge, cv, noise_mm, seed, columns, estimate, fix, free)
         return
     arm = options.robot_with_tool(robot or DEFAULT_ROBOT, None)
     for entry in MODELS.values():
@@ -374,7 +382,7 @@ def models_cmd(
         typer.echo(f"{'+' + name:16s} {'+' + str(extra):>4s}  {summary}")
 
 
-def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, units) -> None:
+def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, columns, estimate, fix, free) -> None:
     """``calsim models --select DATA``: the --model auto table, nothing fitted beyond it, nothing written."""
     if noise_mm is not None:
         from calsim.optim.misfit import check_stated_sigma
@@ -386,11 +394,16 @@ def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, units) -> None:
 
     choice = parse_ridge(ridge)
     folds = parse_folds(cv)
-    check_units(units)
-    dataset = in_millimetres(read_dataset(data), units)
+    from calsim.optim.frames import parse_estimate
+
+    blocks = parse_estimate(estimate)
+    dataset = options.read_measurements(data, robot, columns)
     arm = options.robot_for_dataset(robot, None, dataset, data)
+    for note in options.column_warnings((data, dataset)):
+        typer.echo(f"calsim: warning: {note}", err=True)
     statement, _ = noise_statement(dataset, noise_mm)
-    selection = select_models(arm, dataset, folds=folds, ridge="auto" if ridge is None else choice, seed=seed, noise=statement)
+    selection = select_models(arm, dataset, folds=folds, ridge="auto" if ridge is None else choice, seed=seed, noise=statement,
+                              estimate=blocks, fix=fix, free=free)
     typer.echo("\n".join(selection.lines()))
     typer.echo(f"best: --model {selection.winner}" + (f" --ridge {selection.ridge:g}" if selection.ridge else "") + f" (cross-validation {selection.wall_s:.2f} s)")
 

@@ -42,6 +42,7 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model
+from .identifiability import analyse
 from .local import LevenbergMarquardt, identifiable_basis
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
@@ -117,11 +118,47 @@ class Linearised:
     scaled: np.ndarray  # (3n, L) J_B diag(1/s) at x_hat
     z_hat: np.ndarray  # (L,) s * x_hat on the basis
     scale: np.ndarray  # (L,) s_j, mm per unit of parameter j (RMS over the rows)
+    penalised: np.ndarray | None = None  # (L,) bool, False for frame-block columns (no ridge); None: all
 
 
-def linearise(problem: Problem, x_hat: np.ndarray, basis: np.ndarray, scale: np.ndarray) -> Linearised:
+def linearise(problem: Problem, x_hat: np.ndarray, basis: np.ndarray, scale: np.ndarray, penalised: np.ndarray | None = None) -> Linearised:
     jac = problem.jacobian(x_hat)[:, basis]
-    return Linearised(problem.residuals(x_hat), jac / scale, scale * x_hat[basis], scale)
+    pen = None if penalised is None or penalised[basis].all() else np.asarray(penalised, bool)[basis]
+    return Linearised(problem.residuals(x_hat), jac / scale, scale * x_hat[basis], scale, pen)
+
+
+def ridge_basis(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+    """(P,) bool basis and (P,) bool penalised: the identifiable parameters, frame blocks first.
+
+    Without frame blocks this is ``identifiable_basis``, every basis entry penalised. With
+    ``--estimate base,tool`` the registration is what the data fix first: the blocks' own
+    identifiable columns join the basis unpenalised (a ridge towards a prior registration would
+    pull the arm towards an arbitrary frame), and a model parameter joins it only for what the
+    blocks cannot explain (its column with the blocks' span projected out), so that a joint offset
+    that merely repeats the base (the torso's dd1 against base z) is not kept, penalised, in place
+    of the base parameter that carries it.
+    """
+    n_model = problem.model.n_params
+    if problem.n_params == n_model:
+        basis = identifiable_basis(problem)
+        return basis, basis.copy()
+    jac = problem.jacobian(np.zeros(problem.n_params)).reshape(-1, problem.n_params)
+    free = np.asarray(problem.free, bool)
+    block = free & (np.arange(problem.n_params) >= n_model)
+    model = free & ~block
+    lengths = np.asarray(problem.length_mask, bool)
+    names = list(problem.names)
+    basis = np.zeros(problem.n_params, bool)
+    cols = np.flatnonzero(block)
+    report = analyse(jac[:, cols], [names[i] for i in cols], lengths[cols])
+    basis[cols[report.mask]] = True
+    q, sv, _ = np.linalg.svd(jac[:, basis], full_matrices=False)
+    q = q[:, sv > RANK_RTOL * (sv[0] if sv.size else 1.0)]
+    cols = np.flatnonzero(model)
+    rest = jac[:, cols] - q @ (q.T @ jac[:, cols])  # what the frame blocks cannot explain
+    report = analyse(rest, [names[i] for i in cols], lengths[cols])
+    basis[cols[report.mask]] = True
+    return basis, basis & model
 
 
 def basis_scale(problem: Problem, basis: np.ndarray) -> np.ndarray:
@@ -131,8 +168,24 @@ def basis_scale(problem: Problem, basis: np.ndarray) -> np.ndarray:
     return np.where(s > 0, s, 1.0)
 
 
-def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray) -> np.ndarray:
-    """(R, L) w minimising |b + a w|^2 + mu |w|^2 for each mu (R,); mu 0: the pseudo-inverse solution."""
+def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray, penalised: np.ndarray | None = None) -> np.ndarray:
+    """(R, L) w minimising |b + a w|^2 + mu |w_pen|^2 for each mu (R,); mu 0: the pseudo-inverse solution.
+
+    ``penalised`` (L,) bool: the columns the ridge acts on (None: all). The others (frame blocks)
+    are eliminated exactly: with F their columns and P the projector off span(F), the penalised
+    part solves |P b + P A_pen w|^2 + mu |w|^2 and the free part is the least-squares rest.
+    """
+    if penalised is not None and not penalised.all():
+        free = a[:, ~penalised]
+        q, sv, _ = np.linalg.svd(free, full_matrices=False)
+        q = q[:, sv > RANK_RTOL * (sv[0] if sv.size else 1.0)]
+        a_pen = a[:, penalised]
+        w_pen = _solve(a_pen - q @ (q.T @ a_pen), b - q @ (q.T @ b), mus)  # (R, L_pen)
+        rest = b[None, :] + w_pen @ a_pen.T  # (R, rows)
+        w_free = -np.linalg.lstsq(free, rest.T, rcond=None)[0].T  # (R, L_free)
+        w = np.empty((len(mus), a.shape[1]))
+        w[:, penalised], w[:, ~penalised] = w_pen, w_free
+        return w
     u, s, vt = np.linalg.svd(a, full_matrices=False)
     ub = u.T @ b
     keep = s > RANK_RTOL * (s[0] if s.size else 1.0)
@@ -156,7 +209,7 @@ def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, rid
         test = row_fold == f
         train = ~test
         n_train = int(train.sum())
-        w = _solve(lin.scaled[train], b_all[train], ridges * n_train)  # (R, L)
+        w = _solve(lin.scaled[train], b_all[train], ridges * n_train, lin.penalised)  # (R, L)
         if n_train <= lin.scaled.shape[1]:
             determined &= ridges > 0
         err = b_all[test][None, :] + w @ lin.scaled[test].T  # (R, rows)
@@ -167,10 +220,16 @@ def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, rid
 
 def effective_dof(lin: Linearised, ridge: float) -> float:
     """sum s_i^2 / (s_i^2 + lambda n_rows) of the scaled Jacobian: L at lambda 0, falling as lambda grows."""
-    s = np.linalg.svd(lin.scaled, compute_uv=False)
+    a, fixed = lin.scaled, 0.0
+    if lin.penalised is not None:  # frame blocks count whole; the ridge acts on what they leave
+        free = a[:, ~lin.penalised]
+        q, sv, _ = np.linalg.svd(free, full_matrices=False)
+        q = q[:, sv > RANK_RTOL * (sv[0] if sv.size else 1.0)]
+        a, fixed = a[:, lin.penalised] - q @ (q.T @ a[:, lin.penalised]), float(q.shape[1])
+    s = np.linalg.svd(a, compute_uv=False)
     if ridge == 0:
-        return float(np.sum(s > RANK_RTOL * s[0])) if s.size else 0.0
-    return float(np.sum(s**2 / (s**2 + ridge * lin.scaled.shape[0])))
+        return fixed + (float(np.sum(s > RANK_RTOL * s[0])) if s.size else 0.0)
+    return fixed + float(np.sum(s**2 / (s**2 + ridge * a.shape[0])))
 
 
 @dataclass(frozen=True)
@@ -243,11 +302,14 @@ def minimum_poses(folds: int | None, rank: int, n_targets: int = 1) -> int:
 def select(
     robot: Robot, dataset: Dataset, *, models: list[str] | None = None, folds: int | None = DEFAULT_FOLDS, ridge="auto",
     seed: int = 0, noise: NoiseStatement | None = None, model_options: dict | None = None,
+    estimate: tuple[str, ...] = (), fix=None, free=None,
 ) -> Selection:
     """Rank ``models`` (default ``candidate_names(robot)``) on ``dataset``; ridge 'auto', None (0) or a lambda >= 0.
 
     Raises InputError when the data are too few for the folds (the message gives the minimum).
     ``model_options``: ModelSpec.build options (payload_kg, mass_scale, compliance_joints) for the compliance variants.
+    ``estimate``, ``fix``, ``free``: as for ``calibrate``; the frame blocks are fitted in every fold,
+    never regularised (``ridge_basis``).
     """
     start = time.perf_counter()
     names = candidate_names(robot) if models is None else list(models)
@@ -266,16 +328,21 @@ def select(
     for name in names:
         spec = get_model(name)
         model = spec.build(robot, meta=dataset.meta, **((model_options or {}) if spec.compliance else {}))
-        problem = Problem.from_dataset(robot, dataset, model=model)
+        try:
+            problem = Problem.from_dataset(robot, dataset, model=model, estimate=tuple(estimate), fix=fix, free=free)
+        except InputError as exc:  # e.g. a --fix pattern that names none of this model's parameters
+            refused.append(exc)
+            rows.append(Row(name, model.n_params, 0, None, None, None, math.nan, None, None, str(exc)))
+            continue
         try:
             check_dataset(problem, dataset)
         except InputError as exc:
             refused.append(exc)
             rows.append(Row(name, problem.n_params, 0, None, None, None, math.nan, None, None, "too few poses for this model"))
             continue
-        basis = identifiable_basis(problem)
-        fit = LevenbergMarquardt().solve(problem)
-        lin = linearise(problem, fit.x, basis, basis_scale(problem, basis))
+        basis, penalised = ridge_basis(problem)
+        fit = RidgeLeastSquares(0.0).solve(problem)  # plain least squares on the same basis as the folds
+        lin = linearise(problem, fit.x, basis, basis_scale(problem, basis), penalised)
         cv, determined = cross_validate(lin, pose_rows, fold, grid)
         cv = np.where(determined, cv, np.inf)
         fit_rms = float(np.sqrt(np.mean(np.sum(problem.residuals(fit.x).reshape(-1, 3) ** 2, axis=1))))
@@ -322,9 +389,10 @@ class RidgeLeastSquares:
         from scipy.optimize import least_squares  # only when it runs
 
         start = time.perf_counter()
-        basis = identifiable_basis(problem)
+        basis, penalised = ridge_basis(problem)
         scale = basis_scale(problem, basis)
-        weight = math.sqrt(self.ridge * 3 * problem.n_poses) * scale
+        weight = (math.sqrt(self.ridge * 3 * problem.n_poses) * scale)[penalised[basis]]  # frame blocks: no ridge
+        pen = penalised[basis]
         recorder = HistoryRecorder(callback)
         x_full = np.zeros(problem.n_params)
 
@@ -334,13 +402,13 @@ class RidgeLeastSquares:
             return x
 
         def residuals(z):
-            return np.concatenate([problem.residuals(full(z)), weight * z])
+            return np.concatenate([problem.residuals(full(z)), weight * z[pen]])
 
         def jacobian(z):
             x = full(z)
             fit = float(problem.position_errors(x).sum())
             recorder.record(fit, fit, x=x, nfev=len(recorder.rows) + 1)
-            return np.vstack([problem.jacobian(x)[:, basis], np.diag(weight)])
+            return np.vstack([problem.jacobian(x)[:, basis], np.diag(weight) @ np.eye(len(pen))[pen]])
 
         sol = least_squares(residuals, np.zeros(int(basis.sum())), jac=jacobian, method="lm", xtol=self.local.xtol, ftol=self.local.ftol, max_nfev=self.local.max_nfev)
         x = full(sol.x)

@@ -153,3 +153,32 @@ def test_run_model_auto_fits_the_winner_of_its_own_identification_data(cli, tmp_
     assert doc["model"].startswith("joint-frames")  # a realistic world has base and flange placements no DH model holds
     assert rows[doc["model"]]["cv_rms_mm"] < rows["dh"]["cv_rms_mm"] / 3
     assert doc["misfit"]["p_value"] > 0.01 and rows["dh"]["misfit_p_value"] < 0.01
+
+
+def test_the_ridge_spares_the_frame_blocks_exactly():
+    # _solve with unpenalised columns equals the augmented least squares that penalises only the others
+    from calsim.optim.model_selection import _solve
+
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(size=(40, 7)), rng.normal(size=40)
+    pen = np.array([True, True, False, True, False, True, True])
+    for mu in (0.0, 0.3, 30.0):
+        w = _solve(a, b, np.array([mu]), pen)[0]
+        aug = np.vstack([a, np.sqrt(mu) * np.eye(7)[pen]])
+        direct = np.linalg.lstsq(aug, -np.concatenate([b, np.zeros(pen.sum())]), rcond=None)[0]
+        assert np.allclose(w, direct, atol=1e-10)
+
+
+def test_auto_with_the_base_estimated_registers_data_in_another_frame():
+    # data turned and shifted: the registration is fitted in every fold and never pulled to the prior
+    from calsim.models.transforms import rotation
+
+    data = _data(TABLE2, n=30)
+    turn, shift = rotation(np.array([0.3, -0.2, 1.1])), np.array([1500.0, -800.0, 300.0])
+    moved = type(data)(data.q_deg, data.points_mm @ turn.T + shift, dict(data.meta, true_error_table=None))
+    here = select(ROBOT, data, models=["dh"], folds=5, ridge="auto")
+    there = select(ROBOT, moved, models=["dh"], folds=5, ridge="auto", estimate=("base",))
+    # the base block (6 columns) takes over dtheta1 and dd1 (2 fewer), and the fit is as good as in the base frame
+    assert there.rows[0].identifiable == here.rows[0].identifiable + 4
+    assert there.rows[0].cv_rms_mm < 1.5 * here.rows[0].cv_rms_mm
+    assert there.rows[0].fit_rms_mm < 1.2 * here.rows[0].fit_rms_mm
