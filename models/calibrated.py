@@ -117,8 +117,8 @@ class CalibratedArm:
     def link_angles(self, q_rad) -> np.ndarray:
         """(N, J) link-side angles q - c ⊙ g(q), rad (q itself for a rigid arm)."""
         q = np.atleast_2d(np.asarray(q_rad, dtype=float))
-        if self.has_lumped_gravity:  # here: the regressor lives with its model; it reads only the nominal robot
-            from calsim.optim.idmodels.gravity import G_UNIT, gravity_regressor
+        if self.has_lumped_gravity:  # the +gravity model's sag, on the nominal geometry
+            from .lumped_gravity import G_UNIT, gravity_regressor
 
             return q - G_UNIT * gravity_regressor(self.nominal, q) @ self.gravity_terms_urad
         if not self.has_compliance:

@@ -33,34 +33,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calsim.models import kinematics
+from calsim.models.lumped_gravity import G_UNIT, TERMS, gravity_regressor, parameter_layout  # noqa: F401  (models/: the exported arm uses it too)
 from calsim.models.robot import Robot
 
 from .base import ModelBase, batch, joint_angles, single
 
-G_UNIT = 1e-6  # rad per parameter unit (urad)
 G_BOUND = 5000.0  # swarm search bound, urad (per m for the mass terms)
-TERMS = ("m", "mx", "my", "mz")
-
-
-def parameter_layout(n_joints: int) -> tuple[tuple[int, int, int], ...]:
-    """(joint i, link j, term k) of each lumped parameter, 0-based, joint-major: j >= i, k in 0..3."""
-    return tuple((i, j, k) for i in range(n_joints) for j in range(i, n_joints) for k in range(4))
-
-
-def gravity_regressor(robot: Robot, q_rad: np.ndarray) -> np.ndarray:
-    """(N, J, M) Phi: d g_i / d theta per joint i, nominal geometry (m for mass terms, 1 for moment terms)."""
-    q = np.atleast_2d(np.asarray(q_rad, float))
-    f = kinematics.frames(robot, np.zeros(robot.n_params), q)  # (N, J+1, 4, 4)
-    rot, org = f[:, 1:, :3, :3], f[:, 1:, :3, 3]  # link frames 1..J
-    axis, origin = kinematics.joint_axes(robot, f)  # (N, J, 3)
-    g_hat = np.array([0.0, 0.0, -1.0])
-    layout = parameter_layout(robot.n_joints)
-    out = np.zeros((q.shape[0], robot.n_joints, len(layout)))
-    for m, (i, j, k) in enumerate(layout):
-        arm = (org[:, j] - origin[:, i]) * 1e-3 if k == 0 else rot[:, j, :, k - 1]
-        out[:, i, m] = -np.einsum("nk,nk->n", axis[:, i], np.cross(arm, g_hat))
-    return out
 
 
 @dataclass(frozen=True, eq=False)
