@@ -24,9 +24,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import outputs
+from . import documents, outputs
 from .exceptions import InputError
-from .limits import MAX_POSES
+from .limits import MAX_CSV_BYTES, MAX_LINE_CHARS, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -194,12 +194,13 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS) 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"no such {what}: {path}")
+    check_file_size(path.stat().st_size, path, what, MAX_CSV_BYTES)  # bounded memory: models/limits.py
     rows: list[list[float]] = []
     names: list[str] | None = None
     line = 0
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
-            for line, row in enumerate(csv.reader(fh), start=1):
+            for line, row in enumerate(csv.reader(bounded_lines(fh, path)), start=1):
                 if not row:
                     continue
                 if names is None:
@@ -237,14 +238,25 @@ def _number_row(row: list[str], names: list[str], line: int, path: Path) -> list
 
 
 def read_json_file(path: Path, missing: str):
-    """The JSON document of ``path``; a missing file is InputError(missing), an unreadable one says why."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(missing)
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc})") from None
+    """The JSON document of ``path``; a missing file is InputError(missing), a bad one says why (models/documents.py)."""
+    return documents.read_json_file(path, missing)
+
+
+def read_sidecar(side: Path, n_joints: int) -> dict:
+    """A dataset's sidecar, read bounded and checked (``check_sidecar``); {} when there is none."""
+    if not side.is_file():
+        return {}
+    meta = documents.read_json_file(side, f"no such sidecar: {side}", "sidecar")
+    check_sidecar(meta, n_joints, side)
+    return meta
+
+
+def bounded_lines(fh, path: Path, max_chars: int = MAX_LINE_CHARS):
+    """The lines of a text file, each refused (InputError) beyond ``max_chars`` before it is held whole."""
+    for number, line in enumerate(iter(lambda: fh.readline(max_chars + 1), ""), start=1):
+        if len(line) > max_chars:
+            raise InputError(f"{path}: line {number} is longer than {max_chars} characters; not a calsim CSV")
+        yield line
 
 
 def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
@@ -259,16 +271,7 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
         raise InputError(f"{path}: header must be q1_deg..qN_deg,x_mm,y_mm,z_mm or x1_mm,y1_mm,z1_mm,x2_mm,... ({detail})")
     if n_joints is not None and joints != n_joints:
         raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
-    meta = {}
-    side = sidecar_path(path)
-    if side.is_file():
-        try:
-            meta = json.loads(side.read_text())
-        except OSError as exc:
-            raise InputError(f"{side}: cannot read ({exc.strerror or exc})") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"{side}: not valid JSON ({exc})") from None
-        check_sidecar(meta, joints, side)
+    meta = read_sidecar(sidecar_path(path), joints)
     given = len(meta.get("tool_offsets_mm", [None]))
     if given != targets:
         raise InputError(

@@ -4,6 +4,13 @@ Seeds: one rule everywhere, non-negative integers below 2**63 (numpy's SeedSeque
 non-negative integer; 2**63 keeps them in a signed 64-bit column). Pose counts: at most
 MAX_POSES per campaign or file, which bounds memory (a few MB of data, a 3N x 4J Jacobian of
 about 60 MB) and keeps run times in minutes (POSES_WHY). Studies: at most MAX_RUNS runs.
+
+Input files: every reader checks the file's size before it reads (``check_file_size``), and CSV
+readers bound the length of a line, so memory stays bounded whatever a file holds.
+MAX_DOCUMENT_BYTES covers JSON and TOML documents (sidecars, result.json, study.json, robot and
+study files; calsim's own are kilobytes), MAX_CSV_BYTES a measurement or pose CSV (100 000 poses
+of 6 joints and 8 targets, written with ``repr``, are about 63 MB), MAX_RESULTS_BYTES a study's
+results.csv (MAX_RUNS rows of at most MAX_LINE_CHARS).
 """
 
 from __future__ import annotations
@@ -17,6 +24,21 @@ POSES_WHY = (  # measured: `calsim calibrate` of a 20000-pose simulated CSV, --m
     "identifying 20000 poses with lm took 31 s and 390 MB, and swarm methods evaluate every pose per particle, "
     f"so {MAX_POSES} poses take many minutes; larger requests are refused before any work"
 )
+
+
+MAX_DOCUMENT_BYTES = 16 * 2**20
+MAX_CSV_BYTES = 64 * 2**20
+MAX_LINE_CHARS = 64 * 2**10  # one CSV line; a 6-joint pose line is about 170 characters
+MAX_RESULTS_BYTES = 512 * 2**20
+
+
+def check_file_size(size: int, path, what: str, limit: int) -> None:
+    """InputError if a file of ``size`` bytes is beyond ``limit``: checked before it is read."""
+    if size > limit:
+        raise InputError(
+            f"{path}: the {what} is larger than {limit // 2**20} MB; calsim reads at most {limit // 2**20} MB "
+            "from one such file so that memory stays bounded"
+        )
 
 
 def check_seed(value, what: str = "seed") -> int:

@@ -17,12 +17,12 @@ from __future__ import annotations
 import json
 import math
 from functools import cached_property
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from .documents import parse_toml, read_bounded_text
 from .exceptions import InputError
 
 DEFAULT_ROBOT = "kr10-paper"
@@ -170,18 +170,11 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT) -> Robot:
         raise InputError(
             f"unknown robot {text_name!r}: not a preset ({', '.join(preset_names())}) and no such file"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the robot file ({exc.strerror if isinstance(exc, OSError) else 'not UTF-8 text'})") from None
-    return parse_robot(text, source=str(path))
+    return parse_robot(read_bounded_text(path, "robot file"), source=str(path))  # size-checked before reading
 
 
 def parse_robot(text: str, source: str = "<string>") -> Robot:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: not valid TOML ({exc})") from None
+    doc = parse_toml(text, source)  # any parse or structure problem is one InputError (models/documents.py)
     unknown = set(doc) - set(_TOP_KEYS)
     if unknown:
         raise InputError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}; a robot file has {', '.join(_TOP_KEYS)}")

@@ -26,9 +26,10 @@ from pathlib import Path
 
 from calsim.models.dataset import atomic_write_texts, read_json_file
 from calsim.models.exceptions import InputError
+from calsim.models.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_size
 
 from calsim.optim.studies.records import FIELDS, RunRow, cell, from_cells
-from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, FORMAT, LATER_AXES
+from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, LATER_AXES, check_definition
 
 STUDY_FILE = "study.json"
 RESULTS = "results.csv"
@@ -83,15 +84,29 @@ def decode_line(line: str, columns: tuple[str, ...] = COLUMNS_BEFORE_LATER_AXES)
 
 
 def _read_lines(path: Path) -> list[str | None]:
-    """The file's lines as text; a line that is not valid UTF-8 (a flipped bit) is None: corrupt."""
-    with open(path, "rb") as fh:
-        raw = fh.readlines()
-    out = []
-    for line in raw:
-        try:
-            out.append(line.decode("utf-8"))
-        except UnicodeDecodeError:
-            out.append(None)
+    """The file's lines as text; a line that is not valid UTF-8 (a flipped bit) or longer than any row is None: corrupt.
+
+    The size is checked before reading and no line is held beyond MAX_LINE_CHARS, so memory stays
+    bounded (models/limits.py); a file that is not a regular file is an InputError.
+    """
+    if not path.is_file():
+        raise InputError(f"{path} is not a regular file; a study folder's {path.name} is one")
+    out: list[str | None] = []
+    try:
+        with open(path, "rb") as fh:
+            check_file_size(os.fstat(fh.fileno()).st_size, path, "results file", MAX_RESULTS_BYTES)
+            while line := fh.readline(MAX_LINE_CHARS + 1):
+                if len(line) > MAX_LINE_CHARS:
+                    while line and not line.endswith(b"\n"):  # skip the rest of an over-long line
+                        line = fh.readline(MAX_LINE_CHARS + 1)
+                    out.append(None)
+                    continue
+                try:
+                    out.append(line.decode("utf-8"))
+                except UnicodeDecodeError:
+                    out.append(None)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read ({exc.strerror or exc})") from None
     return out
 
 
@@ -134,7 +149,10 @@ class ResultsFile:
         self.header_repaired = False  # recover() found a corrupt header and rewrote it
 
     def __enter__(self) -> ResultsFile:
-        self._lock = open(self.folder / LOCK, "a")
+        try:
+            self._lock = open(self.folder / LOCK, "a")
+        except OSError as exc:  # a folder named .lock, a read-only folder
+            raise InputError(f"cannot open the study lock file {self.folder / LOCK}: {exc.strerror or exc}") from None
         try:
             fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -219,7 +237,7 @@ def read_results(folder: Path, run_ids: set[str] | None = None) -> list[RunRow]:
     tolerated (every row carries its own checksum); another version's header is an InputError.
     """
     path = Path(folder) / RESULTS
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise InputError(f"{folder}: no {RESULTS}; is this a study folder?")
     lines = _read_lines(path)
     if not lines:
@@ -246,11 +264,10 @@ def study_differences(stored: dict, wanted: dict) -> list[str]:
 
 
 def read_study_json(folder: Path) -> dict:
+    """DIR/study.json, read bounded and checked as the command line checks a study (spec.check_definition)."""
     path = Path(folder) / STUDY_FILE
     doc = read_json_file(path, f"{folder}: no {STUDY_FILE}; is this a study folder?")
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-        raise InputError(f"{path}: not a study definition of this calsim version")
-    return doc
+    return check_definition(doc, path)
 
 
 def check_folder(folder: Path, study: dict) -> bool:

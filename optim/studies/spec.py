@@ -27,12 +27,12 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from calsim.models.documents import read_toml_file
 from calsim.models.error_sets import ERROR_SETS, make_error_table, make_world
 from calsim.models.exceptions import InputError
 from calsim.models.limits import MAX_POSES, MAX_RUNS, POSES_WHY, check_seed
@@ -200,6 +200,38 @@ def build_study(grid: dict, settings: dict, source: str = "options") -> dict:
     return study
 
 
+def check_definition(doc, source) -> dict:
+    """A stored definition (study.json) checked as the command line checks one; InputError if it is not.
+
+    It must be exactly what ``build_study`` makes of its own settings and grid (a hand edit that
+    changes a type, drops a key or steps outside a limit is refused), so a resumed study and
+    ``--summary`` never trust more than a new study would.
+    """
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(f"{source}: not a study definition of this calsim version")
+    grid, custom = doc.get("grid"), doc.get("compliance_models", {})
+    if not isinstance(grid, dict) or not isinstance(custom, dict) or not all(isinstance(m, dict) for m in custom.values()):
+        raise InputError(f"{source}: 'grid' and 'compliance_models' must be JSON objects")
+    settings = {k: v for k, v in doc.items() if k not in ("format", "grid", "compliance_models")}
+    tables = {name: {k: v for k, v in model.items() if k != "payload_kg"} for name, model in custom.items()}
+    raw = dict(grid)
+    if isinstance(raw.get("compliance"), list):  # custom models are stored by name, defined in compliance_models
+        raw["compliance"] = [tables.get(v, v) if isinstance(v, str) else v for v in raw["compliance"]]
+    try:
+        rebuilt = build_study(raw, settings, source=str(source))
+    except InputError as exc:
+        text = str(exc)
+        raise InputError(text if text.startswith(str(source)) else f"{source}: {text}") from None
+    except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
+        raise InputError(f"{source}: not a valid study definition ({type(exc).__name__}: {exc})") from None
+    if "budget" not in doc:
+        del rebuilt["budget"]  # written before budgets existed: resumed with the configured iterations
+    if rebuilt != doc:
+        changed = sorted(k for k in set(rebuilt) | set(doc) if rebuilt.get(k) != doc.get(k))
+        raise InputError(f"{source}: is not what calsim writes for its own settings (it differs in {', '.join(changed)}); was it edited by hand?")
+    return doc
+
+
 def _budget_setting(value, source: str) -> int | None:
     """A positive whole number of evaluations, or "paper" / None for the configured iterations."""
     if value is None or (isinstance(value, str) and value.strip().lower() == "paper"):
@@ -283,12 +315,7 @@ def noise_model(noise) -> NoiseModel:
 def load_study_file(path: Path) -> dict:
     """Study definition from a TOML file: top-level settings and a [grid] table of axes."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"no such study file: {path}")
-    try:
-        doc = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid TOML ({' '.join(str(exc).split())})") from None
+    doc = read_toml_file(path, f"no such study file: {path}", "study file")
     grid = doc.pop("grid", {})
     if not isinstance(grid, dict):
         raise InputError(f"{path}: [grid] must be a table of axes")
