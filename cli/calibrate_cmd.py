@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.models import outputs
-from calsim.models.dataset import check_units, dataset_inputs, in_millimetres, read_dataset, write_dataset
+from calsim.models.dataset import check_units, dataset_inputs, dataset_texts, in_millimetres, read_dataset
 from calsim.models.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
@@ -83,14 +83,15 @@ def calibrate(
     if held_out is not None:
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
+    recorded: dict = {}  # the recording, written with result.json (all or nothing)
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
         extra={"dataset": str(data), **_robot_entries(arm)}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations,
+        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, pending=recorded,
     )
     doc, problem = cal.document, cal.problem
     files = calibration_files(arm, doc, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
-    write_json(out, doc, files)
+    write_json(out, doc, {**files, **recorded})
     if not quiet:
         print_summary(arm, dataset, doc, held_out, title, problem=problem)
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
@@ -201,12 +202,38 @@ def execute_run(
     problem = Problem.from_dataset(arm, ident, model=ident_model)
     check_dataset(problem, ident)  # reject before anything is written
     check_method_budget(method, budget, problem.n_free)
+    created = not folder.exists()
     outputs.make_folder(folder, "run folder")
     with outputs.folder_lock(folder, "run folder"):
         _check_run_folder(folder)  # again, now that no other run can start in it
-        return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
-                          method=method, seed=seed, record=record, quiet=quiet, echo=echo,
-                          export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model)
+        try:
+            return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
+                              method=method, seed=seed, record=record, quiet=quiet, echo=echo,
+                              export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model)
+        except BaseException:  # only now is everything in the folder this run's
+            _remove_failed_run(folder, created)
+            raise
+
+
+def _remove_failed_run(folder: Path, created: bool) -> None:
+    """A run that failed or was interrupted leaves its folder as it found it (README, "Guarantees").
+
+    Its files are written in one all-or-nothing step (``_write_run``), so there is at most a
+    half-renamed set to remove; the folder was empty when the lock was taken, so every run file
+    in it is this run's. A folder the run created is removed when empty.
+    """
+    for name in RUN_FILES:
+        try:
+            (folder / name).unlink()
+        except FileNotFoundError:
+            pass
+        except OSError:
+            continue
+    if created:
+        try:
+            folder.rmdir()
+        except OSError:
+            pass
 
 
 def _check_run_folder(folder: Path) -> None:
@@ -227,18 +254,18 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
     each = "" if offsets is None else f" x {len(offsets)} targets"
     named = "" if model.name == DEFAULT_MODEL else f", model {model.name}"
     say(f"calsim run: {arm.name}, errors {errors}, {poses} poses + {validation_poses} held out{each}, {noise_text}, method {method}{named}, seed {seed}")
-    write_dataset(folder / "measurements.csv", ident)
-    write_dataset(folder / "validation.csv", held_out)
+    data_files = {**dataset_texts(folder / "measurements.csv", ident), **dataset_texts(folder / "validation.csv", held_out)}
     rrd = folder / "run.rrd" if record else None
+    recorded: dict = {}
     title = f"calsim run: {arm.name}, errors {errors}, {noise_text}{named}"
     cal = calibrate_and_record(
         arm, ident, method, seed, validation=held_out, show_progress=not quiet,
         extra={**_robot_entries(arm), "noise": noise.describe()}, rrd=rrd, title=title, budget=budget,
-        bounds=model.default_bounds(None, None), model=model,
+        bounds=model.default_bounds(None, None), model=model, pending=recorded,
     )
     doc = cal.document
     files = calibration_files(arm, doc, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
-    write_json(folder / "result.json", doc, files)
+    write_json(folder / "result.json", doc, {**data_files, **files, **recorded})  # every file of the run, all or nothing
     if echo:
         if not quiet:
             print_summary(arm, ident, doc, held_out, f"calsim run ({noise_text}{named})", problem=cal.problem)

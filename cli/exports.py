@@ -18,6 +18,8 @@ from calsim.models.urdf import urdf_text
 def calibrated_path(result_json: Path) -> Path:
     """``calibrated.toml`` beside ``result.json``; ``<stem>-calibrated.toml`` beside any other name."""
     result_json = Path(result_json)
+    if result_json.name in ("", ".."):
+        return result_json  # no file name: the output check refuses it
     name = "calibrated.toml" if result_json.stem == "result" else f"{result_json.stem}-calibrated.toml"
     return result_json.with_name(name)
 

@@ -55,13 +55,15 @@ def calibrate_and_record(
     bounds=None,
     budget: int | None = DEFAULT_BUDGET,
     model="dh",
+    pending: dict | None = None,
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
     ``model``: an identification model's name or a built model (optim/idmodels).
 
-    The data are checked before the recording opens, so bad input leaves no recording behind; the
-    inputs are logged before identification, so an interrupted run leaves a recording of them.
+    The data are checked before the recording opens. ``pending``: the recording's {path: bytes}
+    are put there, for the caller to write with result.json (cli/recording.py); without it the
+    recording is written when the calibration ends. An exception writes no recording.
     """
     get_method(method)  # unknown method: fail before any work
     if rrd is not None:
@@ -69,7 +71,7 @@ def calibrate_and_record(
     prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
     problem = prepared[0]
     check_method_budget(method, budget, problem.n_free)
-    with recording(rrd) if rrd is not None else nullcontext() as rec:
+    with recording(rrd, pending=pending) if rrd is not None else nullcontext() as rec:
         if rec is not None:
             log_inputs(rec, problem, dataset)
         entry = get_method(method)

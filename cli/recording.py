@@ -26,8 +26,9 @@ after on their own plots, the final parameter errors by unit, the summary; conve
 parameter traces are on the ``iteration`` timeline, validation errors on ``validation_pose``.
 
 A recording is kept in memory and written when it is closed, like every calsim output
-(models/outputs.py), so a killed process leaves no file at the target path, and a run that
-fails with an exception still leaves a valid recording of what was done, its summary saying so.
+(models/outputs.py), so a killed process leaves no file at the target path; a command that is
+refused, fails or is interrupted (Ctrl-C) writes no recording, and ``calibrate`` / ``run`` write
+theirs together with result.json.
 """
 
 from __future__ import annotations
@@ -160,12 +161,16 @@ def blueprint(kind: str = "run", method: str | None = None, names: tuple[str, ..
 
 
 @contextmanager
-def recording(path: Path, kind: str = "run", recording_id: str | None = None):
+def recording(path: Path, kind: str = "run", recording_id: str | None = None, pending: dict | None = None):
     """Yield a RecordingStream whose content is written to ``path`` when the block ends.
 
     The stream records to memory and the bytes are written like every calsim output
     (models/outputs.py): whole or not at all, never over another writer's file, and a full disk
-    is a clean error rather than a stalled file-writer thread.
+    is a clean error rather than a stalled file-writer thread. A block that ends with an
+    exception (bad input, Ctrl-C, a failure) writes nothing: a refused or interrupted command
+    leaves no recording. ``pending``: put {path: bytes} there instead of writing, for the caller
+    to write together with its other outputs (``calibrate``: result.json and the recording
+    appear together or not at all).
     """
     path = Path(path)
     check_writable(path, "--rrd")
@@ -174,18 +179,21 @@ def recording(path: Path, kind: str = "run", recording_id: str | None = None):
     rec.send_blueprint(blueprint(kind), make_active=False, make_default=True)
     try:
         yield rec
-    except BaseException as exc:
-        rec.log("summary", rr.TextDocument(f"# Run did not finish\n\n{type(exc).__name__}: {exc}\n\nThe recording holds what was done before.", media_type=rr.MediaType.MARKDOWN), static=True)
-        _close(rec, memory, path)
+    except BaseException:
+        rec.disconnect()
         raise
-    _close(rec, memory, path)
+    data = _close(rec, memory)
+    if pending is None:
+        outputs.write_files({path: data})
+    else:
+        pending[path] = data
 
 
-def _close(rec, memory, path: Path) -> None:
+def _close(rec, memory) -> bytes:
     rec.flush()
     data = memory.drain_as_bytes()
     rec.disconnect()
-    outputs.write_files({path: data})
+    return data
 
 
 # ---------------------------------------------------------------- the world

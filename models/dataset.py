@@ -119,7 +119,8 @@ def header(n_joints: int, n_targets: int = 1) -> list[str]:
 
 
 def sidecar_path(csv_path: Path) -> Path:
-    return Path(csv_path).with_suffix(".json")
+    path = Path(csv_path)
+    return path.with_suffix(".json") if path.name not in ("", "..") else path  # no file name: check_target refuses it
 
 
 def check_writable(path: Path, label: str = "output") -> Path:

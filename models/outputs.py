@@ -29,6 +29,7 @@ import os
 import re
 import secrets
 import time
+import zlib
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -39,18 +40,21 @@ _PROBE_PREFIX = ".calsim-probe-"
 _PROBE = re.compile(r"\.calsim-probe-(\d+)-[0-9a-f]+")
 _command_start_ns: int | None = None  # set by the command line; None: no "modified meanwhile" rule
 _ours: set[tuple[int, int]] = set()  # (device, inode) of files this process wrote
+_checked: dict[Path, tuple | None] = {}  # target -> its state when checked (None: absent), this command
 
 
 def begin_command() -> None:
     """Mark the start of a command: targets modified after this instant belong to other writers."""
     global _command_start_ns
     _command_start_ns = time.time_ns()
+    _checked.clear()
 
 
 def end_command() -> None:
     """Back to library use: no "modified meanwhile" rule until the next ``begin_command``."""
     global _command_start_ns
     _command_start_ns = None
+    _checked.clear()
 
 
 def real(path) -> Path:
@@ -65,10 +69,30 @@ def reason(exc: OSError) -> str:
 # ---------------------------------------------------------------- partial files
 
 
+NAME_MAX = 255  # bytes in one file name (Linux file systems); the folder's own limit is asked when it can be
+
+
+def _name_max(folder: Path) -> int:
+    try:
+        return os.pathconf(folder, "PC_NAME_MAX")
+    except (OSError, ValueError):
+        return NAME_MAX
+
+
+def _partial_stem(name: str, name_max: int = NAME_MAX) -> str:
+    """The target part of its partial files' names: the target's own name, or, where ``.NAME.PID-TOKEN.partial``
+    would pass the file system's name limit, ``calsim-CRC`` (a CRC-32 of the name), so a partial
+    file's name is never longer than a long target's and every name that can be written can be
+    written through a partial file."""
+    longest = len(os.fsencode(name)) + len(f"..{2**22}-{'0' * 8}.partial")  # pids stay below 2**22 on Linux
+    return name if longest <= name_max else f"calsim-{zlib.crc32(os.fsencode(name)):08x}"
+
+
 def partial_path(target: Path) -> Path:
-    """A partial file name for ``target`` unique to this writer: ``.NAME.PID-TOKEN.partial``."""
+    """A partial file name for ``target`` unique to this writer: ``.NAME.PID-TOKEN.partial`` (``_partial_stem``)."""
     target = Path(target)
-    return target.with_name(f".{target.name}.{os.getpid()}-{secrets.token_hex(4)}.partial")
+    stem = _partial_stem(target.name, _name_max(target.parent))
+    return target.with_name(f".{stem}.{os.getpid()}-{secrets.token_hex(4)}.partial")
 
 
 def _alive(pid: int) -> bool:
@@ -109,7 +133,7 @@ def partial_writers(folder: Path, name: str | None = None) -> list[tuple[Path, i
             continue
         stem, _, tail = entry[1:-len(".partial")].rpartition(".")
         match = _PARTIAL.fullmatch(tail + ".partial")
-        if match and stem and (name is None or stem == name):
+        if match and stem and (name is None or stem == _partial_stem(name, _name_max(folder))):
             out.append((Path(folder) / entry, int(match.group(1))))
     return out
 
@@ -143,11 +167,18 @@ def check_target(path, label: str = "output", new_folder: bool = False) -> Path:
     ``new_folder``: the command creates the target's folder itself, so it may not exist yet.
     """
     shown = Path(path)
+    if not os.fspath(path) or shown.name in ("", ".", ".."):
+        raise InputError(f"{label} {os.fspath(path)!r} names no file; give a file name")
     target = real(shown)
-    if target.is_dir():
-        raise InputError(f"{label} {shown} is a directory")
-    if os.path.lexists(target) and not target.is_file():
-        raise InputError(f"{label} {shown} is not a regular file (a device, pipe or socket); calsim writes regular files only")
+    check_name_length(target, label, shown)
+    try:
+        if target.is_dir():
+            raise InputError(f"{label} {shown} is a directory")
+        if os.path.lexists(target) and not target.is_file():
+            raise InputError(f"{label} {shown} is not a regular file (a device, pipe or socket); calsim writes regular files only")
+        _remember(target)
+    except OSError as exc:
+        raise InputError(f"{label} {shown}: {reason(exc)}") from None
     folder = target.parent
     if not folder.is_dir() and new_folder:
         check_folder_creatable(folder)
@@ -160,6 +191,19 @@ def check_target(path, label: str = "output", new_folder: bool = False) -> Path:
         raise InputError(f"{shown} is being written by another calsim process (pid {others[0]}); wait for it or choose another name")
     probe_folder(folder, shown)
     return target
+
+
+def check_name_length(target: Path, label: str, shown) -> None:
+    """InputError, before any work, for a name or path the file system cannot hold (ENAMETOOLONG later)."""
+    folder = target.parent
+    while not folder.is_dir() and folder != folder.parent:  # a folder the command creates: its existing ancestor's limit
+        folder = folder.parent
+    limit = _name_max(folder)
+    for part in target.parts[1:]:
+        if len(os.fsencode(part)) > limit:
+            raise InputError(f"{label} {shown}: the name {part[:40]}... is {len(os.fsencode(part))} bytes; file names are at most {limit} bytes")
+    if len(os.fsencode(str(target))) >= 4096:  # PATH_MAX
+        raise InputError(f"{label} {shown}: the path is longer than 4095 bytes")
 
 
 def probe_folder(folder: Path, shown) -> None:
@@ -218,14 +262,38 @@ def check_outputs(outputs, inputs=()) -> dict[Path, str]:
 # ---------------------------------------------------------------- writing
 
 
+def _state(st: os.stat_result) -> tuple:
+    return st.st_dev, st.st_ino, st.st_mtime_ns, st.st_ctime_ns, st.st_size
+
+
+def _remember(target: Path) -> None:
+    """Note an existing target's state when it is checked (before the work), so that a change is seen at commit."""
+    if _command_start_ns is None:
+        return
+    try:
+        _checked[target] = _state(os.stat(target))
+    except FileNotFoundError:
+        _checked[target] = None
+
+
 def _modified_meanwhile(target: Path) -> bool:
+    """Whether another writer changed ``target`` during the command.
+
+    A target checked before the work (``check_target``) was changed if its file, time stamps or
+    size differ from what the check saw; a time stamp in the future (``cp -p``, rsync, clock
+    skew) is no sign of a writer. An unchecked target: modified after the command started.
+    """
     try:
         st = os.stat(target)
     except FileNotFoundError:
         return False
     if (st.st_dev, st.st_ino) in _ours:
         return False
-    return _command_start_ns is not None and st.st_mtime_ns > _command_start_ns
+    if _command_start_ns is None:
+        return False
+    if target in _checked:
+        return _checked[target] != _state(st)  # absent when checked and present now: another writer's
+    return st.st_mtime_ns > _command_start_ns
 
 
 def _commit(tmp: Path, target: Path, shown, derived: bool = False) -> None:

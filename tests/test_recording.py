@@ -142,21 +142,24 @@ def test_calibrate_with_rrd_on_bad_data_writes_no_recording(cli, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["bad.csv"]
 
 
-def test_a_run_failing_halfway_leaves_a_valid_recording_of_what_was_done(tmp_path, monkeypatch):
+@pytest.mark.parametrize("stop", [KeyboardInterrupt, RuntimeError], ids=["Ctrl-C", "a failure"])
+def test_a_run_stopped_halfway_leaves_no_recording_and_no_folder(tmp_path, monkeypatch, stop):
+    """Issue 17, classes 1 and 2: an interrupted or failed run writes nothing; the same command then runs."""
     import calsim.optim.calibration as calibration
 
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
+    real_identify = calibration.identify
 
-    monkeypatch.setattr(calibration, "identify", interrupted)
+    def stopped(*args, **kwargs):
+        raise stop("stopped")
+
+    monkeypatch.setattr(calibration, "identify", stopped)
     folder = tmp_path / "r"
-    with pytest.raises(KeyboardInterrupt):
-        execute_run(folder, quiet=True, echo=False)
-    entities = read_back(folder / "run.rrd")
-    assert "world/measured" in entities and "convergence/pso-aco/best" not in entities
-    assert "did not finish" in entities["summary"][0][1]["TextDocument:text"][0][0]
-    assert not (folder / "result.json").exists()
-    verify(folder / "run.rrd", tmp_path)
+    with pytest.raises(stop):
+        execute_run(folder, quiet=True, echo=False, method="lm", poses=10, validation_poses=10)
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setattr(calibration, "identify", real_identify)
+    execute_run(folder, quiet=True, echo=False, method="lm", poses=10, validation_poses=10)
+    assert "world/measured" in read_back(folder / "run.rrd") and (folder / "result.json").is_file()
 
 
 def test_a_killed_process_leaves_no_recording(tmp_path):
