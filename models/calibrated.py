@@ -13,6 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .escapes import toml_comment
 from .exceptions import InputError
 from .robot import Joint, Robot
 
@@ -42,10 +43,10 @@ def calibrated_toml(nominal: Robot, error_table, *, not_identified=(), tool_offs
     """The calibrated robot file, with a header saying where it came from and what it does not hold."""
     robot = calibrated_robot(nominal, error_table, tool_offset_mm)
     header = [
-        f"# Calibrated {nominal.name}: nominal DH table ({nominal.source or nominal.name}) + identified errors.",
+        f"# Calibrated {toml_comment(nominal.name)}: nominal DH table ({toml_comment(nominal.source or nominal.name)}) + identified errors.",
         "# Load it with --robot FILE; its forward kinematics are the calibration's predictions.",
     ]
     if not_identified:
-        header.append("# Not identifiable from the data, held at the value the result reports: " + ", ".join(not_identified))
-    header += [f"# {line}" for line in notes]
+        header.append("# Not identifiable from the data, held at the value the result reports: " + toml_comment(", ".join(not_identified)))
+    header += [f"# {toml_comment(line)}" for line in notes]  # names are the user's text: escaped (models/escapes.py)
     return "\n".join(header) + "\n" + robot.to_toml()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from .escapes import xml_chars
 from .robot import Robot
 from .transforms import placement
 from .world import World, as_world
@@ -82,7 +83,7 @@ def build_spec(actual: Robot | World, error_table: np.ndarray | None = None) -> 
     robot = world.robot
     dh = robot.dh + world.dh_errors
     spec = mujoco.MjSpec()
-    spec.modelname = robot.name
+    spec.modelname = xml_chars(robot.name)  # MuJoCo escapes <, &, " itself, not control characters
     spec.compiler.degree = False
     spec.worldbody.add_geom(
         name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3.0, 3.0, 0.1], rgba=[0.8, 0.8, 0.8, 1]

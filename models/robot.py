@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .documents import parse_toml, read_bounded_text
+from .escapes import toml_string
 from .exceptions import InputError
 
 DEFAULT_ROBOT = "kr10-paper"
@@ -125,7 +126,7 @@ class Robot:
 
     def to_toml(self) -> str:
         """The robot file (docs/design.md schema); numbers as ``repr(float)``, so they read back exactly."""
-        lines = [f"name = {json.dumps(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
+        lines = [f"name = {toml_string(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
         for j in self.joints:
             extra = ([f"mass_kg = {_num(j.mass_kg)}"] if j.mass_kg is not None else []) + (
                 [f"com_mm = [{', '.join(_num(v) for v in j.com_mm)}]"] if j.com_mm is not None else []

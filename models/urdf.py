@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from .escapes import xml_attr
 from .exceptions import InputError
 from .robot import Robot
 
@@ -44,7 +45,7 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
     if table.shape != (robot.n_joints, 4):
         raise InputError(f"error table must be {robot.n_joints} rows of 4 numbers for robot {robot.name}")
     dh = robot.dh + table
-    lines = ['<?xml version="1.0"?>', f'<robot name="{name or robot.name}">', '  <link name="base_link"/>']
+    lines = ['<?xml version="1.0"?>', f"<robot name={xml_attr(name or robot.name)}>", '  <link name="base_link"/>']
     parent, origin = "base_link", ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     for i, joint in enumerate(robot.joints):
         child = f"link_{i + 1}"
