@@ -9,6 +9,7 @@ import numpy as np
 from calsim.models.dataset import read_json_file
 from calsim.models.calibrated import calibrated_robot, calibrated_toml
 from calsim.models.exceptions import InputError
+from calsim.models.limits import MAX_FILE_NUMBER
 from calsim.models.mjcf_view import viewing_spec
 from calsim.models.world import World
 from calsim.models.robot import Robot, load_robot
@@ -71,11 +72,35 @@ def calibration_files(nominal: Robot, doc: dict, *, toml: Path | None, mjcf: Pat
 
 
 def read_result(path: Path) -> dict:
+    """A result.json to export from, with the fields the exports read checked: types, shapes, and
+    numbers finite and within +-MAX_FILE_NUMBER (a hand-edited 1e299 would be written as it is)."""
     path = Path(path)
     doc = read_json_file(path, f"no such result file: {path}")
     if not isinstance(doc, dict) or "error_table" not in doc:
         raise InputError(f"{path}: not a calsim result (no error_table)")
+    frames = doc.get("frames", {})
+    tool = frames.get("tool", {}) if isinstance(frames, dict) else None
+    checks = (
+        (_within(doc["error_table"], 2, 4), f"error_table must be rows of 4 numbers within {MAX_FILE_NUMBER:g}"),
+        ("tool_offset_mm" not in doc or _within(doc["tool_offset_mm"], 1, 3), f"tool_offset_mm must be three numbers within {MAX_FILE_NUMBER:g} mm"),
+        (isinstance(frames, dict) and isinstance(tool, dict), "frames and frames.tool must be objects"),
+        (not isinstance(tool, dict) or tool.get("offset_mm") is None or _within(tool["offset_mm"], 1, 3), "frames.tool.offset_mm must be three numbers within 100000 mm"),
+        (isinstance(doc.get("not_identified", []), list) and all(isinstance(n, str) for n in doc.get("not_identified", [])), "not_identified must be a list of names"),
+        (all(isinstance(doc.get(k, ""), str) for k in ("robot", "robot_name")), "robot and robot_name must be strings"),
+    )
+    for ok, what in checks:
+        if not ok:
+            raise InputError(f"{path}: {what}")
     return doc
+
+
+def _within(value, ndim: int, width: int) -> bool:
+    """A (width,) vector (ndim 1) or (rows, width) table (ndim 2) of finite numbers within +-MAX_FILE_NUMBER."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        return False
+    return array.ndim == ndim and array.shape[-1] == width and bool(np.all(np.abs(array) <= MAX_FILE_NUMBER))
 
 
 def robot_for_result(doc: dict, robot: str | None, where) -> Robot:

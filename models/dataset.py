@@ -26,7 +26,7 @@ import numpy as np
 
 from . import documents, outputs
 from .exceptions import InputError
-from .limits import MAX_CSV_BYTES, MAX_LINE_CHARS, MAX_POSES, check_file_size
+from .limits import MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -283,23 +283,25 @@ def read_dataset(path: Path, n_joints: int | None = None) -> Dataset:
     return Dataset(np.repeat(values[:, :joints], targets, axis=0), values[:, joints:].reshape(-1, 3), meta)
 
 
-def _numbers(value, shape) -> bool:
+def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:
+    """Whether ``value`` is an array of ``shape`` of finite numbers within +-``bound`` (no overflow downstream)."""
     try:
         array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return False
-    return array.shape == shape and bool(np.all(np.isfinite(array)))
+    return array.shape == shape and bool(np.all(np.abs(array) <= bound))
 
 
 def check_sidecar(meta, n_joints: int, where) -> None:
-    """The sidecar fields calsim reads, with the types and shapes it needs."""
+    """The sidecar fields calsim reads, with the types and shapes it needs; numbers finite and within
+    +-MAX_FILE_NUMBER (models/limits.py), so none overflows the kinematics."""
     if not isinstance(meta, dict):
         raise InputError(f"{where}: must hold a JSON object")
     if "tool_offset_mm" in meta and not _numbers(meta["tool_offset_mm"], (3,)):
-        raise InputError(f"{where}: tool_offset_mm must be three numbers (mm)")
+        raise InputError(f"{where}: tool_offset_mm must be three numbers within {MAX_FILE_NUMBER:g} mm")
     offsets = meta.get("tool_offsets_mm")
     if offsets is not None and not (isinstance(offsets, list) and offsets and _numbers(offsets, (len(offsets), 3))):
-        raise InputError(f"{where}: tool_offsets_mm must be a list of [x, y, z] offsets (mm), one per target")
+        raise InputError(f"{where}: tool_offsets_mm must be a list of [x, y, z] offsets (mm, within {MAX_FILE_NUMBER:g}), one per target")
     if offsets is not None and "tool_offset_mm" in meta:
         raise InputError(f"{where}: give tool_offset_mm (one target) or tool_offsets_mm (several), not both")
     if meta.get("true_error_table") is not None and not _numbers(meta["true_error_table"], (n_joints, 4)):
@@ -317,3 +319,11 @@ def check_sidecar(meta, n_joints: int, where) -> None:
         raise InputError(f"{where}: tracker must hold position_mm = three numbers")
     if "robot" in meta and not isinstance(meta["robot"], str):
         raise InputError(f"{where}: robot must be a preset name or a path")
+    effects = meta.get("joint_effects")
+    if effects is not None and not (isinstance(effects, dict) and isinstance(effects.get("compliance", {}), (dict, type(None)))):
+        raise InputError(f"{where}: joint_effects must be an object whose compliance is an object")
+    compliance = (effects or {}).get("compliance") or {}
+    if "payload_kg" in compliance and not (_numbers(compliance["payload_kg"], ()) and compliance["payload_kg"] >= 0):
+        raise InputError(f"{where}: joint_effects.compliance.payload_kg must be a number from 0 to {MAX_FILE_NUMBER:g} kg")
+    if compliance.get("payload_com_mm") is not None and not _numbers(compliance["payload_com_mm"], (3,)):
+        raise InputError(f"{where}: joint_effects.compliance.payload_com_mm must be three numbers (mm)")

@@ -26,6 +26,8 @@ POSES_WHY = (  # measured: `calsim calibrate` of a 20000-pose simulated CSV, --m
 )
 
 
+MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
+MAX_FILE_NUMBER = MAX_LENGTH_MM  # any length (mm), angle (rad) or mass (kg) a sidecar or result.json may give
 MAX_DOCUMENT_BYTES = 16 * 2**20
 MAX_CSV_BYTES = 64 * 2**20
 MAX_LINE_CHARS = 64 * 2**10  # one CSV line; a 6-joint pose line is about 170 characters

@@ -14,7 +14,6 @@ Unknown keys anywhere are an error.
 
 from __future__ import annotations
 
-import json
 import math
 from functools import cached_property
 from dataclasses import dataclass, field, replace
@@ -25,6 +24,7 @@ import numpy as np
 from .documents import parse_toml, read_bounded_text
 from .escapes import toml_string
 from .exceptions import InputError
+from .limits import MAX_LENGTH_MM  # noqa: F401  (part of this module's interface)
 
 DEFAULT_ROBOT = "kr10-paper"
 PRESET_DIR = Path(__file__).parent / "presets"
@@ -32,7 +32,6 @@ _JOINT_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_deg", "max_
 _OPTIONAL_JOINT_KEYS = ("sign", "mass_kg", "com_mm")
 _TOP_KEYS = ("name", "joint", "tool", "convention")
 CONVENTIONS = ("standard", "modified")
-MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)
 MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
 MAX_MASS_KG = 100_000.0  # 100 t: beyond this a link mass is a typo (and overflows the compliance model)
 
