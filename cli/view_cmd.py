@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Annotated
 from urllib.parse import quote
@@ -115,8 +117,66 @@ def view(
     check_port_free(grpc_port, "--grpc-port")
     typer.echo(f"serving {path} on {HOST}; open {web_url(web_port, grpc_port)}  (Ctrl-C stops)")
     env = dict(os.environ, RUST_LOG=os.environ.get("RUST_LOG", "warn"))  # rerun's own log repeats a URL without the renderer flag
+    raise SystemExit(serve(command, env))
+
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)  # SIGINT arrives as KeyboardInterrupt
+STOP_GRACE_S = 5.0  # the server's time to end after SIGTERM before it is killed
+
+
+class _Stopped(Exception):
+    def __init__(self, signum: int):
+        self.signum = signum
+
+
+def _raise_stopped(signum, frame):
+    raise _Stopped(signum)
+
+
+def _end_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    """Linux: the server gets SIGTERM when calsim dies, even by SIGKILL (prctl PR_SET_PDEATHSIG)."""
     try:
-        code = subprocess.call(command, env=env)
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
+    except (OSError, AttributeError):
+        pass
+
+
+def serve(command: list[str], env: dict) -> int:
+    """Run the viewer server until it ends or calsim gets SIGINT, SIGTERM or SIGHUP; then end the
+    server (SIGTERM, SIGKILL after STOP_GRACE_S) so its ports are free. Returns the exit code
+    (128 + the signal when stopped)."""
+    # its own process group: the `rerun` script beside Python starts the real binary as a child, and
+    # both must end; Ctrl-C in the terminal reaches calsim, which ends the group
+    child = subprocess.Popen(command, env=env, start_new_session=True, preexec_fn=_end_with_parent if sys.platform == "linux" else None)
+    previous = {sig: signal.signal(sig, _raise_stopped) for sig in STOP_SIGNALS}
+    try:
+        return child.wait()
     except KeyboardInterrupt:
-        code = 130
-    raise SystemExit(code)
+        return 128 + signal.SIGINT
+    except _Stopped as stop:
+        return 128 + stop.signum
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        _end_group(child)
+
+
+def _end_group(child: subprocess.Popen) -> None:
+    """SIGTERM to the server's process group, SIGKILL after STOP_GRACE_S if it is still there."""
+    for sig in (signal.SIGTERM, signal.SIGKILL):
+        try:
+            os.killpg(child.pid, sig)
+        except ProcessLookupError:
+            break
+        try:
+            child.wait(STOP_GRACE_S)
+        except subprocess.TimeoutExpired:
+            continue
+        try:  # the leader ended: give the rest of the group (the real binary) the same grace
+            for _ in range(int(STOP_GRACE_S / 0.05)):
+                os.killpg(child.pid, 0)
+                time.sleep(0.05)
+        except ProcessLookupError:
+            break
