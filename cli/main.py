@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import errno
 import importlib
+import os
 import sys
 
 import typer
@@ -39,13 +41,37 @@ def _register_commands(args: list[str] | None = None) -> None:
         importlib.import_module(f"{__package__}.{name}")
 
 
+# errors of writing to a stream: an OSError with one of these and no file name that reaches main()
+# comes from standard output (stdout on /dev/full, a closed pipe); calsim's files report their own
+STREAM_ERRNOS = {errno.ENOSPC, errno.EPIPE, errno.EFBIG, errno.EIO, errno.EDQUOT}
+
+
 def main(argv: list[str] | None = None) -> None:
+    try:
+        os.getcwd()
+    except OSError as exc:  # every relative path would fail later, deep in some library
+        fail(f"the current folder cannot be used ({exc.strerror}; was it deleted?); cd into an existing folder")
     _register_commands(sys.argv[1:] if argv is None else argv)
     outputs.begin_command()  # files modified after this belong to other writers (models/outputs.py)
     try:
         _main(argv)
+    except OSError as exc:
+        if exc.errno not in STREAM_ERRNOS or exc.filename is not None:
+            raise  # a bug: keep its traceback
+        _silence_stdout()
+        fail(f"cannot write to standard output: {exc.strerror}")
     finally:
         outputs.end_command()
+
+
+def _silence_stdout() -> None:
+    """Point fd 1 at /dev/null, so the interpreter's final flush of the dead stream raises nothing."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):  # captured or replaced streams (tests) have no fd
+        pass
 
 
 def _main(argv: list[str] | None) -> None:
