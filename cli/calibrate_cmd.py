@@ -182,8 +182,8 @@ def execute_run(
     spec = get_model(model)
     joints = _joint_list(compliance_joints)
     gross = options.parse_outliers(outliers)
+    outputs.check_folder_creatable(folder, "run folder")  # names first: a folder name too long for the file system
     _check_run_folder(folder)
-    outputs.check_folder_creatable(folder, "run folder")
     own = [(name, folder / name, True) for name in RUN_FILES]
     exports = [(label, p, Path(p).parent == folder) for label, p in (("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf)) if p is not None]
     outputs.check_outputs(own + exports, options.robot_inputs(robot))

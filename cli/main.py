@@ -56,6 +56,8 @@ def main(argv: list[str] | None = None) -> None:
     try:
         _main(argv)
     except OSError as exc:
+        if exc.errno == errno.ENAMETOOLONG and exc.filename is not None:  # a path given on the command line
+            fail(f"{exc.filename}: {exc.strerror}; file names are at most 255 bytes")
         if exc.errno not in STREAM_ERRNOS or exc.filename is not None:
             raise  # a bug: keep its traceback
         _silence_stdout()

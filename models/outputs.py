@@ -196,7 +196,7 @@ def check_target(path, label: str = "output", new_folder: bool = False) -> Path:
 def check_name_length(target: Path, label: str, shown) -> None:
     """InputError, before any work, for a name or path the file system cannot hold (ENAMETOOLONG later)."""
     folder = target.parent
-    while not folder.is_dir() and folder != folder.parent:  # a folder the command creates: its existing ancestor's limit
+    while not os.path.isdir(folder) and folder != folder.parent:  # isdir: no ENAMETOOLONG raised  # a folder the command creates: its existing ancestor's limit
         folder = folder.parent
     limit = _name_max(folder)
     for part in target.parts[1:]:
@@ -390,6 +390,7 @@ def folder_lock(folder: Path, what: str = "folder"):
 def check_folder_creatable(folder: Path, what: str = "folder") -> None:
     """InputError unless ``folder`` exists and accepts files, or can be created; creates nothing."""
     folder = Path(folder)
+    check_name_length(real(folder), what, folder)
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{what} {folder} is a file")
     ancestor = folder

@@ -266,3 +266,201 @@ def test_undecodable_csv_is_one_clean_line(cli, work):
     assert_clean_refusal(cli("calibrate", "bad.csv", "--out", "r.json", "--quiet"), "cannot read")
 
 
+
+
+# ---------------------------------------------------------------- issue 17: the second audit (classes 3, 4, 7, 11, 12, 14)
+
+
+def _deep(levels: int) -> str:
+    return "[" * levels + "]" * levels
+
+
+@pytest.fixture
+def odd(work) -> Path:
+    """Documents that once gave tracebacks: deep nesting, huge integers, numbers out of range, wrong types."""
+    from pathlib import Path as _Path
+
+    side = json.loads((work / "m.json").read_text())
+    result = json.loads((DATA.parent / "tests" / "data" / "result-lm.json").read_text()) if (DATA.parent / "tests" / "data" / "result-lm.json").exists() else None
+    texts = {
+        "deep.json": '{"noise": ' + _deep(100_000) + "}",
+        "digits.json": '{"seed": 1' + "0" * 5000 + "}",
+        "int400.json": json.dumps({**side, "tool_offset_mm": [10**400, 0, 0]}),
+        "far-tool.json": json.dumps({**side, "tool_offset_mm": [1e308, 0.0, 0.0]}),
+        "effects.json": json.dumps({**side, "joint_effects": []}),
+        "deep.toml": (work / "arm.toml").read_text().replace("a_mm = 150.0", "a_mm = " + _deep(100_000), 1),
+        "digits.toml": (work / "arm.toml").read_text().replace("a_mm = 150.0", "a_mm = 1" + "0" * 5000, 1),
+        "int400.toml": (work / "arm.toml").read_text().replace("a_mm = 150.0", "a_mm = 1" + "0" * 400, 1),
+        "long-header.csv": "q1_deg," * 20_000 + "x_mm\n0\n",
+    }
+    for name, text in texts.items():
+        (work / name).write_text(text)
+    for stem in ("deep", "digits", "int400", "far-tool", "effects"):
+        (work / f"{stem}.csv").write_bytes((work / "m.csv").read_bytes())  # the sidecar is the odd part
+    del result, _Path
+    return work
+
+
+def _result_doc(work, **changes) -> str:
+    """A result.json of the working folder's data, with ``changes`` (None: the key removed)."""
+    doc = json.loads((work / "result.json").read_text())
+    for key, value in changes.items():
+        if value is None:
+            doc.pop(key, None)
+        else:
+            doc[key] = value
+    return json.dumps(doc)
+
+
+ODD_CASES = [
+    # 4. deep nesting, integers beyond the conversion limit and beyond float range: sidecars, robot files
+    (["calibrate", "deep.csv", "--out", "r.json", *LM], "deep.json: not valid JSON (nested too deeply)"),
+    (["calibrate", "digits.csv", "--out", "r.json", *LM], "digits.json: not valid JSON (integer of 5001 digits is out of range)"),
+    (["calibrate", "int400.csv", "--out", "r.json", *LM], "int400.json: not valid JSON (integer of 401 digits is out of range)"),
+    (["simulate", "--robot", "deep.toml", "--out", "s.csv"], "deep.toml: not valid TOML (nested too deeply)"),
+    (["simulate", "--robot", "digits.toml", "--out", "s.csv"], "digits.toml: not valid TOML"),
+    (["simulate", "--robot", "int400.toml", "--out", "s.csv"], "int400.toml: an integer of 1329 bits is out of range"),
+    (["export-mjcf", "--robot", "deep.toml", "--out", "a.xml"], "not valid TOML (nested too deeply)"),
+    # 11. numbers in sidecars range-checked; structure errors are one line
+    (["calibrate", "far-tool.csv", "--out", "r.json", *LM], "far-tool.json: tool_offset_mm must be three numbers within 100000 mm"),
+    (["calibrate", "effects.csv", "--out", "r.json", *LM], "effects.json: joint_effects must be an object"),
+    # 3. a line longer than any calsim CSV line (a one-line 200 MB header took 1.7 GB)
+    (["calibrate", "long-header.csv", "--out", "r.json", *LM], "long-header.csv: line 1 is longer than 65536 characters"),
+    (["poses", "--select", "10", "--pool", "long-header.csv", "--out", "q.csv"], "line 1 is longer than 65536 characters"),
+    # 12. output names: empty, longer than a file name can be (also a derived name: <stem>-calibrated.toml)
+    (["calibrate", "m.csv", "--out", "", *LM], "names no file"),
+    (["simulate", "--out", ""], "names no file"),
+    (["export-mjcf", "--out", ""], "names no file"),
+    (["calibrate", "m.csv", "--rrd", "", "--out", "r.json", *LM], "--rrd '.' names no file"),
+    (["calibrate", "m.csv", "--out", "a" * 260 + ".json", *LM], "is 265 bytes; file names are at most 255 bytes"),
+    (["calibrate", "m.csv", "--out", "a" * 240, *LM], "is 256 bytes; file names are at most 255 bytes"),
+    (["simulate", "--out", "s" * 252 + ".csv"], "is 256 bytes; file names are at most 255 bytes"),
+    (["run", "--out", "r" * 300, *LM], "file names are at most 255 bytes"),
+    (["calibrate", "m.csv", "--out", "d" * 300 + "/r.json", *LM], "file names are at most 255 bytes"),
+    (["study", "--noise", "0", "--poses", "10", "--methods", "lm", "--runs", "1", "--out", "s" * 300], "file names are at most 255 bytes"),
+    (["compare", "--runs", "1", "--methods", "lm", "--out", "c" * 300], "file names are at most 255 bytes"),
+]
+
+
+@pytest.mark.parametrize("argv, expected", ODD_CASES, ids=[" ".join(a)[:70] for a, _ in ODD_CASES])
+def test_malformed_documents_and_names_are_refused_cleanly(cli, odd, argv, expected):
+    before = snapshot(odd)
+    assert_clean_refusal(cli(*argv), expected)
+    assert snapshot(odd) == before
+
+
+@pytest.fixture
+def result_json(cli, work) -> Path:
+    assert cli("calibrate", "m.csv", "--out", "result.json", *LM).code == 0
+    return work / "result.json"
+
+
+FROM_CASES = [  # 11 and 4: export-mjcf --from a hand-edited result.json
+    ({"error_table": [[1e299, 0, 0, 0]] + [[0, 0, 0, 0]] * 5}, "error_table must be rows of 4 numbers within 100000"),
+    ({"error_table": "x"}, "error_table must be rows of 4 numbers"),
+    ({"frames": []}, "frames and frames.tool must be objects"),
+    ({"frames": {"tool": {"offset_mm": [1e308, 0, 0]}}}, "frames.tool.offset_mm must be three numbers"),
+    ({"tool_offset_mm": [1e308, 0, 0]}, "tool_offset_mm must be three numbers within 100000 mm"),
+    ({"not_identified": [1]}, "not_identified must be a list of names"),
+    ({"robot_name": 5}, "robot and robot_name must be strings"),
+]
+
+
+@pytest.mark.parametrize("changes, expected", FROM_CASES, ids=[next(iter(c)) + ":" + e[:30] for c, e in FROM_CASES])
+def test_export_from_a_hand_edited_result_is_refused_cleanly(cli, result_json, changes, expected):
+    (result_json.parent / "edited.json").write_text(_result_doc(result_json.parent, **changes))
+    before = snapshot(result_json.parent)
+    assert_clean_refusal(cli("export-mjcf", "--from", "edited.json", "--out", "a.xml"), expected)
+    assert snapshot(result_json.parent) == before
+
+
+@pytest.mark.parametrize("text", ['{"a": ' + "[" * 100_000 + "]" * 100_000 + "}", '{"a": 1' + "0" * 5000 + "}", "[" * 40 + "]" * 40])
+def test_a_deep_or_huge_result_document_is_one_line(cli, work, text):
+    (work / "odd.json").write_text(text)
+    assert_clean_refusal(cli("export-mjcf", "--from", "odd.json", "--out", "a.xml"), "odd.json: ")
+
+
+# 3. every reader checks the file's size before it reads: files one byte past their limit (sparse)
+SIZE_CASES = [
+    ("big.csv", "m.csv", "MAX_CSV_BYTES", ["calibrate", "big.csv", "--out", "r.json", *LM], "the dataset file is larger than 64 MB"),
+    ("pool.csv", "p.csv", "MAX_CSV_BYTES", ["poses", "--select", "10", "--pool", "pool.csv", "--out", "q.csv"], "the pose file is larger than 64 MB"),
+    ("val.csv", "m.csv", "MAX_CSV_BYTES", ["calibrate", "m.csv", "--validate", "val.csv", "--out", "r.json", *LM], "val.csv: the dataset file is larger"),
+    ("big.toml", "arm.toml", "MAX_DOCUMENT_BYTES", ["simulate", "--robot", "big.toml", "--out", "s.csv"], "big.toml: the robot file is larger than 16 MB"),
+    ("side.json", "m.json", "MAX_DOCUMENT_BYTES", ["calibrate", "side.csv", "--out", "r.json", *LM], "side.json: the sidecar is larger than 16 MB"),
+    ("from.json", "m.json", "MAX_DOCUMENT_BYTES", ["export-mjcf", "--from", "from.json", "--out", "a.xml"], "from.json: the file is larger than 16 MB"),
+    ("grid.toml", None, "MAX_DOCUMENT_BYTES", ["study", "--file", "grid.toml", "--out", "st"], "grid.toml: the study file is larger than 16 MB"),
+]
+
+
+@pytest.mark.parametrize("name, source, limit, argv, expected", SIZE_CASES, ids=[c[0] for c in SIZE_CASES])
+def test_a_file_past_its_size_limit_is_refused_before_it_is_read(cli, work, name, source, limit, argv, expected):
+    from calsim.models import limits
+
+    path = work / name
+    path.write_bytes((work / source).read_bytes() if source else b"[grid]\n")
+    os.truncate(path, getattr(limits, limit) + 1)  # sparse: nothing is stored, and nothing may be read
+    if name == "side.json":
+        (work / "side.csv").write_bytes((work / "m.csv").read_bytes())
+    before = snapshot(work)
+    assert_clean_refusal(cli(*argv), expected)
+    assert snapshot(work) == before
+
+
+# 7. files calsim writes can be read back whatever the robot's name
+
+
+@pytest.mark.parametrize("name", ["arm 😀", "arm\nsecond line", 'a<b & "c"', "tab\there", "bell\x07\x7f"], ids=["emoji", "newline", "xml", "tab", "control"])
+def test_a_robot_name_of_any_text_gives_files_that_read_back(cli, work, name):
+    import tomllib
+    import xml.etree.ElementTree as ET
+
+    from calsim.models.escapes import toml_string
+    from calsim.models.robot import load_robot
+
+    text = (work / "arm.toml").read_text()
+    (work / "named.toml").write_text(text.replace('name = "kr10-paper"', f"name = {toml_string(name)}", 1))
+    assert load_robot("named.toml").name == name  # the test's own file is valid TOML
+    res = cli("calibrate", "m.csv", "--robot", "named.toml", "--out", "r.json", "--export-urdf", "r.urdf", "--export-mjcf", "r.xml", *LM)
+    assert res.code == 0, res.err
+    calibrated = tomllib.loads((work / "r-calibrated.toml").read_text())  # an independent parser
+    assert calibrated["name"] == f"{name}-calibrated"
+    assert load_robot("r-calibrated.toml").name == f"{name}-calibrated"
+    held = "".join("\ufffd" if c < " " and c not in "\t\n\r" else c for c in name)  # XML 1.0 cannot hold other control characters
+    assert ET.parse(work / "r.urdf").getroot().get("name") == f"{held}-calibrated"
+    spaced = "".join(" " if c in "\t\n\r" else c for c in held)  # MuJoCo writes them raw: XML reads them as spaces
+    assert ET.parse(work / "r.xml").getroot().get("model") == spaced
+
+
+# 12. a legal name of 230-255 bytes can be written: its partial file is never longer than it
+
+
+@pytest.mark.parametrize("length", [230, 244, 255])
+def test_a_long_legal_output_name_is_written(cli, work, length):
+    name = "s" * (length - 5) + ".csv"  # its sidecar, NAME.json, is ``length`` bytes
+    res = cli("simulate", "--poses", "20", "--out", name)
+    assert res.code == 0, res.err
+    assert read_dataset(work / name).n == 20
+    assert [p.name for p in work.iterdir() if p.name.endswith(".partial")] == []
+
+
+def test_the_partial_file_of_a_long_name_is_short_and_still_names_its_writer(tmp_path):
+    from calsim.models import outputs
+
+    long = tmp_path / ("x" * 250)
+    partial = outputs.partial_path(long)
+    assert len(partial.name.encode()) < len(long.name)
+    partial.write_text("half")
+    assert outputs.partial_writers(tmp_path, long.name) == [(partial, os.getpid())]
+    assert outputs.partial_writers(tmp_path, "y" * 250) == []  # another long name: not its partial file
+
+
+# 14. the working folder deleted under the command
+
+
+def test_a_deleted_working_folder_is_one_line(cli, tmp_path, monkeypatch):
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    monkeypatch.chdir(gone)
+    gone.rmdir()
+    for argv in (["simulate", "--out", "s.csv"], ["robots"], ["calibrate", "m.csv"]):
+        assert_clean_refusal(cli(*argv), "the current folder cannot be used")
