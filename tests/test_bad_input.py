@@ -21,6 +21,7 @@ import json
 import os
 import stat
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -278,10 +279,7 @@ def _deep(levels: int) -> str:
 @pytest.fixture
 def odd(work) -> Path:
     """Documents that once gave tracebacks: deep nesting, huge integers, numbers out of range, wrong types."""
-    from pathlib import Path as _Path
-
     side = json.loads((work / "m.json").read_text())
-    result = json.loads((DATA.parent / "tests" / "data" / "result-lm.json").read_text()) if (DATA.parent / "tests" / "data" / "result-lm.json").exists() else None
     texts = {
         "deep.json": '{"noise": ' + _deep(100_000) + "}",
         "digits.json": '{"seed": 1' + "0" * 5000 + "}",
@@ -297,7 +295,6 @@ def odd(work) -> Path:
         (work / name).write_text(text)
     for stem in ("deep", "digits", "int400", "far-tool", "effects"):
         (work / f"{stem}.csv").write_bytes((work / "m.csv").read_bytes())  # the sidecar is the odd part
-    del result, _Path
     return work
 
 

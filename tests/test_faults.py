@@ -334,3 +334,242 @@ def test_a_summary_written_meanwhile_is_replaced_by_the_studys_own(finished_stud
     finally:
         outputs.end_command()
     assert "2 of 2 runs finished" in (folder / "summary.md").read_text()
+
+
+# ---------------------------------------------------------------- issue 17: the second audit (classes 1, 2, 3, 5, 6, 13, 14)
+
+
+def _limited_file_size(nbytes: int):
+    import resource
+
+    return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))  # `ulimit -f`: a late write fails
+
+
+def test_a_run_whose_late_write_fails_leaves_nothing_and_the_retry_runs(work):
+    """Class 1: the recording (the largest file) passes the file-size limit after identification."""
+    args = [sys.executable, "-m", "calsim.cli.main", "run", "--poses", "10", "--validation-poses", "10", "--out", "r", *LM]
+    before = snapshot(work)
+    done = subprocess.run(args, cwd=work, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S, preexec_fn=_limited_file_size(64_000))
+    assert done.returncode == 2 and done.stderr.strip().splitlines() == [done.stderr.strip()], done.stderr
+    assert "File too large" in done.stderr and "Traceback" not in done.stderr
+    assert snapshot(work) == before  # no run folder, no partial file
+    done = subprocess.run(args, cwd=work, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.name for p in (work / "r").iterdir()) == sorted(
+        ["measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd"]
+    )
+
+
+def test_a_run_on_a_disk_that_fills_up_leaves_no_run_folder(cli, work):
+    with full_disk(work / "FULL", 4096) as folder:
+        assert_clean_refusal(cli("run", "--poses", "10", "--validation-poses", "10", "--out", folder / "run", *LM), "No space left on device")
+        assert sorted(p.name for p in folder.iterdir()) == ["filler"]
+
+
+def _during_identification(monkeypatch, action):
+    """Run ``action`` when the identifier starts (the calibration is then under way)."""
+    import calsim.optim.calibration as calibration
+
+    real = calibration.identify
+
+    def identify(*args, **kwargs):
+        action()
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(calibration, "identify", identify)
+
+
+def test_a_calibration_refused_at_the_end_writes_no_recording(cli, work, monkeypatch):
+    """Class 2: another process writes r.json meanwhile; neither r.json's replacement nor c.rrd appear."""
+    _during_identification(monkeypatch, lambda: (time.sleep(0.01), (work / "r.json").write_text("the other writer's\n")))
+    res = cli("calibrate", "m.csv", "--out", "r.json", "--rrd", "c.rrd", *LM)
+    assert_clean_refusal(res, "r.json was written by another process while this command ran")
+    assert (work / "r.json").read_text() == "the other writer's\n"
+    assert not (work / "c.rrd").exists() and not (work / "r-calibrated.toml").exists()
+    assert_no_litter(work)
+
+
+def test_ctrl_c_during_a_calibration_writes_no_recording(cli, work, monkeypatch):
+    def interrupt():
+        raise KeyboardInterrupt
+
+    _during_identification(monkeypatch, interrupt)
+    before = snapshot(work)
+    res = cli("calibrate", "m.csv", "--out", "r.json", "--rrd", "c.rrd", *LM)
+    assert res.code == 130 and "interrupted" in res.err
+    assert snapshot(work) == before
+
+
+def test_a_target_with_a_future_time_stamp_is_replaced(cli, work):
+    """Class 2: ``cp -p`` from a machine whose clock is ahead, rsync: a future mtime is no concurrent writer."""
+    for name in ("r.json", "c.rrd"):
+        (work / name).write_text("old\n")
+        future = time.time() + 10 * 24 * 3600
+        os.utime(work / name, (future, future))
+    res = cli("calibrate", "m.csv", "--out", "r.json", "--rrd", "c.rrd", *LM)
+    assert res.code == 0, res.err
+    assert json.loads((work / "r.json").read_text())["method"] == "lm"
+    verified = subprocess.run([str(RERUN), "rrd", "verify", str(work / "c.rrd")], capture_output=True, text=True)
+    assert verified.returncode == 0, verified.stderr
+
+
+def test_a_target_changed_after_the_check_is_still_not_replaced(cli, work, monkeypatch):
+    """The pre-work check remembers the target; a change during the work is another writer's, whatever its time stamp."""
+    (work / "r.json").write_text("old\n")
+    past = time.time() - 3600
+
+    def rewrite():
+        (work / "r.json").write_text("the other writer's, with an old time stamp\n")
+        os.utime(work / "r.json", (past, past))
+
+    _during_identification(monkeypatch, rewrite)
+    assert_clean_refusal(cli("calibrate", "m.csv", "--out", "r.json", *LM), "written by another process while this command ran")
+    assert (work / "r.json").read_text().startswith("the other writer's")
+
+
+# study folders edited by hand or damaged (classes 5 and 6)
+
+STUDY_EDITS = [
+    (lambda d: d["grid"].update(poses=[1_000_000_000]), "pose count must be an integer from 1 to 100000"),
+    (lambda d: d.update(repeats=-1), "'repeats' and 'validation_poses' must be at least 1"),
+    (lambda d: d["grid"].update(methods=["nope"]), "unknown method 'nope'"),
+    (lambda d: d.update(seed="x"), "'seed' must be an integer"),
+    (lambda d: d.pop("grid"), "'grid' and 'compliance_models' must be JSON objects"),
+    (lambda d: d.pop("seed"), "differs in seed"),
+    (lambda d: d["grid"].update(noise=[-1.0]), "noise"),
+    (lambda d: d.update(validation_poses=1.5), "'validation_poses' must be an integer"),
+    (lambda d: d["grid"].update(robots="kr10-paper"), "differs in grid"),
+    (lambda d: d.update(compliance_models=[]), "must be JSON objects"),
+]
+
+
+@pytest.mark.parametrize("edit, expected", STUDY_EDITS, ids=[e for _, e in STUDY_EDITS])
+def test_a_hand_edited_study_json_is_checked_as_the_command_line_checks_a_study(cli, finished_study, tmp_path, edit, expected):
+    folder = _copy_study(finished_study, tmp_path / "st")
+    doc = json.loads((folder / "study.json").read_text())
+    edit(doc)
+    (folder / "study.json").write_text(json.dumps(doc))
+    before = snapshot(folder)
+    assert_clean_refusal(cli("study", "--summary", folder, "--quiet"), expected)
+    assert_clean_refusal(cli("study", "--out", folder, "--quiet"), expected)
+    assert snapshot(folder) == before
+
+
+def test_the_unedited_study_json_still_resumes(cli, finished_study, tmp_path):
+    folder = _copy_study(finished_study, tmp_path / "st")
+    res = cli("study", "--out", folder)
+    assert res.code == 0 and "2 already done" in res.err, res.err
+
+
+STUDY_DAMAGE = [
+    ("results.csv", "directory", "results.csv is not a regular file"),
+    (".lock", "directory", "cannot open the study lock file"),
+    ("study.json", "directory", "not a study folder (no study.json)"),
+    ("study.json", "not utf-8", "study.json: cannot read the file (not UTF-8 text)"),
+    ("study.json", "deep", "study.json: not valid JSON (nested too deeply)"),
+    ("study.json", "too large", "study.json: the file is larger than 16 MB"),
+    ("results.csv", "too large", "results.csv: the results file is larger than 512 MB"),
+]
+
+
+@pytest.mark.parametrize("name, damage, expected", STUDY_DAMAGE, ids=[f"{n} {d}" for n, d, _ in STUDY_DAMAGE])
+def test_a_damaged_study_folder_is_one_clean_line(cli, finished_study, tmp_path, name, damage, expected):
+    from calsim.models import limits
+
+    folder = _copy_study(finished_study, tmp_path / "st")
+    path = folder / name
+    if damage == "directory":
+        if path.exists():
+            path.unlink()
+        path.mkdir()
+    elif damage == "not utf-8":
+        path.write_bytes(b"\xff\xfe{}")
+    elif damage == "deep":
+        path.write_text("[" * 100_000 + "]" * 100_000)
+    else:
+        limit = limits.MAX_RESULTS_BYTES if name == "results.csv" else limits.MAX_DOCUMENT_BYTES
+        os.truncate(path, limit + 1)  # sparse; refused before it is read, never rewritten (it was dropped silently)
+    def state():  # the folder's lock file (.lock, empty) may be created: every study folder has one
+        files = snapshot(folder) if damage != "too large" else {p.name: p.stat().st_size for p in folder.iterdir()}
+        return {k: v for k, v in files.items() if not (k == ".lock" and name != ".lock")}
+
+    before = state()
+    res = cli("study", *STUDY, "--out", folder, "--quiet")
+    assert_clean_refusal(res, expected)
+    assert state() == before
+    if name != ".lock":
+        assert_clean_refusal(cli("study", "--summary", folder, "--quiet"), expected.replace("not a study folder (no study.json)", "no study.json"))
+
+
+def test_an_over_long_results_line_is_a_corrupt_line_redone(cli, finished_study, tmp_path):
+    from calsim.models.limits import MAX_LINE_CHARS
+
+    folder = _copy_study(finished_study, tmp_path / "st")
+    lines = (folder / "results.csv").read_text().splitlines(keepends=True)
+    (folder / "results.csv").write_text(lines[0] + lines[1] + "x" * (3 * MAX_LINE_CHARS) + "\n")
+    res = cli("study", *STUDY, "--out", folder)
+    assert res.code == 0, res.err
+    assert "dropped 1 torn or corrupt line(s)" in res.err
+    assert len(_rows_without_timings(folder)) == 2 and max(map(len, (folder / "results.csv").read_text().splitlines())) < MAX_LINE_CHARS
+
+
+# view --web ends its server (class 13)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _port_free(port: int) -> bool:
+    import socket
+
+    with socket.socket() as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=["SIGTERM", "SIGHUP", "SIGINT"])
+def test_view_web_ends_its_server_on_a_signal(tmp_path, sig):
+    from calsim.cli.calibrate_cmd import execute_run
+    import socket
+
+    execute_run(tmp_path / "r", quiet=True, echo=False, method="lm", poses=10, validation_poses=10)
+    web, grpc = _free_port(), _free_port()
+    child = subprocess.Popen(
+        [sys.executable, "-m", "calsim.cli.main", "view", "--web", str(tmp_path / "r" / "run.rrd"), "--web-port", str(web), "--grpc-port", str(grpc)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + CHILD_TIMEOUT_S  # a guard against a server that never starts; nothing is timed
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", web)) == 0:
+                    break
+            assert child.poll() is None, child.communicate()
+            time.sleep(0.1)
+        child.send_signal(sig)
+        code = child.wait(timeout=CHILD_TIMEOUT_S)
+    finally:
+        if child.poll() is None:
+            child.kill()
+    assert code == 128 + sig
+    assert "Traceback" not in child.stderr.read()
+    assert _port_free(web) and _port_free(grpc)
+
+
+# standard output that cannot be written (class 14)
+
+
+@pytest.mark.parametrize("argv", [["robots"], ["calibrate", "m.csv", "--out", "r.json", "--method", "lm"]], ids=["robots", "calibrate"])
+def test_standard_output_on_a_full_device_is_one_line(work, argv):
+    with open("/dev/full", "w") as full:
+        done = subprocess.run([sys.executable, "-m", "calsim.cli.main", *argv], cwd=work, stdout=full, stderr=subprocess.PIPE, text=True, timeout=CHILD_TIMEOUT_S)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().splitlines() == ["calsim: error: cannot write to standard output: No space left on device"]
