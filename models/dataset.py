@@ -26,7 +26,7 @@ import numpy as np
 
 from . import documents, outputs
 from .exceptions import InputError
-from .limits import MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
+from .limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -206,6 +206,7 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS) 
                     continue
                 if names is None:
                     names = [h.strip() for h in row]
+                    max_rows = min(max_rows, max(MAX_CELLS // len(names), 1))  # wide rows: fewer of them (bounded memory)
                     continue
                 if len(rows) >= max_rows:
                     raise InputError(

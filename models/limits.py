@@ -9,8 +9,10 @@ Input files: every reader checks the file's size before it reads (``check_file_s
 readers bound the length of a line, so memory stays bounded whatever a file holds.
 MAX_DOCUMENT_BYTES covers JSON and TOML documents (sidecars, result.json, study.json, robot and
 study files; calsim's own are kilobytes), MAX_CSV_BYTES a measurement or pose CSV (100 000 poses
-of 6 joints and 8 targets, written with ``repr``, are about 63 MB), MAX_RESULTS_BYTES a study's
-results.csv (MAX_RUNS rows of at most MAX_LINE_CHARS).
+of 6 joints and 8 targets, written with ``repr``, are about 63 MB) and MAX_CELLS the numbers it
+holds (a CSV is read into Python floats, about 32 bytes each: wide rows are limited to fewer of
+them), MAX_RESULTS_BYTES a study's results.csv (MAX_RUNS rows of a few hundred bytes; lines
+longer than MAX_LINE_CHARS are corrupt).
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ MAX_FILE_NUMBER = MAX_LENGTH_MM  # any length (mm), angle (rad) or mass (kg) a s
 MAX_DOCUMENT_BYTES = 16 * 2**20
 MAX_CSV_BYTES = 64 * 2**20
 MAX_LINE_CHARS = 64 * 2**10  # one CSV line; a 6-joint pose line is about 170 characters
+MAX_CELLS = 4_000_000  # numbers in one CSV (rows x columns): 100 000 poses of 6 joints and 11 targets
 MAX_RESULTS_BYTES = 512 * 2**20
 
 

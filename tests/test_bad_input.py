@@ -461,3 +461,14 @@ def test_a_deleted_working_folder_is_one_line(cli, tmp_path, monkeypatch):
     gone.rmdir()
     for argv in (["simulate", "--out", "s.csv"], ["robots"], ["calibrate", "m.csv"]):
         assert_clean_refusal(cli(*argv), "the current folder cannot be used")
+
+
+def test_a_wide_csv_is_limited_to_fewer_rows(work, monkeypatch):
+    """Class 3: memory follows the numbers read (MAX_CELLS), not only the rows: 9 columns x 10 rows here."""
+    from calsim.models import dataset
+
+    monkeypatch.setattr(dataset, "MAX_CELLS", 90)
+    with pytest.raises(InputError, match="more than 10 data rows"):
+        read_dataset(work / "m.csv")  # 20 rows of 9 columns
+    monkeypatch.setattr(dataset, "MAX_CELLS", 180)
+    assert read_dataset(work / "m.csv").n == 20
