@@ -74,7 +74,8 @@ def compare(
     problem, _, _ = prepare(arm, dataset)  # check the data before any run or recording
     for name in names:
         check_method_budget(name, evaluations, problem.n_free)
-    with recording(rrd, kind="compare") if rrd is not None else nullcontext() as rec:
+    recorded: dict = {}  # the recording, written with the --out files (all or nothing)
+    with recording(rrd, kind="compare", pending=recorded) if rrd is not None else nullcontext() as rec:
         on_run = None if rec is None else (lambda name, r, res: log_convergence(rec, f"convergence/{name}/run{r + 1}", res))
         with progress_bar(not quiet and sys.stderr.isatty()) as bar:
 
@@ -109,8 +110,10 @@ def compare(
     if out is not None:
         outputs.make_folder(out, "--out folder")
         doc = {"title": title, "runs": runs, "budget": evaluations, "methods": rows, "ranksums": tests}
-        atomic_write_texts({out / "compare.md": markdown(rows, tests, title, evaluations), out / "compare.csv": csv_text(rows), out / "compare.json": json.dumps(doc, indent=2) + "\n"})
+        atomic_write_texts({out / "compare.md": markdown(rows, tests, title, evaluations), out / "compare.csv": csv_text(rows), out / "compare.json": json.dumps(doc, indent=2) + "\n", **recorded})
         written.append(f"{out}/compare.md, compare.csv, compare.json")
+    elif recorded:
+        atomic_write_texts(recorded)
     if rrd is not None:
         written.append(f"{rrd}; open it with: calsim view {rrd}")
     if written:

@@ -345,7 +345,7 @@ def _limited_file_size(nbytes: int):
     return lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (nbytes, nbytes))  # `ulimit -f`: a late write fails
 
 
-def test_a_run_whose_late_write_fails_leaves_nothing_and_the_retry_runs(work):
+def test_a_run_whose_late_write_fails_leaves_nothing_and_the_retry_runs(cli, work):
     """Class 1: the recording (the largest file) passes the file-size limit after identification."""
     args = [sys.executable, "-m", "calsim.cli.main", "run", "--poses", "10", "--validation-poses", "10", "--out", "r", *LM]
     before = snapshot(work)
@@ -353,8 +353,8 @@ def test_a_run_whose_late_write_fails_leaves_nothing_and_the_retry_runs(work):
     assert done.returncode == 2 and done.stderr.strip().splitlines() == [done.stderr.strip()], done.stderr
     assert "File too large" in done.stderr and "Traceback" not in done.stderr
     assert snapshot(work) == before  # no run folder, no partial file
-    done = subprocess.run(args, cwd=work, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
-    assert done.returncode == 0, done.stderr
+    res = cli(*args[3:])  # the same command, without the limit
+    assert res.code == 0, res.err
     assert sorted(p.name for p in (work / "r").iterdir()) == sorted(
         ["measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd"]
     )
@@ -398,6 +398,20 @@ def test_ctrl_c_during_a_calibration_writes_no_recording(cli, work, monkeypatch)
     res = cli("calibrate", "m.csv", "--out", "r.json", "--rrd", "c.rrd", *LM)
     assert res.code == 130 and "interrupted" in res.err
     assert snapshot(work) == before
+
+
+def test_ctrl_c_during_a_comparison_writes_no_recording(cli, work, monkeypatch):
+    import importlib
+
+    compare = importlib.import_module("calsim.optim.studies.compare")  # the package exports a function of that name
+
+    def interrupt(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(compare, "compare_methods", interrupt)
+    before = snapshot(work)
+    res = cli("compare", "--data", "m.csv", "--methods", "lm", "--runs", "1", "--rrd", "c.rrd", "--out", "cmp", "--quiet")
+    assert res.code == 130 and snapshot(work) == before
 
 
 def test_a_target_with_a_future_time_stamp_is_replaced(cli, work):
@@ -567,7 +581,7 @@ def test_view_web_ends_its_server_on_a_signal(tmp_path, sig):
 # standard output that cannot be written (class 14)
 
 
-@pytest.mark.parametrize("argv", [["robots"], ["calibrate", "m.csv", "--out", "r.json", "--method", "lm"]], ids=["robots", "calibrate"])
+@pytest.mark.parametrize("argv", [["robots"], ["methods"]], ids=["rich table", "typer.echo"])
 def test_standard_output_on_a_full_device_is_one_line(work, argv):
     with open("/dev/full", "w") as full:
         done = subprocess.run([sys.executable, "-m", "calsim.cli.main", *argv], cwd=work, stdout=full, stderr=subprocess.PIPE, text=True, timeout=CHILD_TIMEOUT_S)
