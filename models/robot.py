@@ -18,15 +18,15 @@ rx, ry, rz deg]`` (docs/design.md convention). Unknown keys anywhere are an erro
 
 from __future__ import annotations
 
-import json
 import math
 from functools import cached_property
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
+from .documents import parse_toml, read_bounded_text
+from .escapes import toml_string
 from .exceptions import InputError
 from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
 from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
@@ -178,7 +178,7 @@ class Robot:
 
     def to_toml(self) -> str:
         """The robot file (docs/design.md schema); numbers as ``repr(float)``, so they read back exactly."""
-        lines = [f"name = {json.dumps(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
+        lines = [f"name = {toml_string(self.name)}"] + ([f'convention = "{self.convention}"'] if self.modified else []) + [""]
         if self.base_frame is not None:
             rows = ", ".join("[" + ", ".join(_num(v) for v in row[:3]) + "]" for row in self.base_frame)
             lines += ["[base]", f"translation_mm = [{', '.join(_num(row[3]) for row in self.base_frame)}]", f"rotation = [{rows}]", ""]
@@ -191,7 +191,7 @@ class Robot:
             unit = "mm" if prismatic else "deg"
             lines += [
                 "[[joint]]",
-                *([f"name = {json.dumps(j.name)}"] if j.name else []),
+                *([f"name = {toml_string(j.name)}"] if j.name else []),
                 *(['type = "prismatic"'] if prismatic else []),
                 f"a_mm = {_num(j.a_mm)}",
                 f"alpha_deg = {_num(math.degrees(j.alpha_rad))}",
@@ -243,18 +243,11 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None
         raise InputError(
             f"unknown robot {text_name!r}: not a preset ({', '.join(preset_names())}) and no such file"
         )
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read the robot file ({exc.strerror if isinstance(exc, OSError) else 'not UTF-8 text'})") from None
-    return parse_robot(text, source=str(path))
+    return parse_robot(read_bounded_text(path, "robot file"), source=str(path))  # size-checked before reading
 
 
 def parse_robot(text: str, source: str = "<string>") -> Robot:
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{source}: not valid TOML ({exc})") from None
+    doc = parse_toml(text, source)  # any parse or structure problem is one InputError (models/documents.py)
     unknown = set(doc) - set(_TOP_KEYS)
     if unknown:
         raise InputError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}; a robot file has {', '.join(_TOP_KEYS)}")

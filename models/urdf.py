@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from .escapes import xml_attr
 from .exceptions import InputError
 from .robot import Robot
 from .transforms import rotation_angles
@@ -45,7 +46,7 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
     if table.shape != (robot.n_joints, 4):
         raise InputError(f"error table must be {robot.n_joints} rows of 4 numbers for robot {robot.name}")
     dh = robot.dh + table
-    lines = ['<?xml version="1.0"?>', f'<robot name="{name or robot.name}">', '  <link name="base_link"/>']
+    lines = ['<?xml version="1.0"?>', f"<robot name={xml_attr(name or robot.name)}>", '  <link name="base_link"/>']
     parent, origin = "base_link", ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     if robot.has_base:  # DH frame 0 in the robot base frame (docs/design.md): joint 1's origin
         origin = (tuple(robot.base[:3, 3] * MM), tuple(rotation_angles(robot.base[:3, :3])))

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .documents import read_bounded_text
 from .exceptions import InputError
 from .robot import Joint, Robot
 from .transforms import placement
@@ -171,12 +172,11 @@ def _names(names, limit: int = 12) -> str:
 def read_chain(path: str | Path, tip_link: str | None, base_link: str | None = None) -> Chain:
     """The chain from ``base_link`` (default the root) to ``tip_link`` of the URDF file at ``path``."""
     source = str(path)
+    text = read_bounded_text(path, "URDF file")  # size-checked before reading (models/limits.py)
     try:
-        root = ET.parse(source).getroot()
-    except ET.ParseError as exc:
+        root = ET.fromstring(text)
+    except (ET.ParseError, RecursionError) as exc:
         raise InputError(f"{source}: not a URDF file (XML: {exc})") from None
-    except OSError as exc:
-        raise InputError(f"{source}: cannot read the URDF file ({exc.strerror})") from None
     if root.tag != "robot":
         raise InputError(f"{source}: not a URDF file (the root element is <{root.tag}>, not <robot>)")
     links = {link.get("name"): link for link in root.findall("link")}
