@@ -274,7 +274,7 @@ def _remember(target: Path) -> None:
         return
     try:
         _checked[target] = _state(os.stat(target))
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):  # no such file yet (its folder may not exist: checked next)
         _checked[target] = None
 
 

@@ -209,7 +209,7 @@ def weighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, no
 
 def misfit_test(
     problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement | None, *, note: str = "",
-    suggestion: str = "", meta: dict | None = None, robust: bool = False,
+    suggestion: str | None = None, meta: dict | None = None, robust: bool = False,
 ) -> Misfit:
     """The test on ``problem`` (the inliers, for a robust fit) at the estimate x (P,); basis (P,) bool."""
     x = np.asarray(x, float).reshape(-1)
@@ -239,7 +239,8 @@ def misfit_test(
     if p < P_THRESHOLD:
         warning = (
             f"the model does not explain the data: residual {ratio:.3g}x the stated noise ({noise.source}, p = {p:.2g} "
-            f"on {dof} degrees of freedom); try {suggestion or '--model auto'}"
+            f"on {dof} degrees of freedom); "
+            + ("try --model auto" if suggestion is None else f"try {suggestion}" if suggestion else "no registered model is richer: the residual holds effects no model contains")
         )
     return Misfit(True, noise.source, dof, chi2, ratio, p, at_estimate, noise.equivalent_sigma_mm, tuple(notes), warning)
 
@@ -272,7 +273,9 @@ def suggest_models(model_name: str) -> str:
     geometric, _, modifier = model_name.partition("+")
     richer = {"dh": ["dh-hayati", "joint-frames"], "dh-hayati": ["joint-frames"], "joint-frames": []}.get(geometric, [])
     options = [*richer, *([] if modifier else [f"{geometric}+compliance", f"{geometric}+gravity"])]
-    return "--model auto" + (f" (cross-validated choice), or --model {' / '.join(options)}" if options else "")
+    if not options:
+        return ""  # joint-frames with a compliance term: nothing richer to try
+    return f"--model auto (cross-validated choice), or --model {' / '.join(options)}"
 
 
 def held_out_at_stated(problem: Problem, x: np.ndarray, validation: Dataset, unc: Uncertainty) -> dict:
