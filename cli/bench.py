@@ -255,7 +255,13 @@ def bench_study(repeats: int) -> dict:
     return run(repeats)
 
 
-SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "models": bench_models, "recording": bench_recording, "study": bench_study, "startup": bench_startup}
+def bench_scaling(repeats: int) -> dict:
+    from calsim.optim.studies.bench_scaling import bench_scaling as run  # simulates: imported when the section runs
+
+    return run(repeats)
+
+
+SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "models": bench_models, "recording": bench_recording, "study": bench_study, "startup": bench_startup, "scaling": bench_scaling}
 
 
 @app.command()

@@ -76,6 +76,7 @@ RANK_RTOL = 1e-9  # singular values below this fraction of the largest are exact
 ZERO_RTOL = 1e-9  # column scales below this fraction of the largest of the same unit are zero
 TIE_RTOL = 1e-9  # pivot norms this close count as a tie, broken towards the lower index
 COEF_DIGITS = 6  # significant digits of the coefficients in readable combinations
+COMPRESS_ROWS = 3000  # Jacobians taller than this (1,000 poses) are analysed through their R factor
 
 
 @dataclass(frozen=True)
@@ -150,8 +151,23 @@ def _check_mask(mask, n_params: int) -> np.ndarray:
     return mask
 
 
-def _column_scales(jac: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n_points = max(jac.shape[0] / 3.0, 1.0)
+def compress_rows(jac: np.ndarray) -> np.ndarray:
+    """J itself, or for a tall J (more than COMPRESS_ROWS rows) its (P, P) R factor, J = QR.
+
+    Everything ``_analyse`` computes depends on J only through J^T J = R^T R: column norms, the
+    singular values and right singular vectors, the pivoted-QR residual norms, the least-squares
+    coefficients of the dependent columns. The Householder QR is one O(m P^2) pass; the SVD and
+    the Gram-Schmidt pivoting then cost O(P^3) instead of O(m P^2) each (20,000 poses: 60,000 rows).
+    Small Jacobians (every shipped case) take the direct path, unchanged bit for bit. Any
+    question about J that is answered through J^T J alone can be asked of the result.
+    """
+    if jac.shape[0] <= COMPRESS_ROWS or jac.shape[0] <= jac.shape[1]:
+        return jac
+    return np.linalg.qr(jac, mode="r")
+
+
+def _column_scales(jac: np.ndarray, mask: np.ndarray, n_rows: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    n_points = max((jac.shape[0] if n_rows is None else n_rows) / 3.0, 1.0)
     scale = np.linalg.norm(jac, axis=0) / math.sqrt(n_points)
     observed = np.zeros(scale.shape, dtype=bool)
     for unit in (True, False):  # compare within one unit only: mm/mm with mm/mm, mm/rad with mm/rad
@@ -184,7 +200,8 @@ def _analyse(jacobian, length_mask) -> _Analysis:
     jac = _as_rows(jacobian)
     n_rows, n_params = jac.shape
     mask = _check_mask(length_mask, n_params)
-    scale, observed = _column_scales(jac, mask)
+    jac = compress_rows(jac)  # same analysis, P rows instead of 3N when the data are many
+    scale, observed = _column_scales(jac, mask, n_rows)
     obs = np.flatnonzero(observed)
     scaled = jac[:, obs] / scale[obs]
     if scaled.size:

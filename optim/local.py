@@ -20,7 +20,7 @@ def identifiable_basis(problem: Problem) -> np.ndarray:
     arm (parallel axes, target on the J6 axis) turn into directions as weak as the perturbation
     itself, which no realistic noise level lets the data resolve.
     """
-    jac = problem.jacobian(np.zeros(problem.n_params))[:, problem.free]
+    jac = problem.nominal_jacobian[:, problem.free]
     names = [n for n, f in zip(problem.names, problem.free) if f]
     report = analyse(jac, names, problem.length_mask[problem.free])
     mask = np.zeros(problem.n_params, bool)

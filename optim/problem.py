@@ -11,6 +11,7 @@ objective is vectorised over batches of shape (K, F).
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
@@ -22,6 +23,9 @@ from calsim.models.robot import Robot
 
 from .frames import FrameModel, frame_model
 from .idmodels import DEFAULT_MODEL, DHModel, ModelBase, get_model
+
+
+JACOBIAN_CHUNK = 2048  # poses per Jacobian pass on large campaigns (``Problem.jacobian``)
 
 
 def default_bounds(n_joints: int, length_mm: float = SEED_LENGTH_MM, angle_rad: float = SEED_ANGLE_RAD):
@@ -155,10 +159,36 @@ class Problem:
         return (self.predict(x_full) - self.measured).reshape(-1)
 
     def jacobian(self, x_full: np.ndarray) -> np.ndarray:
-        """(3N, P) d residuals / d error vector."""
+        """(3N, P) d residuals / d error vector.
+
+        A large campaign is taken JACOBIAN_CHUNK poses at a time: the model's per-pose temporaries
+        (4x4 frames of every link) then stay a few MB whatever N, and each row is the same
+        per-pose arithmetic. Up to JACOBIAN_CHUNK poses (every shipped case) one call, as before.
+        """
+        if self.n_poses <= JACOBIAN_CHUNK:
+            return self._jacobian_rows(x_full, self.poses)
+        out = np.empty((self.n_poses, 3, self.n_params))
+        for start in range(0, self.n_poses, JACOBIAN_CHUNK):
+            part = slice(start, start + JACOBIAN_CHUNK)
+            chunk = kinematics.PoseSet(self.poses.q[part], self.poses.cos[part], self.poses.sin[part], self.poses.shift[part])
+            out[part] = self._jacobian_rows(x_full, chunk).reshape(-1, 3, self.n_params)
+        return out.reshape(-1, self.n_params)
+
+    def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet) -> np.ndarray:
         if not self.frames.n_extra:
-            return self.model.jacobian(x_full, self.poses).reshape(-1, self.n_params)
-        return self.frames.jacobian(self.model, x_full, self.poses).reshape(-1, self.n_params)
+            return self.model.jacobian(x_full, poses).reshape(-1, self.n_params)
+        return self.frames.jacobian(self.model, x_full, poses).reshape(-1, self.n_params)
+
+    @cached_property
+    def nominal_jacobian(self) -> np.ndarray:
+        """(3N, P) the Jacobian at the nominal model (x = 0), read-only, computed once per problem.
+
+        The checks, the identifiable basis, the uncertainty's quantities and the identifiable
+        error are all judged there; on a large campaign each evaluation is a pass over every pose.
+        """
+        jac = self.jacobian(np.zeros(self.n_params))
+        jac.flags.writeable = False
+        return jac
 
     def jacobian_at(self, q_rad: np.ndarray, x_full: np.ndarray | None = None) -> np.ndarray:
         """(M, 3, P) Jacobian of this model at other joint configurations q_rad (M, J), at x (default 0)."""

@@ -63,7 +63,7 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
             f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
             "its joint conventions and the base frame"
         )
-    report = analyse(problem.jacobian(zero), problem.names, problem.length_mask)
+    report = analyse(problem.nominal_jacobian, problem.names, problem.length_mask)
     structural = structural_rank(problem)
     if 3 * dataset.n <= structural:
         raise InputError(
@@ -166,7 +166,7 @@ def result_document(
     if truth is not None and not problem.frames.n_extra and problem.model.name == "dh":
         # with estimated frames the sidecar's DH truth alone does not define the true quantities
         doc["parameter_error"] = identifiable_error(
-            result.x, np.asarray(truth, float).reshape(-1), problem.jacobian(np.zeros(problem.n_params)), problem.length_mask, names=problem.names
+            result.x, np.asarray(truth, float).reshape(-1), problem.nominal_jacobian, problem.length_mask, names=problem.names
         )
     doc.update(extra or {})
     return _json_safe(doc)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import stdtrit  # Student t quantile; scipy.stats costs ~0.5 s to import, this is the same function
 
-from .identifiability import RANK_RTOL, identifiable_quantities
+from .identifiability import RANK_RTOL, compress_rows, identifiable_quantities
 from .problem import Problem
 
 LEVEL = 0.95  # two-sided interval level
@@ -51,7 +51,7 @@ def basis_and_quantities(problem: Problem) -> tuple[np.ndarray, list[tuple[str, 
 
     Judged at the nominal geometry, exactly as LevenbergMarquardt chooses what it estimates.
     """
-    jac = problem.jacobian(np.zeros(problem.n_params))[:, problem.free]
+    jac = problem.nominal_jacobian[:, problem.free]
     names = [n for n, f in zip(problem.names, problem.free) if f]
     basis_free, found = identifiable_quantities(jac, names, problem.length_mask[problem.free])
     free_idx = np.flatnonzero(problem.free)
@@ -201,7 +201,7 @@ def parameter_uncertainty(problem: Problem, x: np.ndarray, *, sigma_mm: float | 
     if n_basis and math.isfinite(sigma):
         jac = problem.jacobian(x)[:, basis]
         scale = np.linalg.norm(jac, axis=0) / math.sqrt(problem.n_poses)
-        _, s, vt = np.linalg.svd(jac / np.where(scale > 0, scale, 1.0), full_matrices=False)
+        _, s, vt = np.linalg.svd(compress_rows(jac) / np.where(scale > 0, scale, 1.0), full_matrices=False)  # s, V of J = those of R
         if np.all(scale > 0) and s[-1] > RANK_RTOL * s[0]:
             inv_scaled = (vt.T / s**2) @ vt
             cov = sigma**2 * inv_scaled / np.outer(scale, scale)

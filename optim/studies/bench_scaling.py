@@ -1,0 +1,111 @@
+"""``calsim bench`` section ``scaling``: ``calibrate`` with LM on 1,000 ... 100,000 simulated poses.
+
+Each size runs in a fresh Python process (``python -m calsim.optim.studies.bench_scaling N``), so
+its peak resident memory (``ru_maxrss``) is its own: the interpreter and the imports (about
+130 MB), the dataset, and the call. The process first calibrates a 30-pose dataset, untimed, so
+compiled kernels and lazy imports are not charged to the timed call; then it times
+``calsim.optim.calibrate(robot, data, method="lm")`` on N poses (the seed's Table-2 errors,
+0.01 mm noise, seed 0) and reports the wall time, the peak RSS of the whole process and the
+traced peak of the call alone (tracemalloc, in a further, untimed call). Wall time: the median of
+three calls up to 20,000 poses, one call above.
+
+The baseline beside the 20,000-pose figure is the same tree with the two large-campaign paths
+switched off in the child (``--direct``): the identifiability analyses on the full 3N x P
+Jacobian instead of its R factor, and the Jacobian in one pass instead of in pose chunks. The
+nominal Jacobian is computed once per problem in both (``Problem.nominal_jacobian``); before that
+change the same call measured 7.8 s (library) and 31 s / 387 MB (``calsim calibrate``) here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+SIZES = (1_000, 10_000, 20_000, 100_000)
+TARGET_POSES = 20_000
+TARGET_S, TARGET_MB = 3.0, 300.0
+
+
+def _child(n: int, direct: bool, reps: int) -> dict:
+    import resource
+    import tracemalloc
+
+    from calsim.models.error_sets import make_error_table
+    from calsim.models.robot import load_robot
+    from calsim.optim import calibrate, identifiability, problem
+    from calsim.sim.campaign import simulate
+    from calsim.sim.noise import IsotropicNoise
+
+    if direct:
+        identifiability.COMPRESS_ROWS = sys.maxsize
+        problem.JACOBIAN_CHUNK = sys.maxsize
+    robot = load_robot("kr10-paper")
+    errors = make_error_table("table2", robot.n_joints)
+    calibrate(robot, simulate(robot, errors, 30, noise=IsotropicNoise(0.01), seed=0), method="lm")  # warm-up
+    data = simulate(robot, errors, n, noise=IsotropicNoise(0.01), seed=0)
+    before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    walls = []
+    for _ in range(reps):  # a fresh process's first large call also pays page faults: median of a few
+        start = time.perf_counter()
+        cal = calibrate(robot, data, method="lm")
+        walls.append(time.perf_counter() - start)
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+    tracemalloc.start()
+    calibrate(robot, data, method="lm")
+    traced = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return {
+        "poses": n,
+        "wall_s": float(sorted(walls)[len(walls) // 2]),
+        "walls_s": walls,
+        "peak_rss_mb": peak_mb,
+        "rss_before_call_mb": before_mb,
+        "call_traced_peak_mb": traced,
+        "fitness_mm": float(cal.result.fun),
+        "nit": int(cal.result.nit),
+    }
+
+
+def _run(n: int, direct: bool = False, reps: int = 3) -> dict:
+    reps = 1 if n > TARGET_POSES else reps
+    args = [sys.executable, "-m", "calsim.optim.studies.bench_scaling", str(n), str(reps)] + (["--direct"] if direct else [])
+    done = subprocess.run(args, check=True, capture_output=True, text=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def bench_scaling(repeats: int, sizes: tuple[int, ...] = SIZES) -> dict:
+    """Wall time and peak memory of LM ``calibrate`` per pose count; the 20,000-pose target beside its baseline."""
+    load_before = os.getloadavg()[0]
+    reps = max(1, min(repeats, 3))
+    rows = [_run(n, reps=reps) for n in sizes]
+    out: dict = {
+        "case": "calibrate(method='lm'), kr10-paper, Table-2 errors, 0.01 mm noise; one fresh process per size",
+        "sizes": rows,
+    }
+    small, large = rows[0], rows[-1]
+    ratio_n = large["poses"] / small["poses"]
+    out["time_ratio_largest_vs_smallest"] = large["wall_s"] / small["wall_s"]
+    out["pose_ratio_largest_vs_smallest"] = ratio_n
+    target = next((r for r in rows if r["poses"] == TARGET_POSES), None)
+    if target is not None:
+        base = _run(TARGET_POSES, direct=True, reps=reps)
+        out["target_20000"] = {
+            "wall_s": target["wall_s"],
+            "peak_rss_mb": target["peak_rss_mb"],
+            "target_s": TARGET_S,
+            "target_mb": TARGET_MB,
+            "baseline_direct_path_wall_s": base["wall_s"],
+            "baseline_direct_path_peak_rss_mb": base["peak_rss_mb"],
+            "baseline_before_change_library_s": 7.8,  # issue 22, measured before Problem.nominal_jacobian
+            "speedup_vs_direct_path": base["wall_s"] / target["wall_s"],
+            "same_fitness_as_direct_path": abs(base["fitness_mm"] - target["fitness_mm"]) <= 1e-9 * target["fitness_mm"],
+        }
+    out["load_average_1min_at_start_end"] = [load_before, os.getloadavg()[0]]
+    return out
+
+
+if __name__ == "__main__":
+    print(json.dumps(_child(int(sys.argv[1]), "--direct" in sys.argv[3:], int(sys.argv[2]))))
