@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import time
+import weakref
 from dataclasses import dataclass, replace
 
 import numpy as np
+
+from calsim.models.threads import SMALL_ROWS, single_blas_thread
 
 from .budget import DEFAULT_BUDGET
 from .identifiability import analyse
@@ -13,19 +16,24 @@ from .problem import Problem
 from .result import History, HistoryRecorder, Result, StopReason
 
 
+_BASES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # problem -> its basis: analysed once per problem
+
+
 def identifiable_basis(problem: Problem) -> np.ndarray:
-    """(P,) bool: a basis of the identifiable parameters among the free ones.
+    """(P,) bool: a basis of the identifiable parameters among the free ones (a copy; computed once per problem).
 
     Judged at the nominal geometry. At a perturbed point the exact dependencies of the nominal
     arm (parallel axes, target on the J6 axis) turn into directions as weak as the perturbation
     itself, which no realistic noise level lets the data resolve.
     """
-    jac = problem.nominal_jacobian[:, problem.free]
-    names = [n for n, f in zip(problem.names, problem.free) if f]
-    report = analyse(jac, names, problem.length_mask[problem.free])
-    mask = np.zeros(problem.n_params, bool)
-    mask[np.flatnonzero(problem.free)[report.mask]] = True
-    return mask
+    if problem not in _BASES:
+        jac = problem.nominal_jacobian[:, problem.free]
+        names = [n for n, f in zip(problem.names, problem.free) if f]
+        report = analyse(jac, names, problem.length_mask[problem.free])
+        mask = np.zeros(problem.n_params, bool)
+        mask[np.flatnonzero(problem.free)[report.mask]] = True
+        _BASES[problem] = mask
+    return _BASES[problem].copy()
 
 
 @dataclass(frozen=True)
@@ -48,7 +56,16 @@ class LevenbergMarquardt:
         return 0
 
     def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm", budget=None) -> Result:
-        """``budget`` is ignored: LM is local and converges in a few dozen iterations (max_nfev caps it)."""
+        """``budget`` is ignored: LM is local and converges in a few dozen iterations (max_nfev caps it).
+
+        A small problem's linear algebra runs on one BLAS thread (models/threads.py): same numbers, no wait for a busy core.
+        """
+        from scipy.optimize import least_squares  # ~0.6 s to import: only when LM runs
+
+        with single_blas_thread(3 * problem.n_poses <= SMALL_ROWS):
+            return self._solve(problem, least_squares, callback=callback, x0=x0, method=method)
+
+    def _solve(self, problem: Problem, least_squares, *, callback, x0, method) -> Result:
         start = time.perf_counter()
         x_full = np.zeros(problem.n_params) if x0 is None else np.array(x0, float)
         basis = identifiable_basis(problem)
@@ -56,21 +73,25 @@ class LevenbergMarquardt:
         recorder = HistoryRecorder(callback)
         calls = [0]  # residual and Jacobian evaluations so far
 
+        last = {}  # the latest residual vector, by its z: MINPACK asks the Jacobian where it has just evaluated
+
         def residuals(z):
             calls[0] += 1
             x = x_full.copy()
             x[basis] = z
-            return problem.residuals(x)
+            last["z"], last["r"] = np.array(z, float), problem.residuals(x)
+            return last["r"]
 
         def jacobian(z):
             x = x_full.copy()
             x[basis] = z
-            fit = float(problem.position_errors(x).sum())
+            if "z" in last and np.array_equal(last["z"], z):
+                fit = float(np.linalg.norm(last["r"].reshape(-1, 3), axis=1).sum())  # = position_errors(x).sum(), not recomputed
+            else:
+                fit = float(problem.position_errors(x).sum())
             calls[0] += 1
             recorder.record(fit, fit, x=x, nfev=calls[0])  # one Jacobian per LM iteration; eq. (1) of that iterate
             return problem.jacobian(x)[:, basis]
-
-        from scipy.optimize import least_squares  # ~0.6 s to import: only when LM runs
 
         sol = least_squares(
             residuals, x_full[basis], jac=jacobian, method="lm", xtol=self.xtol, ftol=self.ftol, max_nfev=self.max_nfev

@@ -131,8 +131,11 @@ class CompliantModel(ModelBase):
         x = np.asarray(x, dtype=float).reshape(-1)
         q_rad = joint_angles(q)
         q_link = self.link_angles(x, q_rad)
-        geo = self.geometric.jacobian(self._geo(x), q_link, tool)
-        dq = self.geometric.joint_jacobian(self._geo(x), q_link, tool)  # (N, 3, J)
+        if hasattr(self.geometric, "jacobians"):  # both from one pass over the frames
+            geo, dq = self.geometric.jacobians(self._geo(x), q_link, tool)
+        else:
+            geo = self.geometric.jacobian(self._geo(x), q_link, tool)
+            dq = self.geometric.joint_jacobian(self._geo(x), q_link, tool)  # (N, 3, J)
         torque = self.torque(q_rad)  # (N, J)
         cols = -C_UNIT * dq[:, :, list(self.joints)] * torque[:, None, list(self.joints)]
         return np.concatenate([geo, cols], axis=2)

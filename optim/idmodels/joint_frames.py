@@ -23,7 +23,7 @@ frame's origin) about the axes L_R e_z, L_R Rz e_y, L_R Rz Ry e_x (rz, ry, rx re
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -43,6 +43,11 @@ class JointFramesModel(ModelBase):
     robot: Robot
     name: str = "joint-frames"
     summary: str = "6-D placement error (x, y, z, rx, ry, rz) of the base and of every DH frame: complete, reduced by QR"
+    _links_cache: dict = field(default_factory=dict, repr=False)  # nominal links of the last q: LM asks at the same poses each iteration
+
+    @property
+    def n_params(self) -> int:
+        return 6 * (self.robot.n_joints + 1)  # len(names), without building them (asked on every call)
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -61,8 +66,14 @@ class JointFramesModel(ModelBase):
         return symmetric_bounds(self.length_mask, BOUND_MM if length_mm is None else length_mm, BOUND_RAD if angle_rad is None else angle_rad)
 
     def _nominal(self, q: np.ndarray) -> np.ndarray:
-        """(N, J, 4, 4) nominal link transforms at q (N, J)."""
-        return kinematics.dh_transforms(self.robot, np.zeros(self.robot.n_params), q)
+        """(N, J, 4, 4) nominal link transforms at q (N, J); those of the last q are kept (read-only)."""
+        q = np.ascontiguousarray(q, dtype=float)
+        key = (q.shape, q.tobytes())
+        if self._links_cache.get("key") != key:
+            links = kinematics.dh_transforms(self.robot, np.zeros(self.robot.n_params), q)
+            links.flags.writeable = False
+            self._links_cache.update(key=key, value=links)
+        return self._links_cache["value"]
 
     def _split_links(self) -> tuple[np.ndarray, np.ndarray]:
         """Constant parts of the nominal links, DH_i = pre_i Rz(theta_i) post_i: (J, 4, 4) each."""
@@ -112,8 +123,12 @@ class JointFramesModel(ModelBase):
         return frame[:, :, :3, 2] * self.robot.signs[:, None], frame[:, :, :3, 3]
 
     def jacobian(self, x, q, tool=None):
+        return self.jacobians(x, q, tool)[0]
+
+    def jacobians(self, x, q, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3, P) parameter Jacobian and (N, 3, J) joint Jacobian (``joint_jacobian``) from one chain."""
         x = np.asarray(x, dtype=float).reshape(self.robot.n_joints + 1, 6)
-        _, after, f = self._chain(x, q)
+        before, after, f = self._chain(x, q)
         n, j = f.shape[0], self.robot.n_joints
         tool = self.robot.tool if tool is None else np.asarray(tool, dtype=float)
         target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]
@@ -137,4 +152,6 @@ class JointFramesModel(ModelBase):
         jac[:, :, :, :3] = np.moveaxis(axes[:, :, :3], 3, 1)
         for r in range(3):
             jac[:, :, :, 3 + r] = screw_columns(axes[:, :, 3 + r], origin, target)
-        return jac.reshape(n, 3, 6 * (j + 1))
+        frame = after if self.robot.modified else before  # joint_axes' frames, the same chain
+        joint = screw_columns(frame[:, :, :3, 2] * self.robot.signs[:, None], frame[:, :, :3, 3], target)
+        return jac.reshape(n, 3, 6 * (j + 1)), joint
