@@ -102,13 +102,14 @@ def bench_identifiers(repeats: int) -> dict:
 
     t_aco_budget = median_seconds(lambda: solve("pso-aco", problem, rng=np.random.default_rng(next(seeds))), runs)
     t_lm = median_seconds(lambda: solve("lm", problem, rng=np.random.default_rng(0)), max(runs, 20))
-    solve("cmaes", problem, rng=np.random.default_rng(0), budget=200)  # import pycma untimed
-    t_cma = median_seconds(lambda: solve("cmaes", problem, rng=np.random.default_rng(next(seeds))), min(runs, 2))  # ~3,000 generations: slow
+    cma = bench_cmaes(problem, min(runs, 6))
+    t_cma = cma["cmaes_median_s"]
     out = {
         "case": "seed Table-2, 20 poses, noise-free; pso-aco 200 particles x 200 iterations (48,400 evaluations)",
         "pso_aco_median_s": None,
         "pso_aco_budget_40000_median_s": t_aco_budget,
         "cmaes_budget_40000_median_s": t_cma,
+        "cmaes_vs_before": cma,
         "lm_median_s": t_lm,
         "budget": DEFAULT_BUDGET,
         "runs": runs,
@@ -158,6 +159,37 @@ def bench_identifiers(repeats: int) -> dict:
         }
     )
     return out
+
+
+def bench_cmaes(problem, runs: int) -> dict:
+    """``cmaes`` (population 50, repair + penalty) beside its configuration before issue 22
+    (population 13, pycma's BoundTransform), interleaved, same seeds, 40,000 evaluations each."""
+    from calsim.optim.cmaes import CMAES
+    from calsim.optim.registry import get_method
+
+    new, before = get_method("cmaes").identifier, CMAES(popsize=None, bounds="library")
+    new.solve(problem, rng=np.random.default_rng(0), budget=200)  # import pycma untimed
+    times: dict[str, list[float]] = {"new": [], "before": []}
+    fits: dict[str, list[float]] = {"new": [], "before": []}
+    for seed in range(runs):
+        for key, ident in (("before", before), ("new", new)):
+            start = time.perf_counter()
+            res = ident.solve(problem, rng=np.random.default_rng(seed))
+            times[key].append(time.perf_counter() - start)
+            fits[key].append(float(res.fun))
+    return {
+        "runs": runs,
+        "cmaes_median_s": float(np.median(times["new"])),
+        "cmaes_before_median_s": float(np.median(times["before"])),
+        "speedup": float(np.median(times["before"]) / np.median(times["new"])),
+        "target_s": 1.0,
+        "cmaes_mean_fitness_mm": float(np.mean(fits["new"])),
+        "cmaes_before_mean_fitness_mm": float(np.mean(fits["before"])),
+        "cmaes_fitness_range_mm": [min(fits["new"]), max(fits["new"])],
+        "cmaes_before_fitness_range_mm": [min(fits["before"]), max(fits["before"])],
+        "config": repr(new),
+        "config_before": repr(before),
+    }
 
 
 def bench_models(repeats: int, particles: int = 200) -> dict:
