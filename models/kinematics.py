@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from . import threads
 from .robot import Robot
 
 
@@ -90,7 +91,8 @@ def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
         out = walk_positions(robot, errors, poses.q, tool)
         return out[0] if single else out
     out = np.empty((errors.shape[0], poses.n, 3))
-    _positions_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, out)
+    kernel = _positions_kernel_parallel if _parallel(errors.shape[0], poses.n) else _positions_kernel
+    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, out)
     return out[0] if single else out
 
 
@@ -102,7 +104,8 @@ def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, too
         return out[0] if single else out
     out = np.empty(errors.shape[0])
     measured = np.ascontiguousarray(measured, dtype=float)
-    _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, False, out)
+    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
+    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, False, out)
     return out[0] if single else out
 
 
@@ -114,7 +117,8 @@ def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool
         return out[0] if single else out
     out = np.empty(errors.shape[0])
     measured = np.ascontiguousarray(measured, dtype=float)
-    _distance_kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, True, out)
+    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
+    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, True, out)
     return out[0] if single else out
 
 
@@ -287,3 +291,46 @@ def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None) -> np.ndar
     jac[:, :, :, 2] = np.moveaxis(np.cross(z_prev, target[:, None, :] - o_prev), 2, 1)
     jac[:, :, :, 3] = np.moveaxis(z_prev, 2, 1)
     return jac.reshape(f.shape[0], 3, 4 * robot.n_joints)
+
+
+# ---------------------------------------------------------------- parallel variants (both cores)
+# The same per-particle loop bodies as _positions_kernel / _distance_kernel, with the loop over
+# parameter vectors run by numba's prange: each particle's sum over its poses is still one thread's
+# loop in pose order, so every output is bit-identical to the serial kernel's (tests/test_parallel_kernels.py).
+
+PARALLEL_MIN_PAIRS = 2000  # (parameter vector, pose) pairs below which a thread hand-off costs more than it saves
+
+
+def _parallel(n_vectors: int, n_poses: int) -> bool:
+    """Use the parallel kernels: a large enough batch, and more than one thread allowed (models/threads.py)."""
+    if n_vectors < 2 or n_vectors * n_poses < PARALLEL_MIN_PAIRS:
+        return False
+    if not threads.use_parallel():
+        return False
+    wanted = min(threads.kernel_threads(), numba.config.NUMBA_NUM_THREADS)
+    if wanted < 2:
+        return False
+    if numba.get_num_threads() != wanted:
+        numba.set_num_threads(wanted)
+    return True
+
+
+@numba.njit(cache=True, parallel=True)
+def _positions_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, out):
+    for p in numba.prange(a.shape[0]):
+        for n in range(cq.shape[0]):
+            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
+            out[p, n, 0] = x
+            out[p, n, 1] = y
+            out[p, n, 2] = z
+
+
+@numba.njit(cache=True, parallel=True)
+def _distance_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
+    for p in numba.prange(a.shape[0]):
+        total = 0.0
+        for n in range(cq.shape[0]):
+            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
+            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
+            total += e2 if squared else np.sqrt(e2)
+        out[p] = total

@@ -194,3 +194,76 @@ class BreedingCrossover:
         order = np.concatenate([idx[0::2], idx[1::2]])
         noise = rng.standard_normal(children.shape) * self.sigma * span
         return order, children + noise
+
+
+# ---------------------------------------------------------------- ACO_R solution archive (pso-acor)
+
+
+@dataclass(frozen=True)
+class SolutionArchive:
+    """ACO_R's pheromone model (Socha & Dorigo 2008): the k best solutions, Gaussian kernels around them.
+
+    The archive is the k best personal bests, ranked; a guide l is drawn with weight
+    w_l ~ exp(-(l-1)^2 / (2 q^2 k^2)) (q = 1e-4: practically always the best) and a new point is
+    sampled around it with per-coordinate width sigma_j = xi * sum_e |x_ej - x_lj| / (k - 1).
+    ``rotate``: the coordinates are the principal axes of the archive about the guide (the SVD of
+    x_e - x_l), so a narrow valley across the parameter axes (dependent DH parameters) is sampled
+    along itself: the rotated variant Socha & Dorigo describe for correlated variables.
+    """
+
+    k: int = 50
+    q: float = 1e-4
+    xi: float = 0.85
+    rotate: bool = True
+
+    def sample(self, pbest: np.ndarray, pbest_f: np.ndarray, m: int, rng) -> np.ndarray:
+        """(m, F) new points from the archive of ``pbest`` (n, F) ranked by ``pbest_f`` (n,)."""
+        order = np.argsort(pbest_f, kind="stable")[: self.k]
+        k = len(order)
+        archive = pbest[order]
+        weights = np.exp(-(np.arange(k) ** 2) / (2 * (self.q * k) ** 2 + 1e-300))
+        guides = rng.choice(k, size=m, p=weights / weights.sum())
+        noise = rng.standard_normal((m, pbest.shape[1]))
+        out = np.empty((m, pbest.shape[1]))
+        for l in np.unique(guides):
+            rows = guides == l
+            centre = archive[l]
+            offsets = archive - centre  # (k, F): the guide's own row is zero
+            if self.rotate:
+                _, _, vt = np.linalg.svd(offsets, full_matrices=True)
+                sigma = self.xi * np.sum(np.abs(offsets @ vt.T), axis=0) / max(k - 1, 1)
+                out[rows] = centre + (noise[rows] * sigma) @ vt
+            else:
+                sigma = self.xi * np.sum(np.abs(offsets), axis=0) / max(k - 1, 1)
+                out[rows] = centre + noise[rows] * sigma
+        return out
+
+
+@dataclass(frozen=True)
+class ArchiveKernelSampling:
+    """Perturb slot of pso-acor: a fraction ``pm`` of particles is redrawn from the ACO_R archive
+    (``SolutionArchive``), unscaled by tau: in ACO_R the archive itself is the pheromone."""
+
+    pm: float = 0.2
+    archive: SolutionArchive = SolutionArchive()
+
+    def evaluations(self, n: int) -> int:
+        return fraction_size(n, self.pm)
+
+    def apply(self, state, tau, rng, span):
+        idx = pick_fraction(len(state.x), self.pm, rng)
+        return idx, self.archive.sample(state.pbest, state.pbest_f, len(idx), rng)
+
+
+@dataclass(frozen=True)
+class ArchiveKernelStep:
+    """Refine slot of pso-acor: ``tries`` ACO_R samples, the best kept if it improves P_g."""
+
+    tries: int = 10
+    archive: SolutionArchive = SolutionArchive()
+
+    def evaluations(self) -> int:
+        return self.tries
+
+    def candidates(self, state, tau, t, rng, span):
+        return self.archive.sample(state.pbest, state.pbest_f, self.tries, rng)

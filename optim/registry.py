@@ -44,6 +44,11 @@ PSO_ACO = replace(
     WPSO, perturb=op.MultiplicativePerturbation(), refine=op.PheromoneStep(), pheromone=op.PheromoneTrail()
 )  # the seed's algorithm read literally: eqs. (2)-(4)
 PSO_ACO_PLUS = replace(PSO_ACO, perturb=op.ArchiveSampling(), refine=op.ArchiveStep())  # ACO_R pheromone model
+# PSO-ACO_R (beyond the paper, docs/paper-to-implementation.md): ACO_R's archive sampling in both slots, rotated
+# kernels, no tau (the archive is the pheromone); 100 particles, pm = 0.2, 40 refine samples: tuned on dev cases
+PSO_ACOR = replace(
+    WPSO, particles=100, perturb=op.ArchiveKernelSampling(pm=0.2), refine=op.ArchiveKernelStep(tries=40), pheromone=None
+)
 
 
 @dataclass(frozen=True)
@@ -60,6 +65,7 @@ _ENTRIES = [
     Method("bpso", Swarm(BPSO), "WPSO + breeding crossover and random perturbation of pm = 0.2 of particles", "swarm"),
     Method("pso-aco", Swarm(PSO_ACO), "the seed's PSO-ACO, literal: WPSO + eq. 2 pheromone step + eq. 3 multiplicative perturbation", "swarm"),
     Method("pso-aco+", Swarm(PSO_ACO_PLUS), "PSO-ACO with the ACO_R pheromone model for eqs. 2 and 3", "swarm"),
+    Method("pso-acor", Swarm(PSO_ACOR), "PSO-ACO_R hybrid (beyond the paper): WPSO + ACO_R archive sampling (k 50, q 1e-4, xi 0.85, rotated kernels)", "swarm"),
     Method("pso-aco-no-eq2", Swarm(replace(PSO_ACO, refine=None)), "ablation: pso-aco without the global-best move", "swarm"),
     Method(
         "pso-aco-no-eq3",

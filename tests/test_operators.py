@@ -87,3 +87,31 @@ def test_swarm_positions_respect_the_bounds(rng):
     res = run_swarm(problem, replace(PSO_ACO, particles=30, iterations=20), rng=rng, callback=lambda i, b: seen.append(b))
     assert len(seen) == 20
     assert np.all(res.x >= problem.lower) and np.all(res.x <= problem.upper)
+
+
+def test_solution_archive_samples_around_the_best_with_the_acor_kernel_width():
+    from calsim.optim.operators import SolutionArchive
+
+    rng = np.random.default_rng(0)
+    pbest = rng.normal(0, 1, (80, 3)) * [1.0, 0.1, 0.01]
+    f = rng.random(80)
+    best = pbest[np.argmin(f)]
+    order = np.argsort(f, kind="stable")[:50]
+    # hand computation, Socha & Dorigo 2008: sigma_j = xi * sum_e |x_ej - x_lj| / (k - 1) about the best (q = 1e-4)
+    sigma = 0.85 * np.abs(pbest[order] - best).sum(axis=0) / 49
+    draws = SolutionArchive(rotate=False).sample(pbest, f, 20_000, np.random.default_rng(1))
+    assert np.all(np.abs(draws.mean(axis=0) - best) <= 4 * sigma / np.sqrt(20_000))
+    np.testing.assert_allclose(draws.std(axis=0), sigma, rtol=0.03)
+
+
+def test_rotated_archive_samples_along_a_narrow_diagonal_valley():
+    from calsim.optim.operators import SolutionArchive
+
+    rng = np.random.default_rng(2)
+    t = rng.normal(0, 1, 60)
+    pbest = np.stack([t, t + rng.normal(0, 1e-3, 60)], axis=1)  # a valley along (1, 1)
+    f = np.abs(t)
+    rotated = SolutionArchive(rotate=True).sample(pbest, f, 5000, np.random.default_rng(3))
+    plain = SolutionArchive(rotate=False).sample(pbest, f, 5000, np.random.default_rng(3))
+    across = np.array([1.0, -1.0]) / np.sqrt(2)
+    assert np.std(rotated @ across) < 0.01 * np.std(plain @ across)  # axis-aligned kernels leave the valley

@@ -6,10 +6,12 @@ as it stood before the fused step (commit 0989489, the per-iteration numpy imple
 Each swarm runs 30 particles x 15 iterations on data/table2-n20.csv with seeds 0 and 7. The
 test (tests/test_swarm_step.py) reruns the same configurations through today's core and
 compares. Rerunning this script with a later core records that core instead: don't, unless the
-results are meant to change.
+results are meant to change. ``python tests/data/make_swarm_reference.py NAME ...`` records only the
+named swarms (a newly registered one: pso-acor, recorded from the core of issue 22) and keeps the rest.
 """
 
 import json
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,11 +27,13 @@ HERE = Path(__file__).resolve().parent
 PARTICLES, ITERATIONS, SEEDS = 30, 15, (0, 7)
 
 
-def main():
+def main(only=()):
     problem = Problem.from_dataset(load_robot("kr10-paper"), read_dataset(HERE.parent.parent / "data" / "table2-n20.csv"))
     out = {"particles": PARTICLES, "iterations": ITERATIONS, "data": "data/table2-n20.csv", "runs": {}}
+    if only:
+        out = json.loads((HERE / "swarm_reference.json").read_text())
     for name, entry in METHODS.items():
-        if entry.family != "swarm":
+        if entry.family != "swarm" or (only and name not in only):
             continue
         config = replace(entry.identifier.config, particles=PARTICLES, iterations=ITERATIONS)
         for seed in SEEDS:
@@ -45,4 +49,4 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    main(tuple(sys.argv[1:]))
