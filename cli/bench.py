@@ -56,17 +56,53 @@ def bench_kinematics(repeats: int, particles: int = 200, poses: int = 20) -> dic
     q = rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (poses, robot.n_joints))
     prepared = kinematics.prepare_poses(robot, q)
     measured = kinematics.positions(robot, np.zeros(robot.n_params), prepared)
+    import os
+
+    from calsim.models import threads
+
     evals = particles * poses
-    t_fast = median_seconds(lambda: kinematics.positions(robot, errors, prepared), repeats)
-    t_fit = median_seconds(lambda: kinematics.distance_sum(robot, errors, prepared, measured), repeats)
+    load_before = os.getloadavg()[0]
+    # one thread vs the parallel kernels (forced: the figure of both cores, whatever the load), interleaved call by call
+    times = {"positions_1": [], "positions_2": [], "fit_1": [], "fit_2": [], "fit_auto": []}
+    calls = {
+        "positions": lambda: kinematics.positions(robot, errors, prepared),
+        "fit": lambda: kinematics.distance_sum(robot, errors, prepared, measured),
+    }
+    for fn in calls.values():
+        fn()
+        with threads.forced_parallel():
+            fn()  # compile / warm both variants
+    for _ in range(repeats):
+        for name, fn in calls.items():
+            with threads.limited_kernel_threads(1):
+                start = time.perf_counter()
+                fn()
+                times[f"{name}_1"].append(time.perf_counter() - start)
+            with threads.forced_parallel():
+                start = time.perf_counter()
+                fn()
+                times[f"{name}_2"].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        calls["fit"]()  # what a swarm gets: parallel only when a core is free
+        times["fit_auto"].append(time.perf_counter() - start)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    fastest_tenth = {k: float(np.percentile(v, 10)) for k, v in times.items()}
     t_mat = median_seconds(lambda: matrix_positions(robot, errors, q), max(5, repeats // 10))
     return {
         "batch": {"particles": particles, "poses": poses},
-        "positions_evals_per_s": evals / t_fast,
-        "eq1_fitness_evals_per_s": evals / t_fit,
+        "positions_evals_per_s": evals / med["positions_2"],
+        "positions_one_thread_evals_per_s": evals / med["positions_1"],
+        "eq1_fitness_evals_per_s": evals / med["fit_2"],
+        "eq1_fitness_one_thread_evals_per_s": evals / med["fit_1"],
+        "eq1_fitness_auto_evals_per_s": evals / med["fit_auto"],
+        "eq1_fitness_two_threads_vs_one": med["fit_1"] / med["fit_2"],
+        "eq1_fitness_two_threads_vs_one_fastest_tenth": fastest_tenth["fit_1"] / fastest_tenth["fit_2"],
+        "target_two_threads_vs_one": 2.0,
+        "threads": threads.kernel_threads(),
         "matrix_baseline_evals_per_s": evals / t_mat,
-        "speedup_vs_matrix_baseline": t_mat / t_fast,
-        "median_s": {"positions": t_fast, "eq1_fitness": t_fit, "matrix_baseline": t_mat},
+        "speedup_vs_matrix_baseline": t_mat / med["positions_1"],
+        "median_s": {**med, "matrix_baseline": t_mat},
+        "load_average_1min_at_start_end": [load_before, os.getloadavg()[0]],
     }
 
 
