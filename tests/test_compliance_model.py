@@ -102,6 +102,7 @@ def _held_out_vs_floor(robot, names, *, mass_scale=1.0, seeds=range(6)):
     return {n: float(np.mean(actual[n])) for n in names}, {n: float(np.mean(floor[n])) for n in names}
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_compliance_models_reach_their_floor_on_an_elastic_world():
     robot = load_robot("kr10-paper")
     names = ("dh", "dh+compliance", "dh-hayati+compliance", "joint-frames+compliance")
@@ -111,6 +112,7 @@ def test_compliance_models_reach_their_floor_on_an_elastic_world():
     assert actual["dh"] > 20 * floor["dh"]  # the rigid model cannot absorb the sag
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_mismatched_masses_cost_accuracy_but_keep_most_of_the_gain():
     robot = load_robot("kr10-paper")
     matched, floor = _held_out_vs_floor(robot, ("dh", "dh+compliance"), seeds=range(3))

@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from calsim.cli import study_cmd  # noqa: F401  (registers the command)
 from calsim.optim.studies.results import read_results
@@ -14,6 +15,7 @@ def _medians(rows, **match):
     return len(picked), np.median([r.val_mean_mm for r in picked]), np.median([r.mismatch_mm for r in picked])
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_compliance_lifts_the_calibration_above_the_noise_floor(tmp_path, cli):
     out = tmp_path / "sag"
     res = cli("study", "--noise", "0.01", "--poses", "20", "--methods", "lm", "--compliance", "off,kr10",
@@ -75,6 +77,7 @@ def test_held_out_truth_is_where_the_arm_really_is():
     assert gap.mean() > 0.1  # mm: the sag, invisible to a truth built from the DH table alone
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_the_predicted_floor_matches_repeated_runs_on_another_robot_and_tool(tmp_path, cli):
     """The floor is per configuration: kr10r1420 with an off-axis target identifies 22 quantities,
     not 19, so the kr10-paper figure would be wrong for it; repeated lm runs must sit on it."""

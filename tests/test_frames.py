@@ -136,6 +136,7 @@ def independent_floor(problem, x, held_out, sigma, rng, draws=2000):
     return float(np.linalg.norm(moved, axis=2).mean())
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_base_and_tool_identification_recovers_a_misplaced_tracker_to_the_noise_floor(arm):
     # N = 50, sigma = 0.01 mm; the floor is the one of this 26-quantity model (docs/design.md's 0.0057 mm
     # at N = 50 is for the 19 quantities of a known base and a flange-centre target)

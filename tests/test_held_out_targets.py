@@ -190,6 +190,7 @@ def test_cli_estimate_tool_on_several_targets(cli, tmp_path):
     assert "rank 25 of 30" in cli("identifiability", "--poses", 15, "--targets", TRIANGLE_TEXT, "--estimate", "tool").out
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_study_floor_of_a_several_target_cell_is_at_its_targets():
     """The per-cell predicted floor against LM on noisy measurements of the same poses and targets."""
     from calsim.models.dataset import Dataset

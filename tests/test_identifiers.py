@@ -29,11 +29,14 @@ def first_runs(table2_problem):
     return {name: solve(name, table2_problem, rng=np.random.default_rng(0)) for name in METHODS}
 
 
+SAME_SEED_BUDGET = 3_001  # reproducibility holds at any budget; 3,001 ends inside an iteration of the swarms (200 + k x 200 or 241)
+
+
 @pytest.mark.parametrize("name", list(METHODS))
-def test_same_seed_gives_the_identical_result(name, table2_problem, first_runs):
-    again = solve(name, table2_problem, rng=np.random.default_rng(0))
-    assert np.array_equal(again.x, first_runs[name].x)
-    assert again.fun == first_runs[name].fun and again.nfev == first_runs[name].nfev
+def test_same_seed_gives_the_identical_result(name, table2_problem):
+    first, again = (solve(name, table2_problem, rng=np.random.default_rng(0), budget=SAME_SEED_BUDGET) for _ in range(2))
+    assert np.array_equal(again.x, first.x) and np.array_equal(again.history.best, first.history.best)
+    assert again.fun == first.fun and again.nfev == first.nfev
 
 
 @pytest.mark.parametrize("name", list(METHODS))

@@ -137,6 +137,7 @@ def test_impossible_requests_are_input_errors(pool, k, criterion, message):
 # --- the gain on held-out poses ----------------------------------------------------------------
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_d_optimal_sets_beat_random_sets_on_held_out_error_over_10_seeds(paper):
     # 20 poses chosen from 2000 candidates vs the pool's first 20 (a random set), sigma 0.01 mm, LM,
     # 500 noise-free held-out poses per seed

@@ -68,6 +68,7 @@ def table2_repeats(paper):
     return repeated_fits(paper, make_error_table("table2", 6), q, 200, np.random.default_rng(5), q_val_deg=q_val)
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_predicted_std_matches_the_spread_of_200_lm_estimates_per_combination(table2_repeats):
     values, stds, _, labels, _, _, _ = table2_repeats
     assert len(labels) == 19 and {"dd2 + dd3", "da5 - 160*dtheta5", "dd5 + 160*dalpha5"} <= set(labels)
@@ -80,6 +81,7 @@ def test_predicted_std_matches_the_spread_of_200_lm_estimates_per_combination(ta
     assert np.median(np.abs(ratio - 1)) < 0.06
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_sigma_from_the_residuals_is_unbiased_and_intervals_cover_95_percent(table2_repeats):
     values, stds, sigmas, _, reference, _, _ = table2_repeats
     assert abs(np.mean(sigmas**2) / SIGMA**2 - 1) < 0.06  # E[|r|^2 / (3N - L)] = sigma^2
@@ -91,6 +93,7 @@ def test_sigma_from_the_residuals_is_unbiased_and_intervals_cover_95_percent(tab
     assert 0.93 <= coverage <= 0.97
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_predicted_held_out_error_matches_the_actual_over_repetitions(table2_repeats):
     *_, actual, predicted = table2_repeats
     assert abs(np.mean(predicted) / np.mean(actual) - 1) < 0.10
@@ -112,6 +115,7 @@ def test_predicted_held_out_error_meets_the_design_noise_floor(paper):
     assert abs(np.mean(predicted) / 0.012 - 1) <= 0.15
 
 
+@pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_frames_model_uncertainty_matches_the_spread_too(paper):
     robot = paper.with_tool((30.0, 20.0, 100.0))
     q = sample_poses(VirtualTracker(robot, np.zeros((6, 4))), 30, np.random.default_rng(8))
