@@ -175,14 +175,20 @@ def bench_identifiers(repeats: int) -> dict:
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     best_cost, _ = run_pyswarms()  # warm-up
     pso_aco()
-    t_py, t_aco = [], []
-    for _ in range(max(3, runs // 2)):  # interleaved: the same load on both
+    from calsim.models import threads
+
+    t_py, t_aco, t_aco1 = [], [], []
+    for _ in range(max(3, runs // 2)):  # interleaved: the same load on all three
         start = time.perf_counter()
         run_pyswarms()
         t_py.append(time.perf_counter() - start)
         start = time.perf_counter()
-        pso_aco()
+        pso_aco()  # kernels on two threads when a core is free (models/threads.py)
         t_aco.append(time.perf_counter() - start)
+        with threads.limited_kernel_threads(1):
+            start = time.perf_counter()
+            pso_aco()
+            t_aco1.append(time.perf_counter() - start)
     out.update(
         {
             "pso_aco_median_s": float(np.median(t_aco)),
@@ -191,6 +197,9 @@ def bench_identifiers(repeats: int) -> dict:
             "pyswarms_final_fitness": float(best_cost),
             "pso_aco_speedup_vs_pyswarms": float(np.median(t_py) / np.median(t_aco)),
             "pso_aco_speedup_vs_pyswarms_per_pair": [p / a for p, a in zip(t_py, t_aco)],
+            "pso_aco_one_thread_median_s": float(np.median(t_aco1)),
+            "pso_aco_one_thread_speedup_vs_pyswarms": float(np.median(t_py) / np.median(t_aco1)),
+            "target_speedup_vs_pyswarms": 12.0,
             "load_average_1min_at_start_end": [load_before, os.getloadavg()[0]],
         }
     )
