@@ -21,6 +21,7 @@ import numpy as np
 from calsim.models.dataset import Dataset
 from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
+from calsim.models.threads import SMALL_ROWS, single_blas_thread
 
 from .budget import DEFAULT_BUDGET
 from .identifiability import IdentifiabilityReport
@@ -120,6 +121,11 @@ def calibrate(
     Same inputs and seed give the same result, bit for bit.
     """
     get_method(method)  # unknown method: fail before any work
+    with single_blas_thread(3 * dataset.n <= SMALL_ROWS):  # small problems: one BLAS thread, same numbers (models/threads.py)
+        return _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callback, extra, model, budget, prepared)
+
+
+def _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callback, extra, model, budget, prepared) -> Calibration:
     if prepared is None:
         prepared = prepare(robot, dataset, estimate=estimate, bounds=bounds, model=model)
     problem, report, warnings = prepared

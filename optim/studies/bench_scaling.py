@@ -1,7 +1,7 @@
 """``calsim bench`` section ``scaling``: ``calibrate`` with LM on 1,000 ... 100,000 simulated poses.
 
 Each size runs in a fresh Python process (``python -m calsim.optim.studies.bench_scaling N``), so
-its peak resident memory (``ru_maxrss``) is its own: the interpreter and the imports (about
+its peak resident memory (VmHWM) is its own: the interpreter and the imports (about
 130 MB), the dataset, and the call. The process first calibrates a 30-pose dataset, untimed, so
 compiled kernels and lazy imports are not charged to the timed call; then it times
 ``calsim.optim.calibrate(robot, data, method="lm")`` on N poses (the seed's Table-2 errors,
@@ -29,8 +29,21 @@ TARGET_POSES = 20_000
 TARGET_S, TARGET_MB = 3.0, 300.0
 
 
-def _child(n: int, direct: bool, reps: int) -> dict:
+def _peak_rss_mb() -> float:
+    """This process's peak resident memory, MB: /proc's VmHWM (reset at exec; Linux's ru_maxrss keeps the
+    parent's peak across fork + exec, so a child of a large process would report the parent's)."""
+    try:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
     import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def _child(n: int, direct: bool, reps: int) -> dict:
     import tracemalloc
 
     from calsim.models.error_sets import make_error_table
@@ -46,13 +59,13 @@ def _child(n: int, direct: bool, reps: int) -> dict:
     errors = make_error_table("table2", robot.n_joints)
     calibrate(robot, simulate(robot, errors, 30, noise=IsotropicNoise(0.01), seed=0), method="lm")  # warm-up
     data = simulate(robot, errors, n, noise=IsotropicNoise(0.01), seed=0)
-    before_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    before_mb = _peak_rss_mb()
     walls = []
     for _ in range(reps):  # a fresh process's first large call also pays page faults: median of a few
         start = time.perf_counter()
         cal = calibrate(robot, data, method="lm")
         walls.append(time.perf_counter() - start)
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # Linux: KiB
+    peak_mb = _peak_rss_mb()
     tracemalloc.start()
     calibrate(robot, data, method="lm")
     traced = tracemalloc.get_traced_memory()[1] / 2**20

@@ -20,7 +20,7 @@ import numpy as np
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
 from calsim.models.error_sets import length_mask
-from calsim.models.threads import limited_kernel_threads
+from calsim.models.threads import limited_kernel_threads, single_blas_thread
 from calsim.optim.identifiability import identifiable_error
 from calsim.optim.local import LevenbergMarquardt
 from calsim.optim.metrics import error_stats, position_errors
@@ -192,7 +192,7 @@ def run_one(run: Run) -> RunRow:
     start = time.perf_counter()
     row = {"run_id": run.run_id, **dict(run.params), "repeat": run.repeat, "data_seed": run.data_seed, "method_seed": run.method_seed}
     try:
-        with limited_kernel_threads(1):  # a study runs one worker per core: no second kernel thread (models/threads.py)
+        with limited_kernel_threads(1), single_blas_thread():  # a study runs one worker per core: no second thread (models/threads.py)
             row.update(_measure_and_identify(run))
     except Exception as exc:  # noqa: BLE001 - recorded in the row, see the docstring
         row["status"] = StopReason.FAILED
