@@ -56,17 +56,53 @@ def bench_kinematics(repeats: int, particles: int = 200, poses: int = 20) -> dic
     q = rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (poses, robot.n_joints))
     prepared = kinematics.prepare_poses(robot, q)
     measured = kinematics.positions(robot, np.zeros(robot.n_params), prepared)
+    import os
+
+    from calsim.models import threads
+
     evals = particles * poses
-    t_fast = median_seconds(lambda: kinematics.positions(robot, errors, prepared), repeats)
-    t_fit = median_seconds(lambda: kinematics.distance_sum(robot, errors, prepared, measured), repeats)
+    load_before = os.getloadavg()[0]
+    # one thread vs the parallel kernels (forced: the figure of both cores, whatever the load), interleaved call by call
+    times = {"positions_1": [], "positions_2": [], "fit_1": [], "fit_2": [], "fit_auto": []}
+    calls = {
+        "positions": lambda: kinematics.positions(robot, errors, prepared),
+        "fit": lambda: kinematics.distance_sum(robot, errors, prepared, measured),
+    }
+    for fn in calls.values():
+        fn()
+        with threads.forced_parallel():
+            fn()  # compile / warm both variants
+    for _ in range(repeats):
+        for name, fn in calls.items():
+            with threads.limited_kernel_threads(1):
+                start = time.perf_counter()
+                fn()
+                times[f"{name}_1"].append(time.perf_counter() - start)
+            with threads.forced_parallel():
+                start = time.perf_counter()
+                fn()
+                times[f"{name}_2"].append(time.perf_counter() - start)
+        start = time.perf_counter()
+        calls["fit"]()  # what a swarm gets: parallel only when a core is free
+        times["fit_auto"].append(time.perf_counter() - start)
+    med = {k: float(np.median(v)) for k, v in times.items()}
+    fastest_tenth = {k: float(np.percentile(v, 10)) for k, v in times.items()}
     t_mat = median_seconds(lambda: matrix_positions(robot, errors, q), max(5, repeats // 10))
     return {
         "batch": {"particles": particles, "poses": poses},
-        "positions_evals_per_s": evals / t_fast,
-        "eq1_fitness_evals_per_s": evals / t_fit,
+        "positions_evals_per_s": evals / med["positions_2"],
+        "positions_one_thread_evals_per_s": evals / med["positions_1"],
+        "eq1_fitness_evals_per_s": evals / med["fit_2"],
+        "eq1_fitness_one_thread_evals_per_s": evals / med["fit_1"],
+        "eq1_fitness_auto_evals_per_s": evals / med["fit_auto"],
+        "eq1_fitness_two_threads_vs_one": med["fit_1"] / med["fit_2"],
+        "eq1_fitness_two_threads_vs_one_fastest_tenth": fastest_tenth["fit_1"] / fastest_tenth["fit_2"],
+        "target_two_threads_vs_one": 2.0,
+        "threads": threads.kernel_threads(),
         "matrix_baseline_evals_per_s": evals / t_mat,
-        "speedup_vs_matrix_baseline": t_mat / t_fast,
-        "median_s": {"positions": t_fast, "eq1_fitness": t_fit, "matrix_baseline": t_mat},
+        "speedup_vs_matrix_baseline": t_mat / med["positions_1"],
+        "median_s": {**med, "matrix_baseline": t_mat},
+        "load_average_1min_at_start_end": [load_before, os.getloadavg()[0]],
     }
 
 
@@ -102,13 +138,14 @@ def bench_identifiers(repeats: int) -> dict:
 
     t_aco_budget = median_seconds(lambda: solve("pso-aco", problem, rng=np.random.default_rng(next(seeds))), runs)
     t_lm = median_seconds(lambda: solve("lm", problem, rng=np.random.default_rng(0)), max(runs, 20))
-    solve("cmaes", problem, rng=np.random.default_rng(0), budget=200)  # import pycma untimed
-    t_cma = median_seconds(lambda: solve("cmaes", problem, rng=np.random.default_rng(next(seeds))), min(runs, 2))  # ~3,000 generations: slow
+    cma = bench_cmaes(problem, min(runs, 6))
+    t_cma = cma["cmaes_median_s"]
     out = {
         "case": "seed Table-2, 20 poses, noise-free; pso-aco 200 particles x 200 iterations (48,400 evaluations)",
         "pso_aco_median_s": None,
         "pso_aco_budget_40000_median_s": t_aco_budget,
         "cmaes_budget_40000_median_s": t_cma,
+        "cmaes_vs_before": cma,
         "lm_median_s": t_lm,
         "budget": DEFAULT_BUDGET,
         "runs": runs,
@@ -138,14 +175,20 @@ def bench_identifiers(repeats: int) -> dict:
     logging.getLogger("pyswarms").setLevel(logging.ERROR)
     best_cost, _ = run_pyswarms()  # warm-up
     pso_aco()
-    t_py, t_aco = [], []
-    for _ in range(max(3, runs // 2)):  # interleaved: the same load on both
+    from calsim.models import threads
+
+    t_py, t_aco, t_aco1 = [], [], []
+    for _ in range(max(3, runs // 2)):  # interleaved: the same load on all three
         start = time.perf_counter()
         run_pyswarms()
         t_py.append(time.perf_counter() - start)
         start = time.perf_counter()
-        pso_aco()
+        pso_aco()  # kernels on two threads when a core is free (models/threads.py)
         t_aco.append(time.perf_counter() - start)
+        with threads.limited_kernel_threads(1):
+            start = time.perf_counter()
+            pso_aco()
+            t_aco1.append(time.perf_counter() - start)
     out.update(
         {
             "pso_aco_median_s": float(np.median(t_aco)),
@@ -154,31 +197,97 @@ def bench_identifiers(repeats: int) -> dict:
             "pyswarms_final_fitness": float(best_cost),
             "pso_aco_speedup_vs_pyswarms": float(np.median(t_py) / np.median(t_aco)),
             "pso_aco_speedup_vs_pyswarms_per_pair": [p / a for p, a in zip(t_py, t_aco)],
+            "pso_aco_one_thread_median_s": float(np.median(t_aco1)),
+            "pso_aco_one_thread_speedup_vs_pyswarms": float(np.median(t_py) / np.median(t_aco1)),
+            "target_speedup_vs_pyswarms": 12.0,
             "load_average_1min_at_start_end": [load_before, os.getloadavg()[0]],
         }
     )
     return out
 
 
+def bench_cmaes(problem, runs: int) -> dict:
+    """``cmaes`` (population 50, repair + penalty) beside its configuration before issue 22
+    (population 13, pycma's BoundTransform), interleaved, same seeds, 40,000 evaluations each."""
+    from calsim.optim.cmaes import CMAES
+    from calsim.optim.registry import get_method
+
+    new, before = get_method("cmaes").identifier, CMAES(popsize=None, bounds="library")
+    new.solve(problem, rng=np.random.default_rng(0), budget=200)  # import pycma untimed
+    times: dict[str, list[float]] = {"new": [], "before": []}
+    fits: dict[str, list[float]] = {"new": [], "before": []}
+    for seed in range(runs):
+        for key, ident in (("before", before), ("new", new)):
+            start = time.perf_counter()
+            res = ident.solve(problem, rng=np.random.default_rng(seed))
+            times[key].append(time.perf_counter() - start)
+            fits[key].append(float(res.fun))
+    return {
+        "runs": runs,
+        "cmaes_median_s": float(np.median(times["new"])),
+        "cmaes_before_median_s": float(np.median(times["before"])),
+        "speedup": float(np.median(times["before"]) / np.median(times["new"])),
+        "target_s": 1.0,
+        "cmaes_mean_fitness_mm": float(np.mean(fits["new"])),
+        "cmaes_before_mean_fitness_mm": float(np.mean(fits["before"])),
+        "cmaes_fitness_range_mm": [min(fits["new"]), max(fits["new"])],
+        "cmaes_before_fitness_range_mm": [min(fits["before"]), max(fits["before"])],
+        "config": repr(new),
+        "config_before": repr(before),
+    }
+
+
 def bench_models(repeats: int, particles: int = 200) -> dict:
     """Each identification model (optim/idmodels) on the seed's case: eq.-(1) fitness throughput of a
-    200-particle batch (as a swarm calls it) and LM wall time."""
+    200-particle batch (as a swarm calls it) and LM wall time, beside ``dh``'s.
+
+    LM runs interleaved with ``dh`` (the ratio is to the dh solve timed next to it). The baseline
+    beside it is the same solve the way it ran before issue 22: the identifiable basis analysed on
+    every solve (SVD + pivoted QR) and the BLAS on its default threads.
+    """
+    import calsim.optim.local as local
     from calsim.optim.idmodels import MODELS
     from calsim.optim.problem import Problem
     from calsim.optim.registry import solve
 
     robot, data, _ = _seed_problem()
     out = {"case": "seed Table-2, 20 poses, noise-free; fitness batch of 200 parameter vectors", "models": {}}
+    dh = Problem.from_dataset(robot, data, model="dh")
+
+    def lm(problem):
+        return solve("lm", problem, rng=np.random.default_rng(0))
+
+    def lm_before(problem):
+        local._BASES.pop(problem, None)  # analysed again, as on every solve before
+        small = local.SMALL_ROWS
+        local.SMALL_ROWS = -1  # no single-thread block
+        try:
+            return lm(problem)
+        finally:
+            local.SMALL_ROWS = small
+
+    runs = max(5, min(repeats, 30))
     for name in [m + suffix for m in MODELS for suffix in ("", "+compliance")]:
         problem = Problem.from_dataset(robot, data, model=name, payload_kg=10.0)
         x = np.random.default_rng(0).uniform(problem.free_lower, problem.free_upper, (particles, problem.n_free)) * 0.1
         t_fit = median_seconds(lambda: problem.fitness(x), max(5, repeats // 4))
-        t_lm = median_seconds(lambda: solve("lm", problem, rng=np.random.default_rng(0)), max(3, min(repeats, 20)))
+        lm(problem), lm(dh), lm_before(problem)  # warm-up
+        times = {"model": [], "dh": [], "before": []}
+        for _ in range(runs):  # interleaved: the same load on all three
+            for key, fn, arg in (("dh", lm, dh), ("model", lm, problem), ("before", lm_before, problem)):
+                start = time.perf_counter()
+                fn(arg)
+                times[key].append(time.perf_counter() - start)
+        med = {k: float(np.median(v)) for k, v in times.items()}
         out["models"][name] = {
             "n_params": problem.n_params,
             "eq1_fitness_evals_per_s": particles * problem.n_poses / t_fit,
             "fitness_batch_median_s": t_fit,
-            "lm_median_s": t_lm,
+            "lm_median_s": med["model"],
+            "lm_dh_beside_median_s": med["dh"],
+            "lm_ratio_to_dh": med["model"] / med["dh"],
+            "lm_ratio_target": 3.0,
+            "lm_baseline_per_solve_analysis_median_s": med["before"],
         }
     return out
 
@@ -255,7 +364,13 @@ def bench_study(repeats: int) -> dict:
     return run(repeats)
 
 
-SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "models": bench_models, "recording": bench_recording, "study": bench_study, "startup": bench_startup}
+def bench_scaling(repeats: int) -> dict:
+    from calsim.optim.studies.bench_scaling import bench_scaling as run  # simulates: imported when the section runs
+
+    return run(repeats)
+
+
+SECTIONS = {"kinematics": bench_kinematics, "identifiers": bench_identifiers, "models": bench_models, "recording": bench_recording, "study": bench_study, "startup": bench_startup, "scaling": bench_scaling}
 
 
 @app.command()

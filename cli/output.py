@@ -72,6 +72,7 @@ def calibrate_and_record(
     notes=(),
     noise_mm: float | None = None,
     ridge: float = 0.0,
+    pending: dict | None = None,
 ) -> Calibration:
     """The library's ``calibrate`` with a progress bar, warnings on the terminal and an optional recording.
 
@@ -80,8 +81,9 @@ def calibrate_and_record(
     columns), printed with the calibration's. ``noise_mm``: the stated measurement sigma for the
     misfit test (optim/misfit.py); ``ridge``: lambda of a ridge towards nominal (optim/model_selection.py).
 
-    The data are checked before the recording opens, so bad input leaves no recording behind; the
-    inputs are logged before identification, so an interrupted run leaves a recording of them.
+    The data are checked before the recording opens. ``pending``: the recording's {path: bytes}
+    are put there, for the caller to write with result.json (cli/recording.py); without it the
+    recording is written when the calibration ends. An exception writes no recording.
     """
     get_method(method)  # unknown method: fail before any work
     if rrd is not None:
@@ -91,7 +93,7 @@ def calibrate_and_record(
     check_method_budget(method, budget, problem.n_free)
     for w in notes:  # before a long run, so the user sees what was left out of the file
         console.print(f"[yellow]calsim: warning: {w}[/yellow]")
-    with recording(rrd) if rrd is not None else nullcontext() as rec:
+    with recording(rrd, pending=pending) if rrd is not None else nullcontext() as rec:
         if rec is not None:
             log_inputs(rec, problem, dataset)
         entry = get_method(method)

@@ -37,12 +37,12 @@ Numbers are ``repr`` floats, so a file reads back to the same arm to rounding (1
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .escapes import toml_comment, toml_string
 from .exceptions import InputError
 from .robot import Joint, Robot
 
@@ -238,20 +238,20 @@ def calibrated_robot(nominal: Robot, error_table, tool_offset_mm=None) -> Robot:
 def arm_toml(arm: CalibratedArm, notes=()) -> str:
     """The robot file of ``arm``: calibrated DH rows, plus a [calibration] table when the rows are not all of it."""
     header = [
-        f"# Calibrated {arm.nominal.name} ({arm.model}): nominal robot ({arm.nominal.source or arm.nominal.name}) + identified terms.",
+        f"# Calibrated {toml_comment(arm.nominal.name)} ({arm.model}): nominal robot ({toml_comment(arm.nominal.source or arm.nominal.name)}) + identified terms.",
         "# Load it with --robot FILE; with its [calibration] table its forward kinematics are the calibration's predictions.",
     ]
     if arm.not_determined:
         header.append(
             "# Not determined by the data (dependent at the nominal geometry; the file holds the minimum-norm solution, "
             "so no component along what the data cannot see): "
-            + ", ".join(arm.not_determined)
+            + toml_comment(", ".join(arm.not_determined))
         )
-    header += [f"# {line}" for line in notes]
+    header += [f"# {toml_comment(line)}" for line in notes]  # names are the user's text: escaped (models/escapes.py)
     text = "\n".join(header) + "\n" + arm.calibrated_rows().to_toml()
     if arm.is_dh_table:
         return text
-    lines = ["", "[calibration]", f"model = {json.dumps(arm.model)}"]
+    lines = ["", "[calibration]", f"model = {toml_string(arm.model)}"]
     lines.append("dh_errors = [" + ", ".join(_vector([r[0], math.degrees(r[1]), math.degrees(r[2]), r[3]]) for r in arm.dh_errors) + "]")
     lines.append(f"base_placement = {_vector(_deg_placement(arm.base))}")
     lines.append(f"registration = {_vector(_deg_placement(arm.registration))}")
@@ -268,7 +268,7 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
         ]
     if arm.gravity_terms_urad is not None:
         lines.append(f"gravity_terms_urad = {_vector(arm.gravity_terms_urad)}")
-    lines.append(f"not_determined = {json.dumps(list(arm.not_determined))}")
+    lines.append("not_determined = [" + ", ".join(toml_string(n) for n in arm.not_determined) + "]")
     return text + "\n".join(lines) + "\n"
 
 

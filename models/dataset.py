@@ -28,10 +28,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import outputs
+from . import documents, outputs
 from .columns import LENGTH_UNITS, Columns, convert, resolve, table_rows
 from .exceptions import InputError
-from .limits import MAX_POSES
+from .limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -145,7 +145,8 @@ def header_units(names: list[str], n_joints: int) -> tuple[str, ...] | None:
 
 
 def sidecar_path(csv_path: Path) -> Path:
-    return Path(csv_path).with_suffix(".json")
+    path = Path(csv_path)
+    return path.with_suffix(".json") if path.name not in ("", "..") else path  # no file name: check_target refuses it
 
 
 def check_writable(path: Path, label: str = "output") -> Path:
@@ -223,16 +224,18 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"no such {what}: {path}")
+    check_file_size(path.stat().st_size, path, what, MAX_CSV_BYTES)  # bounded memory: models/limits.py
     rows: list[list[float]] = []
     names: list[str] | None = None
     picks: list[int] = []
     line = 0
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
-            for line, row in table_rows(fh):
+            for line, row in table_rows(bounded_lines(fh, path)):
                 if names is None:
                     names = [h.strip() for h in row]
                     picks = list(range(len(names))) if select is None else list(select(names))
+                    max_rows = min(max_rows, max(MAX_CELLS // len(names), 1))  # wide rows: fewer of them (bounded memory)
                     continue
                 if len(rows) >= max_rows:
                     raise InputError(
@@ -267,29 +270,31 @@ def _number_row(row: list[str], names: list[str], picks: list[int], line: int, p
 
 
 def read_json_file(path: Path, missing: str):
-    """The JSON document of ``path``; a missing file is InputError(missing), an unreadable one says why."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(missing)
-    try:
-        return json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not valid JSON ({exc})") from None
+    """The JSON document of ``path``; a missing file is InputError(missing), a bad one says why (models/documents.py)."""
+    return documents.read_json_file(path, missing)
 
 
-def read_sidecar(path: Path) -> dict:
-    """The sidecar ``<stem>.json`` of a measurement CSV (its shapes checked by ``read_dataset``); {} if none."""
+def bounded_lines(fh, path: Path, max_chars: int = MAX_LINE_CHARS):
+    """The lines of a text file, each refused (InputError) beyond ``max_chars`` before it is held whole."""
+    for number, line in enumerate(iter(lambda: fh.readline(max_chars + 1), ""), start=1):
+        if len(line) > max_chars:
+            raise InputError(f"{path}: line {number} is longer than {max_chars} characters; not a calsim CSV")
+        yield line
+
+
+def read_sidecar(path: Path, n_joints: int | None = None) -> dict:
+    """The sidecar ``<stem>.json`` of a measurement CSV, read bounded (models/documents.py); {} if none.
+
+    ``n_joints``: check its content too (``check_sidecar``); else ``read_dataset`` checks it.
+    """
     side = sidecar_path(path)
     if not side.is_file():
         return {}
-    try:
-        meta = json.loads(side.read_text())
-    except OSError as exc:
-        raise InputError(f"{side}: cannot read ({exc.strerror or exc})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{side}: not valid JSON ({exc})") from None
+    meta = documents.read_json_file(side, f"no such sidecar: {side}", "sidecar")
     if not isinstance(meta, dict):
         raise InputError(f"{side}: must hold a JSON object")
+    if n_joints is not None:
+        check_sidecar(meta, n_joints, side)
     return meta
 
 
@@ -350,23 +355,25 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     )
 
 
-def _numbers(value, shape) -> bool:
+def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:
+    """Whether ``value`` is an array of ``shape`` of finite numbers within +-``bound`` (no overflow downstream)."""
     try:
         array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return False
-    return array.shape == shape and bool(np.all(np.isfinite(array)))
+    return array.shape == shape and bool(np.all(np.abs(array) <= bound))
 
 
 def check_sidecar(meta, n_joints: int, where) -> None:
-    """The sidecar fields calsim reads, with the types and shapes it needs."""
+    """The sidecar fields calsim reads, with the types and shapes it needs; numbers finite and within
+    +-MAX_FILE_NUMBER (models/limits.py), so none overflows the kinematics."""
     if not isinstance(meta, dict):
         raise InputError(f"{where}: must hold a JSON object")
     if "tool_offset_mm" in meta and not _numbers(meta["tool_offset_mm"], (3,)):
-        raise InputError(f"{where}: tool_offset_mm must be three numbers (mm)")
+        raise InputError(f"{where}: tool_offset_mm must be three numbers within {MAX_FILE_NUMBER:g} mm")
     offsets = meta.get("tool_offsets_mm")
     if offsets is not None and not (isinstance(offsets, list) and offsets and _numbers(offsets, (len(offsets), 3))):
-        raise InputError(f"{where}: tool_offsets_mm must be a list of [x, y, z] offsets (mm), one per target")
+        raise InputError(f"{where}: tool_offsets_mm must be a list of [x, y, z] offsets (mm, within {MAX_FILE_NUMBER:g}), one per target")
     if offsets is not None and "tool_offset_mm" in meta:
         raise InputError(f"{where}: give tool_offset_mm (one target) or tool_offsets_mm (several), not both")
     if meta.get("true_error_table") is not None and not _numbers(meta["true_error_table"], (n_joints, 4)):
@@ -384,3 +391,11 @@ def check_sidecar(meta, n_joints: int, where) -> None:
         raise InputError(f"{where}: tracker must hold position_mm = three numbers")
     if "robot" in meta and not isinstance(meta["robot"], str):
         raise InputError(f"{where}: robot must be a preset name or a path")
+    effects = meta.get("joint_effects")
+    if effects is not None and not (isinstance(effects, dict) and isinstance(effects.get("compliance", {}), (dict, type(None)))):
+        raise InputError(f"{where}: joint_effects must be an object whose compliance is an object")
+    compliance = (effects or {}).get("compliance") or {}
+    if "payload_kg" in compliance and not (_numbers(compliance["payload_kg"], ()) and compliance["payload_kg"] >= 0):
+        raise InputError(f"{where}: joint_effects.compliance.payload_kg must be a number from 0 to {MAX_FILE_NUMBER:g} kg")
+    if compliance.get("payload_com_mm") is not None and not _numbers(compliance["payload_com_mm"], (3,)):
+        raise InputError(f"{where}: joint_effects.compliance.payload_com_mm must be three numbers (mm)")

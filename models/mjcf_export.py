@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from .calibrated import C_UNIT, CalibratedArm
+from .escapes import xml_chars
 from .exceptions import InputError
 from .masses import GRAVITY
 from .mjcf import MM, build_spec, link_name
@@ -39,7 +40,7 @@ def arm_spec(arm: CalibratedArm) -> mujoco.MjSpec:
     if arm.has_lumped_gravity:
         raise InputError(f"MJCF cannot express the lumped gravity sag of model {arm.model!r} (no stiffness and masses behind it); it is in calibrated.toml")
     spec = build_spec(arm.world())
-    spec.modelname = arm.name
+    spec.modelname = xml_chars(arm.name)  # as models/mjcf.py: MuJoCo escapes <, &, " itself, not control characters
     if arm.compliance_urad_per_nm is None:
         return spec
     spec.option.gravity = GRAVITY * np.asarray(arm.gravity, float)

@@ -23,11 +23,11 @@ A compliance is not expressible in URDF: ``urdf_text`` refuses an arm that has o
 from __future__ import annotations
 
 from dataclasses import replace
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
 from .calibrated import CalibratedArm, arm_of_robot
+from .escapes import xml_attr
 from .exceptions import InputError
 from .robot import Robot
 from .transforms import placement, rotation_angles
@@ -40,11 +40,6 @@ EFFORT_NM = 1000.0
 VELOCITY_M_S = 0.5  # a prismatic joint's placeholders (m/s, N)
 EFFORT_N = 1000.0
 LINK_RADIUS_M = (0.075, 0.065, 0.06, 0.05, 0.045, 0.035, 0.03)  # as models/mjcf.py
-
-
-def xml_attr(text: str) -> str:
-    """A quoted, escaped XML attribute value (the one helper every XML exporter uses)."""
-    return quoteattr(str(text))
 
 
 def _split_link(robot: Robot, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

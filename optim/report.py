@@ -65,7 +65,7 @@ def check_dataset(problem: Problem, dataset: Dataset) -> tuple[IdentifiabilityRe
             f"the nominal model is {np.median(nominal):.0f} mm (median) from the measurements: check the robot file, "
             "its joint conventions and the base frame"
         )
-    report = free_analysis(problem, problem.jacobian(zero))
+    report = free_analysis(problem, problem.nominal_jacobian)
     structural = structural_rank(problem)
     if 3 * dataset.n <= structural:
         raise InputError(
@@ -202,7 +202,7 @@ def result_document(
     if truth is not None and not problem.frames.n_extra and problem.model.name == "dh":
         # with estimated frames the sidecar's DH truth alone does not define the true quantities
         doc["parameter_error"] = identifiable_error(
-            result.x, np.asarray(truth, float).reshape(-1), problem.jacobian(np.zeros(problem.n_params)), problem.length_mask, names=problem.names
+            result.x, np.asarray(truth, float).reshape(-1), problem.nominal_jacobian, problem.length_mask, names=problem.names
         )
     doc.update(extra or {})
     return _json_safe(doc)
