@@ -22,7 +22,10 @@ def parameter_layout(n_joints: int) -> tuple[tuple[int, int, int], ...]:
 
 
 def gravity_regressor(robot: Robot, q_rad: np.ndarray) -> np.ndarray:
-    """(N, J, M) Phi: d g_i / d theta per joint i, nominal geometry (m for mass terms, 1 for moment terms)."""
+    """(N, J, M) Phi: d g_i / d theta per joint i, nominal geometry (m for mass terms, 1 for moment terms).
+
+    Rows of prismatic joints are zero: their terms are unobservable and the identifiability
+    analysis drops them (a slide carries a force, not a torque)."""
     q = np.atleast_2d(np.asarray(q_rad, float))
     f = kinematics.frames(robot, np.zeros(robot.n_params), q)  # (N, J+1, 4, 4)
     rot, org = f[:, 1:, :3, :3], f[:, 1:, :3, 3]  # link frames 1..J
@@ -31,6 +34,8 @@ def gravity_regressor(robot: Robot, q_rad: np.ndarray) -> np.ndarray:
     layout = parameter_layout(robot.n_joints)
     out = np.zeros((q.shape[0], robot.n_joints, len(layout)))
     for m, (i, j, k) in enumerate(layout):
+        if robot.prismatic[i]:  # a slide is rigid in the gravity models, as in +compliance (docs/models.md)
+            continue
         arm = (org[:, j] - origin[:, i]) * 1e-3 if k == 0 else rot[:, j, :, k - 1]
         out[:, i, m] = -np.einsum("nk,nk->n", axis[:, i], np.cross(arm, g_hat))
     return out

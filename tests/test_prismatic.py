@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from calsim.models import kinematics
 from calsim.models.dataset import Dataset, read_dataset, write_dataset
 from calsim.models.exceptions import InputError
 from calsim.models.masses import gravity_torque, mass_model
-from calsim.models.robot import parse_robot
+from calsim.models.robot import load_robot, parse_robot
 from calsim.models.world import World
 from calsim.optim.idmodels import build_model
 
@@ -245,3 +247,15 @@ def test_modified_dh_prismatic_robot_equals_its_hand_built_chain():
         assert np.abs(got - (t @ np.array([10.0, 20.0, 30.0, 1.0]))[:3]).max() < 1e-9
     model = build_model("joint-frames", robot)
     assert np.abs(model.positions(np.zeros(model.n_params), q) - kinematics.positions(robot, np.zeros(robot.n_params), q)).max() < 1e-9
+
+
+def test_the_lumped_gravity_terms_of_a_slide_are_zero():
+    from calsim.models.lumped_gravity import gravity_regressor, parameter_layout
+
+    robot = load_robot(Path(__file__).resolve().parent.parent / "data" / "real" / "tiago-mocap" / "tiago_48_schunk.urdf", tip_link="wrist_ft_tool_link")
+    rng = np.random.default_rng(3)
+    q = np.column_stack([rng.uniform(15.0, 350.0, 5), rng.uniform(-1.0, 1.0, (5, 7))])
+    phi = gravity_regressor(robot, q)
+    torso = [m for m, (i, _, _) in enumerate(parameter_layout(robot.n_joints)) if i == 0]
+    assert np.all(phi[:, 0, :] == 0) and np.all(phi[:, :, torso] == 0)
+    assert np.abs(phi[:, 2, :]).max() > 0.1  # the shoulder's terms are there
