@@ -113,7 +113,11 @@ def frames_evaluate(
         angle_deg=angle_deg, offset_mm=offset_mm, tool_error_mm=tool_error_mm, validation_poses=validation_poses,
         on_seed=lambda r: say(quiet, f"seed {r['seed']}: DH only {r['dh_only_held_out_mean_mm']:.4f} mm, with base+tool {r['frames_held_out_mean_mm']:.3g} mm, floor {r['floor_mean_mm']:.3g} mm"),
     )
-    doc["config"] = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "errors": errors, "poses": poses, "noise_mm": noise_mm, "distance_mm": distance_mm, "angle_deg": angle_deg, "offset_mm": offset_mm, "tool_error_mm": tool_error_mm, "validation_poses": validation_poses, "assumed_placement": tracker_at(distance_mm).describe()}
+    doc["config"] = {
+        "robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "errors": errors, "poses": poses,
+        "noise_mm": noise_mm, "distance_mm": distance_mm, "angle_deg": angle_deg, "offset_mm": offset_mm,
+        "tool_error_mm": tool_error_mm, "validation_poses": validation_poses, "assumed_placement": tracker_at(distance_mm).describe(),
+    }
     _write(out, doc)
     s = doc["summary"]
     ratio = "n/a" if s["ratio_to_floor_mean"] is None else f"{s['ratio_to_floor_mean']:.3f}"
@@ -157,7 +161,11 @@ def uncertainty_evaluate(
     offsets = options.parse_targets(targets, arm) if targets is not None else None
     table = options.error_table(errors, arm, error_seed, None, None)  # the arm: not --seed's
     doc = evaluate_uncertainty(arm, table, n_poses=poses, reps=reps, noise_mm=noise_mm, seed=seed, validation_poses=validation_poses, estimate=blocks, targets_mm=offsets)
-    doc["config"] = {**({} if offsets is None else {"targets_mm": offsets.tolist()}), "robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "estimate": list(blocks), "errors": errors, "poses": poses, "reps": reps, "noise_mm": noise_mm, "seed": seed, "validation_poses": validation_poses}
+    doc["config"] = {
+        **({} if offsets is None else {"targets_mm": offsets.tolist()}), "robot": arm.source or arm.name,
+        "tool_offset_mm": list(arm.tool_offset_mm), "estimate": list(blocks), "errors": errors, "poses": poses, "reps": reps,
+        "noise_mm": noise_mm, "seed": seed, "validation_poses": validation_poses,
+    }
     _write(out, doc)
     for label, c in doc["combinations"].items():
         say(quiet, f"{label:40s} observed std {c['observed_std']:.4g}  predicted {c['predicted_std']:.4g}  ratio {c['ratio']:.3f}")

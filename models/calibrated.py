@@ -44,7 +44,7 @@ import numpy as np
 
 from .escapes import toml_comment, toml_string
 from .exceptions import InputError
-from .robot import Joint, Robot
+from .robot import Robot
 
 C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmodels/compliance.py
 _BLOCK_KEYS = (

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from calsim.models.dataset import dataset_texts, read_dataset
+from calsim.models.dataset import dataset_texts
 from calsim.models.error_sets import error_set_rng, make_error_table
 from calsim.models.robot import load_robot
 from calsim.optim.calibration import calibrate
