@@ -96,3 +96,46 @@ class ModelBase:
 def symmetric_bounds(length_mask: np.ndarray, length_mm: float, angle_rad: float) -> tuple[np.ndarray, np.ndarray]:
     half = np.where(length_mask, length_mm, angle_rad)
     return -half, half
+
+
+class LinkSideModel(ModelBase):
+    """A geometric model evaluated at link-side joint angles: ``+compliance`` and ``+gravity``.
+
+    A subclass holds ``geometric`` (the model it extends, whose parameters come first in x) and
+    gives ``link_angles(x, q)``, the joint angles after its deflection (K, N, J) or (N, J). The
+    forward kinematics, frames and axes are the geometric model's at those angles.
+    """
+
+    @property
+    def robot(self):
+        return self.geometric.robot
+
+    @property
+    def n_geometric(self) -> int:
+        return self.geometric.n_params
+
+    def _geo(self, x) -> np.ndarray:
+        return np.asarray(x, dtype=float).reshape(-1)[: self.n_geometric]
+
+    def positions(self, x, q, tool=None):
+        x, one = batch(x)
+        return single(self.geometric.positions(x[:, : self.n_geometric], self.link_angles(x, q), tool), one)
+
+    def frames(self, x, q):
+        return self.geometric.frames(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
+
+    def joint_axes(self, x, q):
+        return self.geometric.joint_axes(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
+
+    def geometric_jacobians(self, x, q_link, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3, P_geo) parameter and (N, 3, J) joint Jacobians of the geometric model at the link-side angles."""
+        if hasattr(self.geometric, "jacobians"):  # both from one pass over the frames
+            return self.geometric.jacobians(self._geo(x), q_link, tool)
+        return self.geometric.jacobian(self._geo(x), q_link, tool), self.geometric.joint_jacobian(self._geo(x), q_link, tool)
+
+    def error_table(self, x):
+        return self.geometric.error_table(self._geo(x))
+
+    def world_terms(self, x) -> dict:
+        return self.geometric.world_terms(self._geo(x))
+

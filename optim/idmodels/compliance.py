@@ -33,7 +33,7 @@ from calsim.models.exceptions import InputError
 from calsim.models.masses import MassModel, gravity_torque, mass_model
 from calsim.models.robot import Robot
 
-from .base import ModelBase, batch, joint_angles, single
+from .base import LinkSideModel, ModelBase, batch, joint_angles, single
 
 C_UNIT = 1e-6  # rad / (N m) per parameter unit (urad per N m)
 C_BOUND = 200.0  # upper search bound, urad / (N m)
@@ -58,15 +58,11 @@ def assumed_masses(
 
 
 @dataclass(frozen=True, eq=False)
-class CompliantModel(ModelBase):
+class CompliantModel(LinkSideModel):
     geometric: ModelBase  # the geometric model it extends
     masses: MassModel  # what the identifier assumes
     joints: tuple[int, ...]  # 0-based joints with a compliance parameter
     _torque_cache: dict = field(default_factory=dict, repr=False)  # g of the last pose set: swarms re-ask it each call
-
-    @property
-    def robot(self) -> Robot:
-        return self.geometric.robot
 
     @property
     def name(self) -> str:
@@ -75,10 +71,6 @@ class CompliantModel(ModelBase):
     @property
     def summary(self) -> str:
         return f"{self.geometric.summary}; plus gravity-driven joint compliance (urad per N m) on joints {', '.join(str(j + 1) for j in self.joints)}"
-
-    @property
-    def n_geometric(self) -> int:
-        return self.geometric.n_params
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -112,39 +104,15 @@ class CompliantModel(ModelBase):
         c[:, list(self.joints)] = x[:, self.n_geometric :] * C_UNIT
         return single(q_rad[None] - c[:, None, :] * self.torque(q_rad)[None], one)
 
-    def positions(self, x, q, tool=None):
-        x, one = batch(x)
-        out = self.geometric.positions(x[:, : self.n_geometric], self.link_angles(x, q), tool)
-        return single(out, one)
-
-    def _geo(self, x) -> np.ndarray:
-        return np.asarray(x, dtype=float).reshape(-1)[: self.n_geometric]
-
-    def frames(self, x, q):
-        return self.geometric.frames(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
-
-    def joint_axes(self, x, q):
-        return self.geometric.joint_axes(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
-
     def jacobian(self, x, q, tool=None):
         """Geometric columns at the link-side angles, then d/dc_i = -C_UNIT g_i(q) d target / d q_i."""
         x = np.asarray(x, dtype=float).reshape(-1)
         q_rad = joint_angles(q)
         q_link = self.link_angles(x, q_rad)
-        if hasattr(self.geometric, "jacobians"):  # both from one pass over the frames
-            geo, dq = self.geometric.jacobians(self._geo(x), q_link, tool)
-        else:
-            geo = self.geometric.jacobian(self._geo(x), q_link, tool)
-            dq = self.geometric.joint_jacobian(self._geo(x), q_link, tool)  # (N, 3, J)
+        geo, dq = self.geometric_jacobians(x, q_link, tool)  # dq: (N, 3, J)
         torque = self.torque(q_rad)  # (N, J)
         cols = -C_UNIT * dq[:, :, list(self.joints)] * torque[:, None, list(self.joints)]
         return np.concatenate([geo, cols], axis=2)
-
-    def error_table(self, x):
-        return self.geometric.error_table(self._geo(x))
-
-    def world_terms(self, x) -> dict:
-        return self.geometric.world_terms(self._geo(x))
 
     def compliance(self, x) -> np.ndarray:
         """(J,) c_i, urad per N m, 0 on the joints without a compliance parameter."""

@@ -34,21 +34,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from calsim.models.lumped_gravity import G_UNIT, TERMS, gravity_regressor, parameter_layout  # noqa: F401  (models/: the exported arm uses it too)
-from calsim.models.robot import Robot
 
-from .base import ModelBase, batch, joint_angles, single
+from .base import LinkSideModel, ModelBase, batch, joint_angles, single
 
 G_BOUND = 5000.0  # swarm search bound, urad (per m for the mass terms)
 
 
 @dataclass(frozen=True, eq=False)
-class GravityModel(ModelBase):
+class GravityModel(LinkSideModel):
     geometric: ModelBase  # the geometric model it extends
     _cache: dict = field(default_factory=dict, repr=False)  # Phi of the last pose set
-
-    @property
-    def robot(self) -> Robot:
-        return self.geometric.robot
 
     @property
     def name(self) -> str:
@@ -61,10 +56,6 @@ class GravityModel(ModelBase):
     @property
     def layout(self) -> tuple[tuple[int, int, int], ...]:
         return parameter_layout(self.robot.n_joints)
-
-    @property
-    def n_geometric(self) -> int:
-        return self.geometric.n_params
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -97,35 +88,14 @@ class GravityModel(ModelBase):
         sag = G_UNIT * np.einsum("njm,km->knj", self.regressor(q_rad), x[:, self.n_geometric :])
         return single(q_rad[None] - sag, one)
 
-    def positions(self, x, q, tool=None):
-        x, one = batch(x)
-        return single(self.geometric.positions(x[:, : self.n_geometric], self.link_angles(x, q), tool), one)
-
-    def _geo(self, x) -> np.ndarray:
-        return np.asarray(x, dtype=float).reshape(-1)[: self.n_geometric]
-
-    def frames(self, x, q):
-        return self.geometric.frames(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
-
-    def joint_axes(self, x, q):
-        return self.geometric.joint_axes(self._geo(x), self.link_angles(np.asarray(x, float).reshape(-1), q))
-
     def jacobian(self, x, q, tool=None):
         """Geometric columns at the link-side angles, then d/dtheta_m = -G_UNIT Phi_im(q) d target / d q_i."""
         x = np.asarray(x, dtype=float).reshape(-1)
         q_rad = joint_angles(q)
         q_link = self.link_angles(x, q_rad)
-        geo = self.geometric.jacobian(self._geo(x), q_link, tool)
-        dq = self.geometric.joint_jacobian(self._geo(x), q_link, tool)  # (N, 3, J)
+        geo, dq = self.geometric_jacobians(x, q_link, tool)  # dq: (N, 3, J)
         cols = -G_UNIT * np.einsum("naj,njm->nam", dq, self.regressor(q_rad))
         return np.concatenate([geo, cols], axis=2)
-
-    def error_table(self, x):
-        return self.geometric.error_table(self._geo(x))
-
-    def world_terms(self, x) -> dict:
-        """The geometric part's (the sag is the exported arm's ``gravity_terms_urad``, optim/exported.py)."""
-        return self.geometric.world_terms(self._geo(x))
 
     def describe(self) -> dict:
         out = super().describe()
