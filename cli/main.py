@@ -25,13 +25,13 @@ def fail(message: str) -> None:
 # Command modules attach themselves to `app` on import; a command given on the command line needs
 # only its own module (start-up time). A command missing here still works: all modules are loaded.
 COMMAND_MODULES = {
-    "run": "calibrate_cmd", "calibrate": "calibrate_cmd", "methods": "calibrate_cmd", "models": "calibrate_cmd",
+    "run": "calibrate_cmd", "calibrate": "calibrate_cmd", "methods": "models_cmd", "models": "models_cmd",
     "compare": "compare_cmd", "robots": "data_commands", "simulate": "data_commands", "export-mjcf": "data_commands",
     "poses-evaluate": "evaluate_cmd", "frames-evaluate": "evaluate_cmd", "uncertainty-evaluate": "evaluate_cmd",
     "identifiability": "identifiability_cmd", "poses": "poses_cmd", "study": "study_cmd", "view": "view_cmd", "bench": "bench",
     "compensate": "compensate_cmd", "accuracy": "accuracy_cmd",
 }
-ALL_MODULES = ("accuracy_cmd", "bench", "calibrate_cmd", "compare_cmd", "compensate_cmd", "data_commands", "evaluate_cmd", "identifiability_cmd", "poses_cmd", "study_cmd", "view_cmd")
+ALL_MODULES = ("accuracy_cmd", "bench", "calibrate_cmd", "compare_cmd", "compensate_cmd", "data_commands", "evaluate_cmd", "identifiability_cmd", "models_cmd", "poses_cmd", "study_cmd", "view_cmd")
 
 
 def _register_commands(args: list[str] | None = None) -> None:

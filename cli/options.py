@@ -352,3 +352,7 @@ def gear_effects(text: str | None, n_joints: int):
     from calsim.sim.joint_effects import GearError, JointEffects  # MuJoCo-side: only when asked
 
     return JointEffects(gear_error=GearError.parse(text, n_joints))
+
+
+RidgeOpt = Annotated[Optional[str], typer.Option(help="Ridge towards the nominal model: auto (chosen by cross-validation), none, or lambda >= 0 (docs/identification.md); default none, auto with --model auto. Needs --method lm.")]
+CvOpt = Annotated[str, typer.Option("--cv", help="Cross-validation of --model auto / --ridge auto: a number of folds (>= 2) or loo (leave-one-out).")]

@@ -150,7 +150,7 @@ def _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callb
     if ridge:
         if not (np.isfinite(ridge) and ridge > 0) or get_method(method).name != "lm":
             raise InputError(f"a ridge (here {ridge!r}) needs --method lm and a finite lambda > 0")
-        from .model_selection import RidgeLeastSquares
+        from .ridge import RidgeLeastSquares
 
         result = RidgeLeastSquares(float(ridge)).solve(problem, callback=callback, method=method)
     else:

@@ -25,8 +25,8 @@ is the fold's own fit to first order; x_hat carries information from the held-ou
 through the curvature (second order). Folds: k-fold (default 5) over the poses in a seeded random
 order, or leave-one-out (k = N); several targets of one pose stay in one fold.
 
-The ridge fit itself (``ridge_fit``) is scipy's Levenberg-Marquardt on the residuals augmented by
-sqrt(lambda n_rows) z, with the scales s fixed at the nominal geometry.
+The ridge fit itself (``RidgeLeastSquares``, optim/ridge.py) is scipy's Levenberg-Marquardt on
+the residuals augmented by sqrt(lambda n_rows) z, with the scales s fixed at the nominal geometry.
 """
 
 from __future__ import annotations
@@ -42,15 +42,12 @@ from calsim.models.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model
-from .identifiability import analyse
-from .local import LevenbergMarquardt, identifiable_basis
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
-from .result import HistoryRecorder, Result, StopReason
+from .ridge import RANK_RTOL, RidgeLeastSquares, basis_scale, ridge_basis  # noqa: F401  (part of this module's interface)
 
 RIDGE_GRID = (0.0, *(float(v) for v in 10.0 ** np.arange(-9.0, 0.25, 0.5)))  # lambda candidates of --ridge auto
 DEFAULT_FOLDS = 5
-RANK_RTOL = 1e-10  # singular values below this fraction of the largest count as zero in an unregularised solve
 
 
 def parse_ridge(text) -> float | str | None:
@@ -125,47 +122,6 @@ def linearise(problem: Problem, x_hat: np.ndarray, basis: np.ndarray, scale: np.
     jac = problem.jacobian(x_hat)[:, basis]
     pen = None if penalised is None or penalised[basis].all() else np.asarray(penalised, bool)[basis]
     return Linearised(problem.residuals(x_hat), jac / scale, scale * x_hat[basis], scale, pen)
-
-
-def ridge_basis(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-    """(P,) bool basis and (P,) bool penalised: the identifiable parameters, frame blocks first.
-
-    Without frame blocks this is ``identifiable_basis``, every basis entry penalised. With
-    ``--estimate base,tool`` the registration is what the data fix first: the blocks' own
-    identifiable columns join the basis unpenalised (a ridge towards a prior registration would
-    pull the arm towards an arbitrary frame), and a model parameter joins it only for what the
-    blocks cannot explain (its column with the blocks' span projected out), so that a joint offset
-    that merely repeats the base (the torso's dd1 against base z) is not kept, penalised, in place
-    of the base parameter that carries it.
-    """
-    n_model = problem.model.n_params
-    if problem.n_params == n_model:
-        basis = identifiable_basis(problem)
-        return basis, basis.copy()
-    jac = problem.jacobian(np.zeros(problem.n_params)).reshape(-1, problem.n_params)
-    free = np.asarray(problem.free, bool)
-    block = free & (np.arange(problem.n_params) >= n_model)
-    model = free & ~block
-    lengths = np.asarray(problem.length_mask, bool)
-    names = list(problem.names)
-    basis = np.zeros(problem.n_params, bool)
-    cols = np.flatnonzero(block)
-    report = analyse(jac[:, cols], [names[i] for i in cols], lengths[cols])
-    basis[cols[report.mask]] = True
-    q, sv, _ = np.linalg.svd(jac[:, basis], full_matrices=False)
-    q = q[:, sv > RANK_RTOL * (sv[0] if sv.size else 1.0)]
-    cols = np.flatnonzero(model)
-    rest = jac[:, cols] - q @ (q.T @ jac[:, cols])  # what the frame blocks cannot explain
-    report = analyse(rest, [names[i] for i in cols], lengths[cols])
-    basis[cols[report.mask]] = True
-    return basis, basis & model
-
-
-def basis_scale(problem: Problem, basis: np.ndarray) -> np.ndarray:
-    """(L,) s_j = |J_j| / sqrt(n_rows) at the nominal geometry (the ridge's units)."""
-    jac = problem.jacobian(np.zeros(problem.n_params))[:, basis]
-    s = np.linalg.norm(jac, axis=0) / math.sqrt(jac.shape[0])
-    return np.where(s > 0, s, 1.0)
 
 
 def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray, penalised: np.ndarray | None = None) -> np.ndarray:
@@ -370,54 +326,3 @@ def select(
         )
     winner = min(scored, key=lambda r: r.cv_rms_mm)
     return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start)
-
-
-@dataclass(frozen=True)
-class RidgeLeastSquares:
-    """Levenberg-Marquardt on the identifiable basis with a ridge towards nominal (module docstring)."""
-
-    ridge: float
-    local: LevenbergMarquardt = LevenbergMarquardt()
-
-    def planned_iterations(self, budget=None, n_free=None):
-        return None
-
-    def minimum_budget(self, n_free=None) -> int:
-        return 0
-
-    def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm", budget=None) -> Result:
-        from scipy.optimize import least_squares  # only when it runs
-
-        start = time.perf_counter()
-        basis, penalised = ridge_basis(problem)
-        scale = basis_scale(problem, basis)
-        weight = (math.sqrt(self.ridge * 3 * problem.n_poses) * scale)[penalised[basis]]  # frame blocks: no ridge
-        pen = penalised[basis]
-        recorder = HistoryRecorder(callback)
-        x_full = np.zeros(problem.n_params)
-
-        def full(z):
-            x = x_full.copy()
-            x[basis] = z
-            return x
-
-        def residuals(z):
-            return np.concatenate([problem.residuals(full(z)), weight * z[pen]])
-
-        def jacobian(z):
-            x = full(z)
-            fit = float(problem.position_errors(x).sum())
-            recorder.record(fit, fit, x=x, nfev=len(recorder.rows) + 1)
-            return np.vstack([problem.jacobian(x)[:, basis], np.diag(weight) @ np.eye(len(pen))[pen]])
-
-        sol = least_squares(residuals, np.zeros(int(basis.sum())), jac=jacobian, method="lm", xtol=self.local.xtol, ftol=self.local.ftol, max_nfev=self.local.max_nfev)
-        x = full(sol.x)
-        fun = float(problem.position_errors(x).sum())
-        recorder.record(fun, fun, x=x, nfev=len(recorder.rows) + 1)
-        return Result(
-            method=method, x=x, fun=fun, nfev=int(sol.nfev + (sol.njev or 0)), nit=len(recorder.rows),
-            status=StopReason.CONVERGED if sol.status > 0 else StopReason.MAX_EVALUATIONS, history=recorder.history(),
-            config={"xtol": self.local.xtol, "ftol": self.local.ftol, "max_nfev": self.local.max_nfev, "estimated": int(basis.sum()),
-                    "ridge": self.ridge, "ridge_units": "lambda: |r|^2 + lambda n_rows |s x|^2 (optim/model_selection.py)"},
-            identified=basis, wall_s=time.perf_counter() - start,
-        )
