@@ -72,16 +72,22 @@ def test_web_viewer_shows_the_arm(tmp_path):
         ARTEFACTS.mkdir(parents=True, exist_ok=True)
         shot, fraction = b"", 0.0
         with Chromium(chromium, tmp_path / "profile") as browser:
-            browser.open(url)
-            deadline = time.monotonic() + 120  # the wasm viewer takes 10-40 s to start on a busy 2-core machine
-            while time.monotonic() < deadline:
-                time.sleep(3)
-                shot = browser.screenshot()
-                fraction = coloured_fraction(shot)
-                if fraction >= MIN_COLOURED:
-                    time.sleep(3)  # let the layout settle for the kept picture
+            # The wasm viewer takes 10-40 s to start on a busy 2-core machine; once in three CI runs
+            # its stream stalled with the points drawn and no arm (22 s latency shown): the page is
+            # then opened once more, and the arm must appear in that second viewer.
+            for attempt in range(2):
+                browser.open(url)
+                deadline = time.monotonic() + 90
+                while time.monotonic() < deadline:
+                    time.sleep(3)
                     shot = browser.screenshot()
                     fraction = coloured_fraction(shot)
+                    if fraction >= MIN_COLOURED:
+                        time.sleep(3)  # let the layout settle for the kept picture
+                        shot = browser.screenshot()
+                        fraction = coloured_fraction(shot)
+                        break
+                if fraction >= MIN_COLOURED:
                     break
         (ARTEFACTS / "view-web.png").write_bytes(shot)
         assert fraction >= MIN_COLOURED, f"3-D view looks blank ({fraction:.4f} coloured); see {ARTEFACTS / 'view-web.png'}"
