@@ -199,13 +199,20 @@ def arm_from_description(nominal: Robot, doc, where: str = "result.json") -> Cal
         raise InputError(f"{where}: calibrated_arm is incomplete or malformed ({exc})") from None
 
 
-def _array(values, shape, what) -> np.ndarray:
+def _numbers(values, shape, label: str) -> np.ndarray:
+    """A new float array of ``shape``, all finite, or InputError naming ``label`` (e.g. 'calibrated arm: base')."""
     try:
         out = np.array(values, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"calibrated arm: {what} must be numbers") from None
+        raise InputError(f"{label} must be numbers") from None
     if out.shape != shape or not np.all(np.isfinite(out)):
-        raise InputError(f"calibrated arm: {what} must be {' x '.join(map(str, shape))} finite numbers, got shape {out.shape}")
+        raise InputError(f"{label} must be {' x '.join(map(str, shape))} finite numbers, got shape {out.shape}")
+    return out
+
+
+def _array(values, shape, what) -> np.ndarray:
+    """``_numbers``, read-only: the arm's arrays are shared by every caller."""
+    out = _numbers(values, shape, f"calibrated arm: {what}")
     out.flags.writeable = False
     return out
 
@@ -288,14 +295,7 @@ def parse_block(table, rows: Robot, source: str) -> dict:
     j = rows.n_joints
 
     def matrix(key, shape, default):
-        value = table.get(key, default)
-        try:
-            out = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise InputError(f"{source}: [calibration] {key} must be numbers") from None
-        if out.shape != shape or not np.all(np.isfinite(out)):
-            raise InputError(f"{source}: [calibration] {key} must be {' x '.join(map(str, shape))} finite numbers")
-        return out
+        return _numbers(table.get(key, default), shape, f"{source}: [calibration] {key}")
 
     dh = matrix("dh_errors", (j, 4), np.zeros((j, 4)))
     dh[:, 1:3] = np.radians(dh[:, 1:3])
