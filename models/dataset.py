@@ -22,14 +22,14 @@ import csv
 import json
 import math
 import os
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import documents, outputs
-from .columns import LENGTH_UNITS, Columns, convert, resolve, table_rows
+from .columns import Columns, convert, resolve, table_rows
 from .exceptions import InputError
 from .limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
 
@@ -106,22 +106,6 @@ class Dataset:
 
 
 
-def check_units(units: str) -> None:
-    if units not in LENGTH_UNITS:
-        raise InputError(f"unknown length unit {units!r}; choose from {', '.join(LENGTH_UNITS)}")
-
-
-def in_millimetres(dataset: Dataset, units: str) -> Dataset:
-    """The dataset with its position columns converted from ``units`` (a key of LENGTH_UNITS) to mm.
-
-    A tracker export in metres is declared, never guessed: the file format is millimetres.
-    """
-    check_units(units)
-    if units == "mm":
-        return dataset
-    return replace(dataset, points_mm=dataset.points_mm * LENGTH_UNITS[units], meta={**dataset.meta, "converted_from_units": units})
-
-
 def header(n_joints: int, n_targets: int = 1, joint_units=None) -> list[str]:
     """CSV columns: q1_deg..qJ_deg (``qi_mm`` where ``joint_units[i]`` is "mm": a prismatic joint),
     then x_mm,y_mm,z_mm, or x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm for K >= 2 targets."""
@@ -131,17 +115,6 @@ def header(n_joints: int, n_targets: int = 1, joint_units=None) -> list[str]:
         points = [f"{axis}{k + 1}_mm" for k in range(n_targets) for axis in "xyz"]
     units = joint_units or ("deg",) * n_joints
     return [f"q{i + 1}_{units[i]}" for i in range(n_joints)] + points
-
-
-def header_units(names: list[str], n_joints: int) -> tuple[str, ...] | None:
-    """The joint units a header's q columns declare (``qi_deg`` / ``qi_mm``), None if any column is neither."""
-    units = []
-    for i, name in enumerate(names[:n_joints]):
-        unit = next((u for u in ("deg", "mm") if name == f"q{i + 1}_{u}"), None)
-        if unit is None:
-            return None
-        units.append(unit)
-    return tuple(units)
 
 
 def sidecar_path(csv_path: Path) -> Path:
