@@ -9,9 +9,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
@@ -72,7 +71,7 @@ def accuracy(
         from .accuracy_recording import write_accuracy_recording
 
         write_accuracy_recording(rrd, doc, text, exported_arm(cal)[0], None if points is not None else (CUBE_CENTRE_MM, CUBE_SIDE_MM))
-    atomic_write_texts({out: json.dumps(doc, indent=2) + "\n"})
+    outputs.write_files({out: json.dumps(doc, indent=2) + "\n"})
     typer.echo(text)
     typer.echo(f"calibration: held-out mean {doc['held_out_mean_mm']:.4f} mm, predicted {doc['predicted_held_out_mm']:.4f} mm; "
                f"compensated AP mean / predicted = {doc['compensated_AP_over_predicted']:.2f}; wrote {out}")

@@ -11,7 +11,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from calsim.models.dataset import atomic_write_texts, check_writable
+from calsim.files import outputs
 from calsim.models.robot import Robot, load_robot
 
 from .app import app
@@ -381,7 +381,7 @@ def bench(
     quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
 ) -> None:
     """Measure throughput and wall times; print them and write them to --out."""
-    check_writable(out)
+    outputs.check_target(out)
     if repeats < 1:
         raise typer.BadParameter(f"--repeats must be at least 1, got {repeats}")
     names = [s.strip() for s in only.split(",") if s.strip()] or list(SECTIONS)
@@ -395,7 +395,7 @@ def bench(
         results[name] = SECTIONS[name](repeats)
         if not quiet:
             typer.echo(json.dumps(results[name], indent=2))
-    atomic_write_texts({out: json.dumps(results, indent=2) + "\n"})
+    outputs.write_files({out: json.dumps(results, indent=2) + "\n"})
     typer.echo(f"wrote {out}")
 
 

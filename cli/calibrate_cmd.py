@@ -9,9 +9,9 @@ from typing import Annotated, Optional
 
 import typer
 
-from calsim.models import outputs
+from calsim.files import outputs
 from calsim.models.dataset import dataset_inputs, dataset_texts, read_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
 from calsim.sim.noise import IsotropicNoise

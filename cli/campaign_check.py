@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from calsim.models.dataset import sidecar_path
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot, load_robot, preset_names
 
 TRUTH_KEYS = ("true_world", "true_error_table")  # the sidecar's description of the simulated arm

@@ -12,9 +12,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts, dataset_inputs, read_dataset
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.models.dataset import dataset_inputs, read_dataset
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
@@ -121,10 +121,10 @@ def compare(
     if out is not None:
         outputs.make_folder(out, "--out folder")
         doc = {"title": title, "runs": runs, "budget": evaluations, "methods": rows, "ranksums": tests}
-        atomic_write_texts({out / "compare.md": markdown(rows, tests, title, evaluations), out / "compare.csv": csv_text(rows), out / "compare.json": json.dumps(doc, indent=2) + "\n", **recorded})
+        outputs.write_files({out / "compare.md": markdown(rows, tests, title, evaluations), out / "compare.csv": csv_text(rows), out / "compare.json": json.dumps(doc, indent=2) + "\n", **recorded})
         written.append(f"{out}/compare.md, compare.csv, compare.json")
     elif recorded:
-        atomic_write_texts(recorded)
+        outputs.write_files(recorded)
     if rrd is not None:
         written.append(f"{rrd}; open it with: calsim view {rrd}")
     if written:

@@ -9,9 +9,9 @@ from typing import Annotated, Optional
 import numpy as np
 import typer
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts, read_number_table
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.models.dataset import read_number_table
+from calsim.files.exceptions import InputError
 from calsim.models.pose_files import POSITION_COLUMNS, pose_header
 
 from . import options
@@ -96,6 +96,6 @@ def compensate(
         result = compensate_program(arm, nominal.q_from_file(q_file))
     else:
         result, _ = compensate_targets(arm, xyz, None if q_file is None else nominal.q_from_file(q_file))
-    atomic_write_texts({out: commands_csv(nominal.q_to_file(result.q_rad), result.status, nominal.joint_units)})
+    outputs.write_files({out: commands_csv(nominal.q_to_file(result.q_rad), result.status, nominal.joint_units)})
     bad = sum(s != "ok" for s in result.status)
     typer.echo(f"wrote {out}: {len(result.status)} rows, {len(result.status) - bad} ok" + (f", {bad} not reached (see the status column)" if bad else ""))

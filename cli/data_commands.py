@@ -12,9 +12,9 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts, dataset_inputs, dataset_outputs, write_dataset
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.models.dataset import dataset_inputs, dataset_outputs, write_dataset
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT, load_robot, preset_names
 
 from . import options
@@ -183,5 +183,5 @@ def export_mjcf(
         arm = options.robot_with_tool(robot or DEFAULT_ROBOT, tool_offset)
         world = options.error_world(errors or "zero", arm, error_seed, error_length_mm, error_angle_rad)
         files = {out: viewing_xml(world)}
-    atomic_write_texts(files)
+    outputs.write_files(files)
     typer.echo(f"wrote {out}; view it with: python -m mujoco.viewer --mjcf={out}")

@@ -12,9 +12,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
@@ -28,7 +27,7 @@ def say(quiet: bool, text: str) -> None:
 
 
 def _write(out: Path, doc: dict) -> None:
-    atomic_write_texts({out: json.dumps(doc, indent=2, allow_nan=False) + "\n"})
+    outputs.write_files({out: json.dumps(doc, indent=2, allow_nan=False) + "\n"})
 
 
 def _seed_range(seeds: int, seed: int) -> list[int]:

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calsim.models.dataset import read_json_file
+from calsim.files import documents
 from calsim.models.calibrated import CalibratedArm, arm_from_description, arm_toml
-from calsim.models.exceptions import InputError
-from calsim.models.limits import MAX_FILE_NUMBER
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_FILE_NUMBER
 from calsim.models.mjcf_view import viewing_spec
 from calsim.models.world import World
 from calsim.models.robot import Robot, load_robot
@@ -94,7 +94,7 @@ def read_result(path: Path) -> dict:
     """A result.json to export from, with the fields the exports read checked: types, shapes, and
     numbers finite and within +-MAX_FILE_NUMBER (a hand-edited 1e299 would be written as it is)."""
     path = Path(path)
-    doc = read_json_file(path, f"no such result file: {path}")
+    doc = documents.read_json_file(path, f"no such result file: {path}")
     if not isinstance(doc, dict) or "error_table" not in doc:
         raise InputError(f"{path}: not a calsim result (no error_table)")
     frames = doc.get("frames", {})

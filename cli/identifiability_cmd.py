@@ -12,7 +12,7 @@ import typer
 
 from calsim.models.dataset import sidecar_path
 from calsim.models.error_sets import length_mask, param_names
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot
 
 from . import options

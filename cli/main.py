@@ -10,8 +10,8 @@ import sys
 import typer
 from typer._click.exceptions import NoArgsIsHelpError
 
-from calsim.models import outputs
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.files.exceptions import InputError
 
 from .app import EXIT_INPUT, EXIT_NO_COMMAND, app
 
@@ -53,7 +53,7 @@ def main(argv: list[str] | None = None) -> None:
     except OSError as exc:  # every relative path would fail later, deep in some library
         fail(f"the current folder cannot be used ({exc.strerror}; was it deleted?); cd into an existing folder")
     _register_commands(sys.argv[1:] if argv is None else argv)
-    outputs.begin_command()  # files modified after this belong to other writers (models/outputs.py)
+    outputs.begin_command()  # files modified after this belong to other writers (files/outputs.py)
     try:
         _main(argv)
     except OSError as exc:

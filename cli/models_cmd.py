@@ -7,7 +7,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options

@@ -13,8 +13,8 @@ import typer
 from calsim.models.columns import Columns
 from calsim.models.dataset import Dataset, read_dataset, read_sidecar, sidecar_path
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
-from calsim.models.exceptions import InputError
-from calsim.models.limits import MAX_POSES, MAX_SEED, POSES_WHY
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_POSES, MAX_SEED, POSES_WHY
 from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, robot_file, robot_ref
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model

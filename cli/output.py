@@ -14,7 +14,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, ProgressColum
 from rich.text import Text
 from rich.table import Table
 
-from calsim.models.dataset import Dataset, atomic_write_texts
+from calsim.files import outputs
+
+from calsim.models.dataset import Dataset
 from calsim.models.robot import Robot
 from calsim.optim.metrics import error_stats
 from calsim.optim.budget import DEFAULT_BUDGET
@@ -114,7 +116,7 @@ def calibrate_and_record(
 
 def write_json(path: Path, doc: dict, also: dict[Path, str] | None = None) -> None:
     """result.json, together with ``also`` (path -> text), all or nothing."""
-    atomic_write_texts({Path(path): json.dumps(doc, indent=2) + "\n", **(also or {})})
+    outputs.write_files({Path(path): json.dumps(doc, indent=2) + "\n", **(also or {})})
 
 
 def _summary_rows(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, names: tuple[str, str], problem=None):

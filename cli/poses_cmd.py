@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts, dataset_inputs, dataset_outputs, dataset_texts, sidecar_path
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.models.dataset import dataset_inputs, dataset_outputs, dataset_texts, sidecar_path
+from calsim.files.exceptions import InputError
 from calsim.models.robot import DEFAULT_ROBOT
 
 from calsim.models.pose_files import pose_csv_text, read_poses
@@ -89,7 +89,7 @@ def poses(
     if measure is not None:
         data = simulate(arm, table, len(chosen), noise=noise, seed=seed, q_deg=chosen, extra_meta={"error_set": errors, "poses": str(out)})
         files.update(dataset_texts(measure, data))
-    atomic_write_texts(files)
+    outputs.write_files(files)
     typer.echo(_describe(sel, baseline, len(pool_deg)))
     typer.echo(f"wrote {out} (+ {sidecar_path(out).name})" + (f" and {measure} (+ {sidecar_path(measure).name})" if measure else ""))
 

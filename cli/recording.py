@@ -26,7 +26,7 @@ after on their own plots, the final parameter errors by unit, the summary; conve
 parameter traces are on the ``iteration`` timeline, validation errors on ``validation_pose``.
 
 A recording is kept in memory and written when it is closed, like every calsim output
-(models/outputs.py), so a killed process leaves no file at the target path; a command that is
+(files/outputs.py), so a killed process leaves no file at the target path; a command that is
 refused, fails or is interrupted (Ctrl-C) writes no recording, and ``calibrate`` / ``run`` write
 theirs together with result.json.
 """
@@ -42,8 +42,9 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from calsim.models import kinematics, outputs
-from calsim.models.dataset import Dataset, check_writable
+from calsim.files import outputs
+from calsim.models import kinematics
+from calsim.models.dataset import Dataset
 from calsim.models.robot import Robot
 from calsim.optim.problem import Problem
 from calsim.optim.result import Result
@@ -165,7 +166,7 @@ def recording(path: Path, kind: str = "run", recording_id: str | None = None, pe
     """Yield a RecordingStream whose content is written to ``path`` when the block ends.
 
     The stream records to memory and the bytes are written like every calsim output
-    (models/outputs.py): whole or not at all, never over another writer's file, and a full disk
+    (files/outputs.py): whole or not at all, never over another writer's file, and a full disk
     is a clean error rather than a stalled file-writer thread. A block that ends with an
     exception (bad input, Ctrl-C, a failure) writes nothing: a refused or interrupted command
     leaves no recording. ``pending``: put {path: bytes} there instead of writing, for the caller
@@ -173,7 +174,7 @@ def recording(path: Path, kind: str = "run", recording_id: str | None = None, pe
     appear together or not at all).
     """
     path = Path(path)
-    check_writable(path, "--rrd")
+    outputs.check_target(path, "--rrd")
     rec = rr.RecordingStream(APP_ID, recording_id=recording_id or str(uuid.uuid4()), send_properties=False)
     memory = rec.memory_recording()
     rec.send_blueprint(blueprint(kind), make_active=False, make_default=True)

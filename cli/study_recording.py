@@ -11,7 +11,7 @@ other than method, noise and poses (absent when none varies):
 
 The fixed parameter comes before the method so that each plot of the default blueprint is one
 subtree (every method and the floor). Values are medians over the repeats. One explicit
-RecordingStream recorded to memory and written like every calsim output (models/outputs.py), so
+RecordingStream recorded to memory and written like every calsim output (files/outputs.py), so
 the .rrd appears whole or not at all.
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 import rerun as rr
 import rerun.blueprint as rrb
 
-from calsim.models import outputs
+from calsim.files import outputs
 
 APP_ID = "calsim-study"
 FLOOR = "noise_floor"

@@ -24,7 +24,7 @@ from urllib.parse import quote
 
 import typer
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 from .app import app
 

@@ -13,6 +13,6 @@ __getattr__, __all__ = lazy_exports(
         "Dataset": "dataset", "read_dataset": "dataset", "write_dataset": "dataset",
         "make_error_table": "error_sets", "make_world": "error_sets", "param_names": "error_sets",
         "World": "world",
-        "InputError": "exceptions",
+        "InputError": "calsim.files.exceptions",
     },
 )

@@ -42,8 +42,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .escapes import toml_comment, toml_string
-from .exceptions import InputError
+from calsim.files.escapes import toml_comment, toml_string
+from calsim.files.exceptions import InputError
 from .robot import Robot
 
 C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmodels/compliance.py
@@ -254,7 +254,7 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
             "so no component along what the data cannot see): "
             + toml_comment(", ".join(arm.not_determined))
         )
-    header += [f"# {toml_comment(line)}" for line in notes]  # names are the user's text: escaped (models/escapes.py)
+    header += [f"# {toml_comment(line)}" for line in notes]  # names are the user's text: escaped (files/escapes.py)
     text = "\n".join(header) + "\n" + arm.calibrated_rows().to_toml()
     if arm.is_dh_table:
         return text

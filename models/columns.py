@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Iterable, Iterator
 
 import numpy as np
 
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 
 if TYPE_CHECKING:
     from .robot import Robot

@@ -28,16 +28,16 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from . import documents, outputs
+from calsim.files import documents, outputs
 from .columns import Columns, convert, resolve, table_rows
-from .exceptions import InputError
-from .limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, check_file_size
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
     from .robot import Robot
     from .world import World
 
-MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounded (models/limits.py)
+MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounded (files/limits.py)
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,11 +122,6 @@ def sidecar_path(csv_path: Path) -> Path:
     return path.with_suffix(".json") if path.name not in ("", "..") else path  # no file name: check_target refuses it
 
 
-def check_writable(path: Path, label: str = "output") -> Path:
-    """Fail early, before any work, if ``path`` cannot be written (models/outputs.py: check_target)."""
-    return outputs.check_target(path, label)
-
-
 def dataset_inputs(label: str, path: Path | None) -> list[tuple[str, Path]]:
     """(label, path) of a measurement CSV and its sidecar, for ``outputs.check_outputs``."""
     if path is None:
@@ -137,17 +132,6 @@ def dataset_inputs(label: str, path: Path | None) -> list[tuple[str, Path]]:
 def dataset_outputs(label: str, path: Path) -> list[tuple[str, Path]]:
     """(label, path) of a measurement CSV to be written and its sidecar."""
     return [(label, Path(path)), (f"{label}'s sidecar", sidecar_path(path))]
-
-
-def atomic_write_texts(files: dict[Path, str], *, derived: bool = False, durable: bool = False) -> None:
-    """Write several text files so that each appears complete or not at all (models/outputs.py).
-
-    ``durable``: also fsync each file and its folder (the study results file, which a resumed study trusts).
-    """
-    outputs.write_files(files, derived=derived, durable=durable)
-
-
-fsync_dir = outputs.fsync_dir
 
 
 def dataset_texts(path: Path, dataset: Dataset) -> dict[Path, str]:
@@ -171,8 +155,8 @@ def dataset_texts(path: Path, dataset: Dataset) -> dict[Path, str]:
 
 def write_dataset(path: Path, dataset: Dataset) -> None:
     path = Path(path)
-    check_writable(path)
-    atomic_write_texts(dataset_texts(path, dataset))
+    outputs.check_target(path)
+    outputs.write_files(dataset_texts(path, dataset))
     if not dataset.meta and sidecar_path(path).is_file():
         os.unlink(sidecar_path(path))  # a stale sidecar would describe other data
 
@@ -197,14 +181,14 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     path = Path(path)
     if not path.is_file():
         raise InputError(f"no such {what}: {path}")
-    check_file_size(path.stat().st_size, path, what, MAX_CSV_BYTES)  # bounded memory: models/limits.py
+    check_file_size(path.stat().st_size, path, what, MAX_CSV_BYTES)  # bounded memory: files/limits.py
     rows: list[list[float]] = []
     names: list[str] | None = None
     picks: list[int] = []
     line = 0
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
-            for line, row in table_rows(bounded_lines(fh, path)):
+            for line, row in table_rows(documents.bounded_lines(fh, path)):
                 if names is None:
                     names = [h.strip() for h in row]
                     picks = list(range(len(names))) if select is None else list(select(names))
@@ -242,21 +226,8 @@ def _number_row(row: list[str], names: list[str], picks: list[int], line: int, p
     return values
 
 
-def read_json_file(path: Path, missing: str):
-    """The JSON document of ``path``; a missing file is InputError(missing), a bad one says why (models/documents.py)."""
-    return documents.read_json_file(path, missing)
-
-
-def bounded_lines(fh, path: Path, max_chars: int = MAX_LINE_CHARS):
-    """The lines of a text file, each refused (InputError) beyond ``max_chars`` before it is held whole."""
-    for number, line in enumerate(iter(lambda: fh.readline(max_chars + 1), ""), start=1):
-        if len(line) > max_chars:
-            raise InputError(f"{path}: line {number} is longer than {max_chars} characters; not a calsim CSV")
-        yield line
-
-
 def read_sidecar(path: Path, n_joints: int | None = None) -> dict:
-    """The sidecar ``<stem>.json`` of a measurement CSV, read bounded (models/documents.py); {} if none.
+    """The sidecar ``<stem>.json`` of a measurement CSV, read bounded (files/documents.py); {} if none.
 
     ``n_joints``: check its content too (``check_sidecar``); else ``read_dataset`` checks it.
     """
@@ -339,7 +310,7 @@ def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:
 
 def check_sidecar(meta, n_joints: int, where) -> None:
     """The sidecar fields calsim reads, with the types and shapes it needs; numbers finite and within
-    +-MAX_FILE_NUMBER (models/limits.py), so none overflows the kinematics."""
+    +-MAX_FILE_NUMBER (files/limits.py), so none overflows the kinematics."""
     if not isinstance(meta, dict):
         raise InputError(f"{where}: must hold a JSON object")
     if "tool_offset_mm" in meta and not _numbers(meta["tool_offset_mm"], (3,)):

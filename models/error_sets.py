@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 from .robot import Robot
 
 if TYPE_CHECKING:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from . import kinematics
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 from .robot import Robot
 
 GRAVITY = 9.81  # m/s^2, MuJoCo's default |gravity|

@@ -15,7 +15,7 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
-from .escapes import xml_chars
+from calsim.files.escapes import xml_chars
 from .robot import Robot
 from .transforms import placement
 from .world import World, as_world

@@ -24,8 +24,8 @@ import mujoco
 import numpy as np
 
 from .calibrated import C_UNIT, CalibratedArm
-from .escapes import xml_chars
-from .exceptions import InputError
+from calsim.files.escapes import xml_chars
+from calsim.files.exceptions import InputError
 from .masses import GRAVITY
 from .mjcf import MM, build_spec, link_name
 from .transforms import placement

@@ -12,8 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calsim.models.dataset import atomic_write_texts, check_writable, read_number_table
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+
+from calsim.models.dataset import read_number_table
+from calsim.files.exceptions import InputError
 
 POSITION_COLUMNS = ["x_mm", "y_mm", "z_mm"]
 
@@ -33,8 +35,8 @@ def pose_csv_text(q_deg: np.ndarray, joint_units=None) -> str:
 
 def write_poses(path: Path, q_deg: np.ndarray, joint_units=None) -> None:
     """Write (N, J) joint angles, degrees (mm for "mm" joints); the file appears complete or not at all."""
-    check_writable(Path(path))
-    atomic_write_texts({Path(path): pose_csv_text(q_deg, joint_units)})
+    outputs.check_target(Path(path))
+    outputs.write_files({Path(path): pose_csv_text(q_deg, joint_units)})
 
 
 def read_poses(path: Path, n_joints: int | None = None, joint_units=None) -> np.ndarray:

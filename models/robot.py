@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .documents import parse_toml, read_bounded_text
-from .escapes import toml_string
-from .exceptions import InputError
+from calsim.files.documents import parse_toml, read_bounded_text
+from calsim.files.escapes import toml_string
+from calsim.files.exceptions import InputError
 from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
 from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
 
@@ -251,7 +251,7 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None
 
 
 def parse_robot(text: str, source: str = "<string>") -> Robot:
-    doc = parse_toml(text, source)  # any parse or structure problem is one InputError (models/documents.py)
+    doc = parse_toml(text, source)  # any parse or structure problem is one InputError (files/documents.py)
     unknown = set(doc) - set(_TOP_KEYS)
     if unknown:
         raise InputError(f"{source}: unknown key(s) {', '.join(sorted(unknown))}; a robot file has {', '.join(_TOP_KEYS)}")

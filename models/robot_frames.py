@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 from .transforms import placement
 
 MAX_LENGTH_MM = 100_000.0  # lengths and offsets beyond 100 m describe no robot (and overflow the kinematics)

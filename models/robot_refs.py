@@ -8,7 +8,7 @@ A URDF robot is named by its file path plus the chosen links, ``FILE.urdf#tip=NA
 
 from __future__ import annotations
 
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 
 URDF_SUFFIX = ".urdf"
 

@@ -27,8 +27,8 @@ from dataclasses import replace
 import numpy as np
 
 from .calibrated import CalibratedArm, arm_of_robot
-from .escapes import xml_attr
-from .exceptions import InputError
+from calsim.files.escapes import xml_attr
+from calsim.files.exceptions import InputError
 from .robot import Robot
 from .transforms import placement, rotation_angles
 

@@ -35,8 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .documents import read_bounded_text
-from .exceptions import InputError
+from calsim.files.documents import read_bounded_text
+from calsim.files.exceptions import InputError
 from .robot import Joint, Robot
 from .transforms import placement
 
@@ -172,7 +172,7 @@ def _names(names, limit: int = 12) -> str:
 def read_chain(path: str | Path, tip_link: str | None, base_link: str | None = None) -> Chain:
     """The chain from ``base_link`` (default the root) to ``tip_link`` of the URDF file at ``path``."""
     source = str(path)
-    text = read_bounded_text(path, "URDF file")  # size-checked before reading (models/limits.py)
+    text = read_bounded_text(path, "URDF file")  # size-checked before reading (files/limits.py)
     try:
         root = ET.fromstring(text)
     except (ET.ParseError, RecursionError) as exc:

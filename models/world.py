@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .exceptions import InputError
+from calsim.files.exceptions import InputError
 from .robot import Robot
 from .transforms import placement, rotation_angles
 

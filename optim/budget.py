@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 DEFAULT_BUDGET = 40_000  # seed section 4: 200 particles x 200 iterations
 # The largest budget accepted (issue 17, defect 10: 10**9 ran on): 2,500 times the default. At the

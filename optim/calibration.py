@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 from calsim.models.threads import SMALL_ROWS, single_blas_thread
 

@@ -88,7 +88,7 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
     nominal = problem.robot
     if frames.n_extra:
         if frames.plate:
-            from calsim.models.exceptions import InputError
+            from calsim.files.exceptions import InputError
 
             raise InputError("the target plate's estimated placement has no single tool to export; export a calibration with one target per pose")
         rot, trans, tool = frames.placement(model, x)

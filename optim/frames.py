@@ -43,7 +43,7 @@ import numpy as np
 from calsim.models import kinematics
 from calsim.models.error_sets import length_mask as dh_length_mask
 from calsim.models.error_sets import param_names
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 from calsim.models.transforms import rotation, rotation_angles  # noqa: F401  (re-exported)
 

@@ -44,7 +44,7 @@ import numpy as np
 from scipy.special import chdtrc  # chi-square upper tail; scipy.stats costs ~0.5 s to import
 
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 from .problem import Problem
 from .uncertainty import Uncertainty, measurement_sigma

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model

@@ -45,7 +45,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .frames import FrameModel

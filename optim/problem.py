@@ -18,7 +18,7 @@ import numpy as np
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, length_mask
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .frames import FrameModel, frame_model

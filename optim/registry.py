@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 from . import operators as op
 from .budget import DEFAULT_BUDGET, planned_iterations

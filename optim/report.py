@@ -8,7 +8,7 @@ from importlib.metadata import PackageNotFoundError, version
 import numpy as np
 
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 from .identifiability import IdentifiabilityReport, analyse, identifiable_error, structural_configurations
 from .metrics import error_stats, true_positions, validation_report

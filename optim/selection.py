@@ -17,7 +17,7 @@ from typing import Sequence
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 
 def parse_patterns(patterns, option: str = "--fix") -> tuple[str, ...]:

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 from calsim.models.world import World, as_world
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.mjcf import MM, build_spec, link_name
 from calsim.models.robot import Robot
 from calsim.models.world import World, as_world

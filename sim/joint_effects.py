@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 from calsim.models.world import World, as_world
 

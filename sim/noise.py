@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 MAX_FRACTION = 0.5  # beyond half the data no estimator can tell outliers from inliers
 DEFAULT_SIZE_MM = (2.0, 5.0)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 from .tracker import VirtualTracker, check_margin, joint_margin
 

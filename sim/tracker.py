@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.mjcf import MM, TARGET_SITE, TRACKER_BODY, add_tracker, build_spec, qpos
 from calsim.models.robot import Robot
 from calsim.models.transforms import rotation, rotation_angles

@@ -28,7 +28,7 @@ import pytest
 
 from audit_support import DATA, LM, assert_clean_refusal, snapshot, work, write_csv  # noqa: F401  (work: a fixture)
 from calsim.models.dataset import Dataset, MAX_ROWS, read_dataset, read_number_table, write_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 
 # ---------------------------------------------------------------- the table
@@ -474,7 +474,7 @@ SIZE_CASES = [
 
 @pytest.mark.parametrize("name, source, limit, argv, expected", SIZE_CASES, ids=[c[0] for c in SIZE_CASES])
 def test_a_file_past_its_size_limit_is_refused_before_it_is_read(cli, work, name, source, limit, argv, expected):
-    from calsim.models import limits
+    from calsim.files import limits
 
     path = work / name
     path.write_bytes((work / source).read_bytes() if source else b"[grid]\n")
@@ -517,7 +517,7 @@ def test_a_robot_name_of_any_text_gives_files_that_read_back(cli, work, name):
     import tomllib
     import xml.etree.ElementTree as ET
 
-    from calsim.models.escapes import toml_string
+    from calsim.files.escapes import toml_string
     from calsim.models.robot import load_robot
 
     text = (work / "arm.toml").read_text()
@@ -547,7 +547,7 @@ def test_a_long_legal_output_name_is_written(cli, work, length):
 
 
 def test_the_partial_file_of_a_long_name_is_short_and_still_names_its_writer(tmp_path):
-    from calsim.models import outputs
+    from calsim.files import outputs
 
     long = tmp_path / ("x" * 250)
     partial = outputs.partial_path(long)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from calsim.models.dataset import read_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.optim.budget import Evaluations
 from calsim.optim.problem import Problem

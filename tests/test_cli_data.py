@@ -74,8 +74,8 @@ def test_an_output_folder_that_cannot_be_created_fails_before_any_work(cli, tmp_
 
 
 def test_a_failed_write_removes_the_folders_it_created(tmp_path, monkeypatch):
-    from calsim.models import outputs
-    from calsim.models.exceptions import InputError
+    from calsim.files import outputs
+    from calsim.files.exceptions import InputError
 
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")

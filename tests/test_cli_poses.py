@@ -11,7 +11,7 @@ from calsim.models.pose_files import read_poses, write_poses
 from calsim.sim.campaign import candidate_pool
 from calsim.models.dataset import read_dataset
 from calsim.models.error_sets import make_error_table
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.campaign import simulate

@@ -5,7 +5,7 @@ import pytest
 
 from calsim.models import kinematics as K
 from calsim.models.error_sets import make_error_table
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.sim.compliance import KR10, Compliance, SagSolver
 from calsim.sim.joint_effects import JointEffects, apply_backlash, approach_directions, quantise

@@ -6,7 +6,7 @@ import pytest
 
 from calsim.models import kinematics
 from calsim.models.error_sets import error_set_rng, make_error_table
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.masses import gravity_torque, mass_model
 from calsim.models.robot import load_robot, parse_robot
 from calsim.optim.idmodels import build_model

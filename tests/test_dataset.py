@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calsim.models.dataset import Dataset, read_dataset, write_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 
 def test_csv_and_sidecar_round_trip_exactly(tmp_path, rng):

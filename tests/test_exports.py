@@ -10,7 +10,7 @@ import yourdfpy
 
 from calsim.models.calibrated import arm_of_robot, arm_toml
 from calsim.models.error_sets import make_world
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.mjcf import qpos
 from calsim.models.mjcf_export import arm_xml
 from calsim.models.robot import load_robot, parse_robot

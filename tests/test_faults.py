@@ -21,8 +21,8 @@ import pytest
 from audit_support import (  # noqa: F401  (work: a fixture)
     CHILD_TIMEOUT_S, LM, RERUN, assert_clean_refusal, assert_no_litter, full_disk, snapshot, tmpfs, work,
 )
-from calsim.models import outputs
-from calsim.models.exceptions import InputError
+from calsim.files import outputs
+from calsim.files.exceptions import InputError
 
 
 FULL_DISK_CASES = [  # run on a full disk, and with 4 kB left (the disk fills up during the write)
@@ -198,7 +198,7 @@ def test_a_run_folder_holding_only_a_killed_writers_litter_is_reused(cli, work):
 def test_kill_9_between_writing_and_renaming_leaves_nothing_at_the_target(cli, work):
     """A writer killed after its partial file is complete, before the rename: the worst moment."""
     code = (
-        "import os, signal, sys; from calsim.models import outputs; "
+        "import os, signal, sys; from calsim.files import outputs; "
         "outputs._commit = lambda *a, **k: os.kill(os.getpid(), signal.SIGKILL); "
         "outputs.write_files({sys.argv[1]: 'x' * 100000})"
     )
@@ -488,7 +488,7 @@ STUDY_DAMAGE = [
 
 @pytest.mark.parametrize("name, damage, expected", STUDY_DAMAGE, ids=[f"{n} {d}" for n, d, _ in STUDY_DAMAGE])
 def test_a_damaged_study_folder_is_one_clean_line(cli, finished_study, tmp_path, name, damage, expected):
-    from calsim.models import limits
+    from calsim.files import limits
 
     folder = _copy_study(finished_study, tmp_path / "st")
     path = folder / name
@@ -516,7 +516,7 @@ def test_a_damaged_study_folder_is_one_clean_line(cli, finished_study, tmp_path,
 
 
 def test_an_over_long_results_line_is_a_corrupt_line_redone(cli, finished_study, tmp_path):
-    from calsim.models.limits import MAX_LINE_CHARS
+    from calsim.files.limits import MAX_LINE_CHARS
 
     folder = _copy_study(finished_study, tmp_path / "st")
     lines = (folder / "results.csv").read_text().splitlines(keepends=True)

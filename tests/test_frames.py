@@ -7,7 +7,7 @@ import pytest
 
 from calsim.models.dataset import Dataset
 from calsim.models.error_sets import make_error_table
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.optim.frames import FrameModel, parse_estimate, rigid_fit, rotation, rotation_angles
 from calsim.optim.identifiability import analyse

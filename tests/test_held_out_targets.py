@@ -240,7 +240,7 @@ def test_plate_goes_through_the_dh_model_as_through_the_robot(rng):
 
 
 def test_plate_with_another_model_is_one_line(cli, tmp_path):
-    from calsim.models.exceptions import InputError
+    from calsim.files.exceptions import InputError
     from calsim.optim.frames import frame_model
     from calsim.optim.idmodels import build_model
 

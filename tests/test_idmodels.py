@@ -6,7 +6,7 @@ import pytest
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
 from calsim.models.error_sets import param_names
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.optim.identifiability import analyse_model, analyse_robot
 from calsim.optim.idmodels import MODELS, build_model, get_model

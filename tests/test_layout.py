@@ -5,7 +5,7 @@ import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("models", "sim", "optim", "cli")
+PACKAGES = ("files", "models", "sim", "optim", "cli")
 
 
 def imports(path: Path) -> set[str]:
@@ -41,7 +41,9 @@ def test_the_command_line_holds_under_a_third_of_the_source():
 
 
 def test_dependency_direction():
-    for path in sources("models") + sources("sim") + sources("optim"):
+    for path in sources("files"):  # file I/O is the bottom layer: no calsim package below it
+        assert not any(m.startswith("calsim.") and not m.startswith("calsim.files") for m in imports(path)), path
+    for path in sources("files") + sources("models") + sources("sim") + sources("optim"):
         assert not any(m.startswith("calsim.cli") for m in imports(path)), path
         assert "rerun" not in {m.split(".")[0] for m in imports(path)}, path  # only cli records
     for path in sources("models"):

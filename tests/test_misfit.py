@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 from calsim.models.error_sets import make_world
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.optim.calibration import calibrate
 from calsim.optim.misfit import NoiseStatement, noise_statement, tracker_sigmas

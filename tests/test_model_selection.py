@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from calsim.models.error_sets import make_world
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.models.world import World
 from calsim.optim.local import LevenbergMarquardt, identifiable_basis

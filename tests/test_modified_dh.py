@@ -5,7 +5,7 @@ import pytest
 
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot, parse_robot
 from calsim.optim.idmodels import build_model
 from calsim.optim.problem import Problem

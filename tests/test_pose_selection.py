@@ -10,7 +10,7 @@ import pytest
 
 from calsim.optim.studies.evaluations import evaluate_poses
 from calsim.models.error_sets import length_mask, make_error_table, param_names
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.optim import pose_selection as ps
 from calsim.optim.identifiability import robot_jacobian

@@ -9,7 +9,7 @@ import pytest
 
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset, read_dataset, write_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.masses import gravity_torque, mass_model
 from calsim.models.robot import load_robot, parse_robot
 from calsim.models.world import World

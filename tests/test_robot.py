@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from calsim.models.error_sets import TABLE2, make_error_table, param_names
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot, parse_robot, preset_names
 
 GOOD_JOINT = "[[joint]]\na_mm = 100.0\nalpha_deg = 0.0\nd_mm = 0.0\ntheta_offset_deg = 0.0\nmin_deg = -90\nmax_deg = 90\n"

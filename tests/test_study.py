@@ -22,7 +22,7 @@ from calsim.optim.result import StopReason
 from calsim.optim.studies.records import RunRow
 from calsim.optim.studies.results import ResultsFile, encode_row, read_results, read_study_json
 from calsim.optim.studies.spec import build_study, expand
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from cross_env import assert_rows_close
 
 SMALL = ["--noise", "0,0.02", "--poses", "10,20", "--methods", "lm,pso", "--runs", "3"]  # 2 x 2 x 2 x 3 = 24 runs

@@ -6,7 +6,7 @@ import pytest
 
 from calsim.cli import study_cmd  # noqa: F401  (registers the command)
 from calsim.optim.studies.spec import build_study, expand, load_study_file, seeds
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 
 FULL = """
 seed = 7

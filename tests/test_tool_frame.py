@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from calsim.models import kinematics as K
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot, parse_robot
 
 # ROS-Industrial kuka_kr10_support, kr10r1420_macro.xacro: joint origins (mm) and axes in KUKA axis

@@ -5,7 +5,7 @@ import pytest
 
 from calsim.models import kinematics as K
 from calsim.models.error_sets import make_error_table
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot, parse_robot
 from calsim.sim.noise import IsotropicNoise, TrackerNoise, sample_noise
 from calsim.sim.poses import sample_poses

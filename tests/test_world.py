@@ -14,7 +14,7 @@ import pytest
 
 from calsim.models import error_sets as es
 from calsim.models.dataset import read_dataset, write_dataset
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.mjcf import BASE_BODY, TARGET_SITE, build_model, link_name
 from calsim.models.robot import load_robot
 from calsim.models.world import World, as_world

@@ -10,7 +10,7 @@ import pytest
 
 from calsim.cli import study_cmd  # noqa: F401  (registers the command)
 from calsim.models import error_sets as es
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import load_robot
 from calsim.models.world import World
 from calsim.optim.studies import runner

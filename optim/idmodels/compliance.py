@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.masses import MassModel, gravity_torque, mass_model
 from calsim.models.robot import Robot
 

@@ -29,7 +29,7 @@ import numpy as np
 from calsim.models import kinematics
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, param_names
 from calsim.models.error_sets import length_mask as dh_length_mask
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
 from .base import ModelBase, batch, joint_angles, screw_columns, single, symmetric_bounds

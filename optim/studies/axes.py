@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 
 from calsim.models.error_sets import ERROR_SET_NAMES, SEED_ANGLE_RAD, SEED_LENGTH_MM
-from calsim.models.exceptions import InputError
-from calsim.models.limits import MAX_POSES, POSES_WHY, check_seed
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_POSES, POSES_WHY, check_seed
 from calsim.optim.idmodels import get_model
 from calsim.optim.registry import METHODS
 from calsim.sim.compliance import PRESETS, Compliance

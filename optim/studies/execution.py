@@ -26,7 +26,7 @@ from concurrent.futures import CancelledError, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Callable, Iterable
 
-from calsim.models.exceptions import InputError
+from calsim.files.exceptions import InputError
 from calsim.optim.report import calsim_version
 
 from calsim.optim.studies.records import RunRow

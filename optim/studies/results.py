@@ -24,9 +24,9 @@ import os
 import zlib
 from pathlib import Path
 
-from calsim.models.dataset import atomic_write_texts, read_json_file
-from calsim.models.exceptions import InputError
-from calsim.models.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_size
+from calsim.files import documents, outputs
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_size
 
 from calsim.optim.studies.records import FIELDS, RunRow, cell, from_cells
 from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, LATER_AXES, check_definition
@@ -91,7 +91,7 @@ def _read_lines(path: Path) -> list[str | None]:
     """The file's lines as text; a line that is not valid UTF-8 (a flipped bit) or longer than any row is None: corrupt.
 
     The size is checked before reading and no line is held beyond MAX_LINE_CHARS, so memory stays
-    bounded (models/limits.py); a file that is not a regular file is an InputError.
+    bounded (files/limits.py); a file that is not a regular file is an InputError.
     """
     if not path.is_file():
         raise InputError(f"{path} is not a regular file; a study folder's {path.name} is one")
@@ -202,7 +202,7 @@ class ResultsFile:
 
     def _rewrite(self, header: str, lines: list[str]) -> None:
         # derived: this process appends to results.csv under the folder lock, so "modified meanwhile" is its own doing
-        atomic_write_texts({self.path: header + "".join(lines)}, derived=True, durable=True)
+        outputs.write_files({self.path: header + "".join(lines)}, derived=True, durable=True)
 
     def append(self, row: RunRow) -> None:
         self.write_raw(self.encode(row))
@@ -270,7 +270,7 @@ def study_differences(stored: dict, wanted: dict) -> list[str]:
 def read_study_json(folder: Path) -> dict:
     """DIR/study.json, read bounded and checked as the command line checks a study (spec.check_definition)."""
     path = Path(folder) / STUDY_FILE
-    doc = read_json_file(path, f"{folder}: no {STUDY_FILE}; is this a study folder?")
+    doc = documents.read_json_file(path, f"{folder}: no {STUDY_FILE}; is this a study folder?")
     return check_definition(doc, path)
 
 

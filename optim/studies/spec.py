@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calsim.models.documents import read_toml_file
+from calsim.files.documents import read_toml_file
 from calsim.models.error_sets import ERROR_SETS, make_error_table, make_world
-from calsim.models.exceptions import InputError
-from calsim.models.limits import MAX_POSES, MAX_RUNS, POSES_WHY, check_seed
+from calsim.files.exceptions import InputError
+from calsim.files.limits import MAX_POSES, MAX_RUNS, POSES_WHY, check_seed
 from calsim.models.robot import Robot, load_robot
 from calsim.models.world import World
 from calsim.optim.budget import DEFAULT_BUDGET, check_budget_limit

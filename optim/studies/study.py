@@ -13,8 +13,7 @@ import signal
 from pathlib import Path
 from typing import Callable
 
-from calsim.models import outputs
-from calsim.models.dataset import atomic_write_texts
+from calsim.files import outputs
 
 from .execution import FAULT_ENV, PoolExecutor, default_workers
 from .records import RunRow
@@ -76,7 +75,7 @@ def run_study(
     resumed = check_folder(folder, study)
     outputs.make_folder(folder, "study folder")
     if not resumed:
-        atomic_write_texts({folder / STUDY_FILE: json.dumps(study, indent=2) + "\n"})
+        outputs.write_files({folder / STUDY_FILE: json.dumps(study, indent=2) + "\n"})
     hook = _fault_hook()
     with ResultsFile(folder, columns_for(study)) as results:
         done, dropped = results.recover()

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from calsim.models.dataset import atomic_write_texts
+from calsim.files import outputs
 
 from calsim.optim.studies.results import read_results, read_study_json
 from calsim.optim.studies.records import RunRow
@@ -240,7 +240,7 @@ def summarise_folder(folder: Path, *, total_runs: int, title: str | None = None,
     text = markdown(study, table, total_runs, title or f"calsim study: {folder.name}")
     if ignored:
         text += f"\n{ignored} row(s) of results.csv are no run of this study (their run ids are not in the grid) and were ignored.\n"
-    atomic_write_texts(
+    outputs.write_files(
         {
             folder / "summary.md": text,
             folder / "summary.json": json.dumps(doc, indent=2) + "\n",

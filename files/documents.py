@@ -22,7 +22,7 @@ import tomllib
 from pathlib import Path
 
 from .exceptions import InputError
-from .limits import MAX_DOCUMENT_BYTES, check_file_size
+from .limits import MAX_DOCUMENT_BYTES, MAX_LINE_CHARS, check_file_size
 
 MAX_DEPTH = 32  # calsim's own documents nest at most 5 levels (result.json's uncertainty)
 MAX_INT = 2**64  # seeds are below 2**63; counts far below
@@ -102,3 +102,11 @@ def check_structure(doc, where) -> None:
             stack.extend((v, depth + 1) for v in items)
         elif isinstance(value, int) and not isinstance(value, bool) and abs(value) >= MAX_INT:
             raise InputError(f"{where}: an integer of {value.bit_length()} bits is out of range (calsim documents hold at most 64-bit integers)")
+
+
+def bounded_lines(fh, path, max_chars: int = MAX_LINE_CHARS):
+    """The lines of a text file, each refused (InputError) beyond ``max_chars`` before it is held whole."""
+    for number, line in enumerate(iter(lambda: fh.readline(max_chars + 1), ""), start=1):
+        if len(line) > max_chars:
+            raise InputError(f"{path}: line {number} is longer than {max_chars} characters; not a calsim CSV")
+        yield line
