@@ -29,18 +29,14 @@ from __future__ import annotations
 import errno
 import fcntl
 import os
-import re
 import secrets
 import time
-import zlib
 from contextlib import contextmanager
 from pathlib import Path
 
 from .exceptions import InputError
+from .partials import PROBE_PREFIX, name_max, partial_path, partial_writers, remove_stale_partials
 
-_PARTIAL = re.compile(r"(\d+)-[0-9a-f]+\.partial")
-_PROBE_PREFIX = ".calsim-probe-"
-_PROBE = re.compile(r"\.calsim-probe-(\d+)-[0-9a-f]+")
 _command_start_ns: int | None = None  # set by the command line; None: no "modified meanwhile" rule
 _ours: set[tuple[int, int]] = set()  # (device, inode) of files this process wrote
 _checked: dict[Path, tuple | None] = {}  # target -> its state when checked (None: absent), this command
@@ -67,98 +63,6 @@ def real(path) -> Path:
 def reason(exc: OSError) -> str:
     """The system's words for a failed file operation ("No space left on device")."""
     return exc.strerror or str(exc)
-
-
-# ---------------------------------------------------------------- partial files
-
-
-NAME_MAX = 255  # bytes in one file name (Linux file systems); the folder's own limit is asked when it can be
-
-
-def _name_max(folder: Path) -> int:
-    try:
-        return os.pathconf(folder, "PC_NAME_MAX")
-    except (OSError, ValueError):
-        return NAME_MAX
-
-
-def _partial_stem(name: str, name_max: int = NAME_MAX) -> str:
-    """The target part of its partial files' names: the target's own name, or, where ``.NAME.PID-TOKEN.partial``
-    would pass the file system's name limit, ``calsim-CRC`` (a CRC-32 of the name), so a partial
-    file's name is never longer than a long target's and every name that can be written can be
-    written through a partial file."""
-    longest = len(os.fsencode(name)) + len(f"..{2**22}-{'0' * 8}.partial")  # pids stay below 2**22 on Linux
-    return name if longest <= name_max else f"calsim-{zlib.crc32(os.fsencode(name)):08x}"
-
-
-def partial_path(target: Path) -> Path:
-    """A partial file name for ``target`` unique to this writer: ``.NAME.PID-TOKEN.partial`` (``_partial_stem``)."""
-    target = Path(target)
-    stem = _partial_stem(target.name, _name_max(target.parent))
-    return target.with_name(f".{stem}.{os.getpid()}-{secrets.token_hex(4)}.partial")
-
-
-def _alive(pid: int) -> bool:
-    """Whether a writer still runs: the process exists and, where /proc tells, is a Python or calsim one.
-
-    The second test keeps a recycled pid (an unrelated process that got the dead writer's
-    number) from holding a partial file forever.
-    """
-    if pid == os.getpid():
-        return True
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # another user's process: alive
-        return True
-    try:
-        with open(f"/proc/{pid}/cmdline", "rb") as fh:
-            command = fh.read()
-    except OSError:
-        return True
-    return b"python" in command or b"calsim" in command
-
-
-def partial_writers(folder: Path, name: str | None = None) -> list[tuple[Path, int]]:
-    """(partial file, writer pid) in ``folder``, for the target ``name`` or for every target."""
-    try:
-        entries = os.listdir(folder)
-    except OSError:
-        return []
-    out = []
-    for entry in entries:
-        probe = _PROBE.fullmatch(entry)
-        if probe and name is None:  # a folder probe of a writer killed within microseconds
-            out.append((Path(folder) / entry, int(probe.group(1))))
-            continue
-        if not entry.startswith(".") or not entry.endswith(".partial"):
-            continue
-        stem, _, tail = entry[1:-len(".partial")].rpartition(".")
-        match = _PARTIAL.fullmatch(tail + ".partial")
-        if match and stem and (name is None or stem == _partial_stem(name, _name_max(folder))):
-            out.append((Path(folder) / entry, int(match.group(1))))
-    return out
-
-
-def remove_stale_partials(folder: Path, name: str | None = None) -> int:
-    """Delete the partial files of writers that no longer run; returns how many were removed."""
-    removed = 0
-    for path, pid in partial_writers(folder, name):
-        if not _alive(pid):
-            try:
-                path.unlink()
-                removed += 1
-            except FileNotFoundError:
-                pass
-            except OSError:
-                continue
-    return removed
-
-
-def is_litter(folder: Path, entry: str) -> bool:
-    """True for a partial file of a dead writer (what kill -9 leaves behind)."""
-    return any(p.name == entry and not _alive(pid) for p, pid in partial_writers(folder))
 
 
 # ---------------------------------------------------------------- checks
@@ -200,7 +104,7 @@ def check_name_length(target: Path, label: str, shown) -> None:
     folder = target.parent
     while not os.path.isdir(folder) and folder != folder.parent:  # isdir: no ENAMETOOLONG raised  # a folder the command creates: its existing ancestor's limit
         folder = folder.parent
-    limit = _name_max(folder)
+    limit = name_max(folder)
     for part in target.parts[1:]:
         if len(os.fsencode(part)) > limit:
             raise InputError(f"{label} {shown}: the name {part[:40]}... is {len(os.fsencode(part))} bytes; file names are at most {limit} bytes")
@@ -216,7 +120,7 @@ def probe_folder(folder: Path, shown) -> None:
         space = None
     if space is not None and space.f_blocks > 0 and space.f_bavail == 0:
         raise InputError(f"cannot write {shown}: No space left on device (the file system of {folder} is full)")
-    probe = Path(folder) / f"{_PROBE_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
+    probe = Path(folder) / f"{PROBE_PREFIX}{os.getpid()}-{secrets.token_hex(4)}"
     try:
         fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except OSError as exc:
