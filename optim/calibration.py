@@ -93,7 +93,7 @@ def identify(
     ``budget``: fitness evaluations for the global methods (optim/budget.py); None: their configured iterations.
     """
     entry = get_method(method)
-    return entry.identifier.solve(problem, rng=np.random.default_rng(seed), callback=callback, method=method, budget=budget)
+    return entry.identifier.solve(problem, rng=np.random.default_rng(seed), callback=callback, method=entry.name, budget=budget)
 
 
 def calibrate(

@@ -105,6 +105,7 @@ def gauss_newton(problem: Problem, x0: np.ndarray) -> tuple[np.ndarray, int]:
 
 def polish_note(method: str, info: dict) -> str:
     """One line for the report: where the intervals were evaluated and how far that is from the answer."""
+    method = get_method(method).name  # an identifier object (optim/registry.py, resolve_method): its recorded name
     return (
         f"intervals at the least-squares optimum, a Gauss-Newton polish of {method}'s answer (eq. (1) "
         f"{info['method_fitness_mm']:.4g} mm at the answer, {info['polish_fitness_mm']:.4g} mm at the polish; "

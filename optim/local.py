@@ -13,6 +13,7 @@ from calsim.models.threads import SMALL_ROWS, single_blas_thread
 from .budget import DEFAULT_BUDGET
 from .identifiability import analyse
 from .problem import Problem
+from .protocols import Identifier
 from .result import History, HistoryRecorder, Result, StopReason
 
 
@@ -118,8 +119,8 @@ class LevenbergMarquardt:
 class Memetic:
     """A global identifier followed by a local polish started from its answer."""
 
-    first: object
-    second: object
+    first: Identifier  # the global search
+    second: LevenbergMarquardt  # the polish: its max_nfev sets the share of the budget kept for it
 
     def planned_iterations(self, budget, n_free):
         return self.first.planned_iterations(self._first_budget(budget), n_free)

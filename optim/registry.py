@@ -1,16 +1,26 @@
 """The one table of identification methods: name -> configured identifier.
 
 The CLI, ``compare``, studies and the tests all read METHODS; a method is tested the moment it
-is registered here. Every identifier has ``solve(problem, *, rng, callback=None, method=name,
-budget=DEFAULT_BUDGET)`` and ``planned_iterations(budget, n_free)`` (history rows it will
-produce, None if unknown in advance). ``budget`` is in fitness evaluations (optim/budget.py);
-the global methods stop at it, LM (a local method that converges in a few dozen iterations)
-ignores it.
+is registered here. Every identifier satisfies the ``Identifier`` protocol (optim/protocols.py):
+``solve(problem, *, rng, callback=None, method=name, budget=DEFAULT_BUDGET) -> Result``,
+``planned_iterations(budget, n_free)`` (history rows it will produce, None if unknown in advance)
+and ``minimum_budget(n_free)``; an entry whose identifier lacks one is refused when the table is
+built. ``budget`` is in fitness evaluations (optim/budget.py); the global methods stop at it, LM
+(a local method that converges in a few dozen iterations) ignores it.
+
+``resolve_method`` (alias ``get_method``) turns what a caller passes as ``method`` into an entry:
+a registered name, or any object that satisfies ``Identifier`` (as scipy accepts a callable).
+An object's entry records its ``name`` attribute (a non-empty string) or else its class name, in
+``Result.method`` and result.json; its ``family`` attribute if it has one, else "global" (a
+bounded search: the bounds warning applies and the covariance is evaluated at a least-squares
+polish of its answer, optim/covariance_point.py).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+
+import numpy as np
 
 from calsim.files.exceptions import InputError
 
@@ -19,8 +29,13 @@ from .budget import DEFAULT_BUDGET, planned_iterations
 from .cmaes import CMAES
 from .global_methods import DifferentialEvolution, GeneticAlgorithm, GreyWolf, SimulatedAnnealing
 from .local import LevenbergMarquardt, Memetic
+from .protocols import Callback, Identifier
+from .problem import Problem
+from .result import Result
 from .robust import RobustLeastSquares
 from .swarm import SwarmConfig, run_swarm
+
+FAMILIES = ("swarm", "local", "global", "memetic")  # what calibrate() reads from a family: optim/calibration.py, covariance_point.py
 
 
 @dataclass(frozen=True)
@@ -33,7 +48,9 @@ class Swarm:
     def planned_iterations(self, budget: int | None, n_free: int) -> int:
         return planned_iterations(budget, self.config.particles, self.config.evaluations_per_iteration(), self.config.iterations)
 
-    def solve(self, problem, *, rng, callback=None, method="swarm", budget: int | None = DEFAULT_BUDGET):
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "swarm", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
         return run_swarm(problem, self.config, rng=rng, method=method, callback=callback, budget=budget)
 
 
@@ -54,9 +71,27 @@ PSO_ACOR = replace(
 @dataclass(frozen=True)
 class Method:
     name: str
-    identifier: object
+    identifier: Identifier
     summary: str
-    family: str  # "swarm", "local", "global", "memetic"
+    family: str  # one of FAMILIES
+
+    def __post_init__(self):
+        check_identifier(self.identifier)
+        if self.family not in FAMILIES:
+            raise ValueError(f"method {self.name!r}: family {self.family!r} is not one of {', '.join(FAMILIES)}")
+
+
+PROTOCOL_MEMBERS = ("solve", "planned_iterations", "minimum_budget")  # the members of Identifier (optim/protocols.py)
+
+
+def check_identifier(identifier: object) -> None:
+    """TypeError naming the missing members unless ``identifier`` satisfies the Identifier protocol."""
+    missing = [m for m in PROTOCOL_MEMBERS if not callable(getattr(identifier, m, None))]
+    if missing or not isinstance(identifier, Identifier):
+        raise TypeError(
+            f"a method is a registered name (calsim methods) or an identifier with {', '.join(PROTOCOL_MEMBERS)} "
+            f"(optim/protocols.py, Identifier); {type(identifier).__name__} has no {', '.join(missing)}"
+        )
 
 
 _ENTRIES = [
@@ -87,10 +122,29 @@ METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
 DEFAULT_METHOD = "pso-aco"
 
 
-def get_method(name: str) -> Method:
-    if name not in METHODS:
-        raise InputError(f"unknown method {name!r}; choose from {', '.join(METHODS)}")
-    return METHODS[name]
+def resolve_method(method: str | Identifier | Method) -> Method:
+    """The entry of a registered name (InputError if unknown), or an entry for an identifier object.
+
+    An object's name is its ``name`` attribute if that is a non-empty string, else its class name;
+    a name a registered method already has is refused (result.json would claim that method).
+    An object that does not satisfy ``Identifier`` is a TypeError naming what it lacks.
+    """
+    if isinstance(method, str):
+        if method not in METHODS:
+            raise InputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}")
+        return METHODS[method]
+    if isinstance(method, Method):
+        return method
+    check_identifier(method)
+    name = getattr(method, "name", None)
+    name = name.strip() if isinstance(name, str) and name.strip() else type(method).__name__
+    if name in METHODS:
+        raise ValueError(f"identifier {method!r} is named {name!r}, a registered method's name; give it another name")
+    summary = (type(method).__doc__ or "").strip().split("\n")[0]
+    return Method(name, method, summary, getattr(method, "family", "global"))
+
+
+get_method = resolve_method  # the name every caller used before objects were accepted
 
 
 ROBUST_VARIANTS = {"lm": "lm-robust", "lm-robust": "lm-robust"}  # --robust: method -> its outlier-tolerant variant
@@ -107,13 +161,17 @@ def robust_variant(name: str) -> str:
     return ROBUST_VARIANTS[name]
 
 
-def check_method_budget(name: str, budget: int | None, n_free: int) -> None:
+def check_method_budget(method: str | Identifier, budget: int | None, n_free: int) -> None:
     """InputError if ``budget`` cannot pay for the method's starting population (checked before any work)."""
-    least = get_method(name).identifier.minimum_budget(n_free)
+    entry = resolve_method(method)
+    least = entry.identifier.minimum_budget(n_free)
     if budget is not None and budget < least:
-        raise InputError(f"--budget {budget} is below the {least} evaluations {name} needs to start (its first population)")
+        raise InputError(f"--budget {budget} is below the {least} evaluations {entry.name} needs to start (its first population)")
 
 
-def solve(name: str, problem, *, rng, callback=None, budget: int | None = DEFAULT_BUDGET):
-    method = get_method(name)
-    return method.identifier.solve(problem, rng=rng, callback=callback, method=name, budget=budget)
+def solve(
+    method: str | Identifier, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, budget: int | None = DEFAULT_BUDGET
+) -> Result:
+    """Run a registered method (or an identifier object) on ``problem``; the Result records the entry's name."""
+    entry = resolve_method(method)
+    return entry.identifier.solve(problem, rng=rng, callback=callback, method=entry.name, budget=budget)

@@ -4,6 +4,8 @@ The step is global-best PSO with an inertia schedule, velocity clamping and abso
 followed by two optional named slots: ``perturb`` (population-level diversity: seed eq. (3), or
 breeding crossover) and ``refine`` (a move of the global best: seed eq. (2)). A pheromone trail
 exists when either slot uses it. An ablation is ``dataclasses.replace(config, refine=None)``.
+Each slot's contract is a protocol of optim/protocols.py (InertiaSchedule, Perturbation,
+Refinement, PheromoneModel).
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import numpy as np
 
 from . import swarm_kernels as kernels
 from .budget import Evaluations, check_budget, planned_iterations
-from .operators import ConstantInertia, PheromoneTrail
+from .operators import ConstantInertia
 from .problem import Problem
+from .protocols import InertiaSchedule, Perturbation, PheromoneModel, Refinement
 from .result import HistoryRecorder, Result, StopReason
 
 
@@ -26,11 +29,11 @@ class SwarmConfig:
     iterations: int = 200
     c1: float = 1.49  # cognitive pull (towards the particle's own best)
     c2: float = 1.49  # social pull (towards the global best)
-    inertia: object = ConstantInertia()  # schedule: (t, t_max) -> w
+    inertia: InertiaSchedule = ConstantInertia()  # schedule: (t, t_max) -> w
     velocity_clamp: float = 0.5  # |v_j| <= clamp * (upper_j - lower_j); the paper gives none
-    perturb: object | None = None  # population perturbation: apply(state, tau, rng, span) -> (idx, x_new)
-    refine: object | None = None  # global-best move: candidates(state, tau, t, rng, span) -> (K, F)
-    pheromone: PheromoneTrail | None = None  # tau(t); None means tau = 1 throughout
+    perturb: Perturbation | None = None  # population perturbation: apply(state, tau, rng, span) -> (idx, x_new)
+    refine: Refinement | None = None  # global-best move: candidates(state, tau, t, rng, span) -> (K, F)
+    pheromone: PheromoneModel | None = None  # tau(t); None means tau = 1 throughout
 
     def evaluations_per_iteration(self) -> int:
         """Fitness evaluations of one whole iteration: the moved swarm, perturbed particles, refine candidates."""

@@ -4,8 +4,9 @@ A model name is ``<geometric>[+compliance|+gravity]``: ``dh`` (default; the seed
 ``dh-hayati``, ``joint-frames``, ``offsets`` (joint zero offsets only), each optionally ``+compliance``
 (assumed masses) or ``+gravity`` (lumped compliance x mass moments, no masses; gravity.py). The CLI, studies and tests read
 MODELS; ``get_model`` parses and checks a name, ``build_model`` makes the model for a robot (and a
-dataset's sidecar, which may name the payload). Every model offers the interface of
-optim/idmodels/base.py; docs/models.md describes each.
+dataset's sidecar, which may name the payload). Every model satisfies ``IdentificationModel``, the
+protocol of optim/idmodels/base.py (a new model is one class; ``ModelBase`` supplies the derived
+members); docs/models.md describes each.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from typing import Callable
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
-from .base import ModelBase
+from .base import IdentificationModel, ModelBase
 from .compliance import CompliantModel, assumed_masses, compliant_model
 from .dh import DHModel, HayatiModel, hayati_model, parallel_links
 from .gravity import GravityModel, gravity_model
@@ -31,7 +32,7 @@ GRAVITY = "gravity"
 @dataclass(frozen=True)
 class ModelEntry:
     name: str
-    build: Callable[[Robot], ModelBase]  # robot -> geometric model (InputError if it does not apply)
+    build: Callable[[Robot], IdentificationModel]  # robot -> geometric model (InputError if it does not apply)
     summary: str
 
 
@@ -61,7 +62,7 @@ class ModelSpec:
     def name(self) -> str:
         return self.geometric.name + (f"+{COMPLIANCE}" if self.compliance else "") + (f"+{GRAVITY}" if self.gravity else "")
 
-    def build(self, robot: Robot, *, meta: dict | None = None, payload_kg=None, payload_com_mm=None, mass_scale: float = 1.0, compliance_joints=None) -> ModelBase:
+    def build(self, robot: Robot, *, meta: dict | None = None, payload_kg=None, payload_com_mm=None, mass_scale: float = 1.0, compliance_joints=None) -> IdentificationModel:
         """The model for ``robot``; the compliance part's assumed masses as ``assumed_masses`` says."""
         geometric = self.geometric.build(robot)
         if self.gravity:
@@ -82,13 +83,14 @@ def get_model(name: str) -> ModelSpec:
     return ModelSpec(MODELS[base], modifier == COMPLIANCE, modifier == GRAVITY)
 
 
-def build_model(name: str, robot: Robot, **options) -> ModelBase:
+def build_model(name: str, robot: Robot, **options) -> IdentificationModel:
     """``get_model(name).build(robot, **options)``."""
     return get_model(name).build(robot, **options)
 
 
 __all__ = [
-    "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "JointFramesModel", "MODELS", "MODIFIERS",
+    "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "IdentificationModel", "JointFramesModel",
+    "MODELS", "MODIFIERS",
     "ModelBase", "ModelEntry", "ModelSpec", "OffsetsModel", "SEVERAL_TARGETS", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
     "parallel_links",
 ]

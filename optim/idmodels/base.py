@@ -19,13 +19,69 @@ the measured target. Shapes and units, for every model:
 
 x = 0 is always the nominal robot. ``positions`` and ``jacobian`` are independent code paths,
 so the tests hold one against central differences of the other.
+
+``IdentificationModel`` is this contract as a ``typing.Protocol`` (the models' registry, optim/idmodels/__init__.py,
+holds builders of it); ``ModelBase`` derives ``n_params``, ``fitness``, ``joint_jacobian``,
+``error_table`` (None) and ``describe`` from the rest, so a new model subclassing it writes the
+kinematics, the Jacobian, the names / units / length mask / bounds and ``world_terms``.
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
 import numpy as np
 
 from calsim.models import kinematics
+
+if TYPE_CHECKING:
+    from calsim.models.robot import Robot
+
+
+@runtime_checkable
+class IdentificationModel(Protocol):
+    """What every identification model offers (shapes and units: the module docstring)."""
+
+    @property
+    def name(self) -> str: ...  # the registry's name, with its modifier ("dh+compliance")
+
+    @property
+    def summary(self) -> str: ...
+
+    @property
+    def robot(self) -> Robot: ...  # the nominal robot the model describes
+
+    @property
+    def names(self) -> tuple[str, ...]: ...  # (P,) parameter names
+
+    @property
+    def units(self) -> tuple[str, ...]: ...  # (P,) "mm" / "rad" / ...
+
+    @property
+    def length_mask(self) -> np.ndarray: ...  # (P,) bool: True for a length (mm)
+
+    @property
+    def n_params(self) -> int: ...  # P
+
+    def positions(self, x, q, tool=None) -> np.ndarray: ...
+
+    def frames(self, x, q) -> np.ndarray: ...
+
+    def joint_axes(self, x, q) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def jacobian(self, x, q, tool=None) -> np.ndarray: ...
+
+    def joint_jacobian(self, x, q, tool=None) -> np.ndarray: ...
+
+    def fitness(self, x, poses, measured) -> np.ndarray: ...
+
+    def default_bounds(self, length_mm=None, angle_rad=None) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def describe(self) -> dict: ...
+
+    def error_table(self, x) -> np.ndarray | None: ...
+
+    def world_terms(self, x) -> dict: ...
 
 
 def batch(x) -> tuple[np.ndarray, bool]:

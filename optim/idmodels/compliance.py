@@ -33,7 +33,7 @@ from calsim.files.exceptions import InputError
 from calsim.models.masses import MassModel, gravity_torque, mass_model
 from calsim.models.robot import Robot
 
-from .base import LinkSideModel, ModelBase, batch, joint_angles, single
+from .base import IdentificationModel, LinkSideModel, batch, joint_angles, single
 
 C_UNIT = 1e-6  # rad / (N m) per parameter unit (urad per N m)
 C_BOUND = 200.0  # upper search bound, urad / (N m)
@@ -59,7 +59,7 @@ def assumed_masses(
 
 @dataclass(frozen=True, eq=False)
 class CompliantModel(LinkSideModel):
-    geometric: ModelBase  # the geometric model it extends
+    geometric: IdentificationModel  # the geometric model it extends
     masses: MassModel  # what the identifier assumes
     joints: tuple[int, ...]  # 0-based joints with a compliance parameter
     _torque_cache: dict = field(default_factory=dict, repr=False)  # g of the last pose set: swarms re-ask it each call
@@ -132,7 +132,7 @@ class CompliantModel(LinkSideModel):
         return out
 
 
-def compliant_model(geometric: ModelBase, masses: MassModel, joints=None) -> CompliantModel:
+def compliant_model(geometric: IdentificationModel, masses: MassModel, joints=None) -> CompliantModel:
     """Compliance on ``joints`` (1-based; default every revolute joint). A prismatic joint is rigid
     in this model (its c would be a length per force, another unit and another physics); naming one
     is an InputError."""

@@ -35,14 +35,14 @@ import numpy as np
 
 from calsim.models.lumped_gravity import G_UNIT, TERMS, gravity_regressor, parameter_layout  # noqa: F401  (models/: the exported arm uses it too)
 
-from .base import LinkSideModel, ModelBase, batch, joint_angles, single
+from .base import IdentificationModel, LinkSideModel, batch, joint_angles, single
 
 G_BOUND = 5000.0  # swarm search bound, urad (per m for the mass terms)
 
 
 @dataclass(frozen=True, eq=False)
 class GravityModel(LinkSideModel):
-    geometric: ModelBase  # the geometric model it extends
+    geometric: IdentificationModel  # the geometric model it extends
     _cache: dict = field(default_factory=dict, repr=False)  # Phi of the last pose set
 
     @property
@@ -107,5 +107,5 @@ class GravityModel(LinkSideModel):
         return out
 
 
-def gravity_model(geometric: ModelBase) -> GravityModel:
+def gravity_model(geometric: IdentificationModel) -> GravityModel:
     return GravityModel(geometric)
