@@ -2,38 +2,22 @@
 
 All are scored on seed eq. (1) over the free parameters inside the problem's bounds. Each takes
 ``budget`` fitness evaluations (optim/budget.py: the generation count follows from it, the last
-generation may be partial); ``budget=None`` runs the configured generations instead.
+generation may be partial); ``budget=None`` runs the configured generations instead. GA and GWO
+are population methods of the driver (optim/driver.py: their ``steps`` is their start and their
+step); DE and SA run scipy's own loop inside the driver's ``Run`` (budget, timer, history, Result).
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from .budget import DEFAULT_BUDGET, Evaluations, check_budget, finite_mean, planned_iterations
+from .budget import DEFAULT_BUDGET, Evaluations, finite_mean, planned_iterations
+from .driver import Row, Run, Steps, drive
 from .problem import Problem
-from .result import HistoryRecorder, Result, StopReason
-
-
-def _status(budget) -> StopReason:
-    return StopReason.MAX_ITERATIONS if budget is None else StopReason.MAX_EVALUATIONS
-
-
-def _result(method, problem, x, fun, nfev, nit, status, recorder, config, start):
-    return Result(
-        method=method,
-        x=problem.full(x),
-        fun=float(fun),
-        nfev=int(nfev),
-        nit=int(nit),
-        status=status,
-        history=recorder.history(),
-        config=config,
-        identified=problem.free.copy(),
-        wall_s=time.perf_counter() - start,
-    )
+from .protocols import Callback
+from .result import Result, StopReason
 
 
 @dataclass(frozen=True)
@@ -53,18 +37,18 @@ class DifferentialEvolution:
         members = self.popsize * n_free
         return planned_iterations(budget, members, members, self.maxiter)
 
-    def solve(self, problem: Problem, *, rng, callback=None, method="de", budget: int | None = DEFAULT_BUDGET) -> Result:
-        start = time.perf_counter()
-        recorder = HistoryRecorder(callback)
-        check_budget(budget, self.popsize * problem.n_free)
-        evaluate = Evaluations(problem.fitness, budget)  # a trial past the budget scores +inf: never accepted
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "de", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
+        run = Run(problem, method=method, callback=callback, budget=budget, initial=self.minimum_budget(problem.n_free))
+        evaluate = run.evaluate  # a trial past the budget scores +inf: never accepted
 
         def func(xt):  # vectorized: (F, S) -> (S,)
             return evaluate(np.ascontiguousarray(xt.T))
 
         def on_iter(intermediate_result):
             pop_f = intermediate_result.population_energies
-            recorder.record(float(intermediate_result.fun), float(np.mean(pop_f)), x=problem.full(intermediate_result.x), nfev=evaluate.nfev)
+            run.record(Row(float(intermediate_result.fun), float(np.mean(pop_f)), intermediate_result.x))
 
         from scipy.optimize import differential_evolution  # ~0.6 s to import: only when this method runs
 
@@ -84,7 +68,7 @@ class DifferentialEvolution:
             rng=rng,
             callback=on_iter,
         )
-        return _result(method, problem, sol.x, sol.fun, evaluate.nfev, sol.nit, _status(budget), recorder, _cfg(self, budget), start)
+        return run.result(sol.x, sol.fun, nit=sol.nit, config=_cfg(self, budget))
 
 
 @dataclass(frozen=True)
@@ -101,9 +85,10 @@ class SimulatedAnnealing:
     def planned_iterations(self, budget: int | None, n_free: int) -> int:
         return (self.maxfun if budget is None else budget) // 200  # one history row per 200 evaluations
 
-    def solve(self, problem: Problem, *, rng, callback=None, method="sa", budget: int | None = DEFAULT_BUDGET) -> Result:
-        start = time.perf_counter()
-        recorder = HistoryRecorder(callback)
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "sa", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
+        run = Run(problem, method=method, callback=callback, budget=budget, initial=self.minimum_budget(problem.n_free))
         best = [np.inf]
         count = [0]
         limit = self.maxfun if budget is None else budget
@@ -115,7 +100,7 @@ class SimulatedAnnealing:
             count[0] += 1
             best[0] = min(best[0], f)
             if count[0] % 200 == 0:  # one history row per 200 evaluations, like a swarm iteration
-                recorder.record(best[0], f, nfev=count[0])
+                run.record(Row(best[0], f), nfev=count[0])
             return f
 
         from scipy.optimize import dual_annealing
@@ -133,10 +118,10 @@ class SimulatedAnnealing:
             no_local_search=True,
             rng=rng,
         )
-        recorder.record(min(best[0], sol.fun), float(sol.fun), nfev=count[0])
+        run.record(Row(min(best[0], sol.fun), float(sol.fun)), nfev=count[0])
         # nit counts history rows (blocks of 200 evaluations), not scipy's annealing cycles
         status = StopReason.MAX_EVALUATIONS if count[0] >= limit else StopReason.MAX_ITERATIONS  # the budget met, or said it was not
-        return _result(method, problem, sol.x, sol.fun, count[0], len(recorder.rows), status, recorder, _cfg(self, budget), start)
+        return run.result(sol.x, sol.fun, nit=run.iterations, config=_cfg(self, budget), status=status, nfev=count[0])
 
 
 @dataclass(frozen=True)
@@ -157,18 +142,21 @@ class GeneticAlgorithm:
     def planned_iterations(self, budget: int | None, n_free: int) -> int:
         return planned_iterations(budget, self.population, self.population - self.elite, self.generations)
 
-    def solve(self, problem: Problem, *, rng, callback=None, method="ga", budget: int | None = DEFAULT_BUDGET) -> Result:
-        start = time.perf_counter()
+    def run_config(self, budget: int | None, iterations: int) -> dict:
+        return _cfg(self, budget)
+
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "ga", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
+        return drive(self, problem, rng=rng, callback=callback, name=method, budget=budget)
+
+    def steps(self, problem: Problem, evaluate: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
         lower, upper = problem.free_lower, problem.free_upper
         span = upper - lower
         n, dims = self.population, problem.n_free
-        check_budget(budget, n)
-        evaluate = Evaluations(problem.fitness, budget)
-        generations = self.planned_iterations(budget, dims)
         x = rng.uniform(lower, upper, (n, dims))
         f = evaluate(x)
-        recorder = HistoryRecorder(callback)
-        for _ in range(generations):
+        for _ in range(iterations):
             order = np.argsort(f, kind="stable")
             elite_x, elite_f = x[order[: self.elite]], f[order[: self.elite]]
             n_child = n - self.elite
@@ -183,9 +171,9 @@ class GeneticAlgorithm:
             child = np.clip(child, lower, upper)
             child_f = evaluate(child)
             x, f = np.concatenate([elite_x, child]), np.concatenate([elite_f, child_f])
-            recorder.record(float(f.min()), finite_mean(f), x=problem.full(x[int(np.argmin(f))]), nfev=evaluate.nfev)
+            yield Row(float(f.min()), finite_mean(f), x[int(np.argmin(f))])
         k = int(np.argmin(f))
-        return _result(method, problem, x[k], f[k], evaluate.nfev, generations, _status(budget), recorder, _cfg(self, budget), start)
+        return x[k], f[k]
 
 
 @dataclass(frozen=True)
@@ -201,18 +189,21 @@ class GreyWolf:
     def planned_iterations(self, budget: int | None, n_free: int) -> int:
         return planned_iterations(budget, self.wolves, self.wolves, self.iterations)
 
-    def solve(self, problem: Problem, *, rng, callback=None, method="gwo", budget: int | None = DEFAULT_BUDGET) -> Result:
-        start = time.perf_counter()
+    def run_config(self, budget: int | None, iterations: int) -> dict:
+        return _cfg(self, budget)
+
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "gwo", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
+        return drive(self, problem, rng=rng, callback=callback, name=method, budget=budget)
+
+    def steps(self, problem: Problem, evaluate: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
         lower, upper = problem.free_lower, problem.free_upper
         n, dims = self.wolves, problem.n_free
-        check_budget(budget, n)
-        evaluate = Evaluations(problem.fitness, budget)
-        iterations = self.planned_iterations(budget, dims)
         x = rng.uniform(lower, upper, (n, dims))
         f = evaluate(x)
         order = np.argsort(f, kind="stable")[:3]
         leaders, leaders_f = x[order].copy(), f[order].copy()
-        recorder = HistoryRecorder(callback)
         for t in range(iterations):
             a = 2.0 * (1.0 - t / max(iterations - 1, 1))
             moved = np.zeros_like(x)
@@ -225,8 +216,8 @@ class GreyWolf:
             pool_x, pool_f = np.concatenate([leaders, x]), np.concatenate([leaders_f, f])
             order = np.argsort(pool_f, kind="stable")[:3]
             leaders, leaders_f = pool_x[order].copy(), pool_f[order].copy()
-            recorder.record(float(leaders_f[0]), finite_mean(f), x=problem.full(leaders[0]), nfev=evaluate.nfev)
-        return _result(method, problem, leaders[0], leaders_f[0], evaluate.nfev, iterations, _status(budget), recorder, _cfg(self, budget), start)
+            yield Row(float(leaders_f[0]), finite_mean(f), leaders[0])
+        return leaders[0], leaders_f[0]
 
 
 def _cfg(identifier, budget) -> dict:

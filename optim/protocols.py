@@ -7,7 +7,8 @@ with the members of ``Identifier``; a type checker checks its signatures, and th
 ``SwarmConfig`` (optim/swarm.py) whose slots hold an ``InertiaSchedule``, a ``Perturbation``, a
 ``Refinement`` and a ``PheromoneModel``. The identification model's protocol,
 ``IdentificationModel``, lives beside the base class that implements most of it
-(optim/idmodels/base.py) and is re-exported here.
+(optim/idmodels/base.py), and ``PopulationMethod`` (a start and a step for the population
+driver) beside the driver (optim/driver.py); both are re-exported here.
 
 Units: fitness is seed eq. (1), mm; ``budget`` counts single-vector fitness evaluations
 (optim/budget.py); positions are in the problem's free-parameter space, (F,) or (K, F).
@@ -19,6 +20,7 @@ from typing import TYPE_CHECKING, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
+from .driver import PopulationMethod
 from .idmodels.base import IdentificationModel
 
 if TYPE_CHECKING:
@@ -100,4 +102,4 @@ class PheromoneModel(Protocol):
     def update(self, tau: float, success_rate: float) -> float: ...
 
 
-__all__ = ["Callback", "IdentificationModel", "Identifier", "InertiaSchedule", "Perturbation", "PheromoneModel", "Refinement"]
+__all__ = ["Callback", "IdentificationModel", "Identifier", "InertiaSchedule", "Perturbation", "PheromoneModel", "PopulationMethod", "Refinement"]

@@ -25,7 +25,7 @@ import numpy as np
 from calsim.files.exceptions import InputError
 
 from . import operators as op
-from .budget import DEFAULT_BUDGET, planned_iterations
+from .budget import DEFAULT_BUDGET
 from .cmaes import CMAES
 from .global_methods import DifferentialEvolution, GeneticAlgorithm, GreyWolf, SimulatedAnnealing
 from .local import LevenbergMarquardt, Memetic
@@ -33,25 +33,9 @@ from .protocols import Callback, Identifier
 from .problem import Problem
 from .result import Result
 from .robust import RobustLeastSquares
-from .swarm import SwarmConfig, run_swarm
+from .swarm import Swarm, SwarmConfig
 
 FAMILIES = ("swarm", "local", "global", "memetic")  # what calibrate() reads from a family: optim/calibration.py, covariance_point.py
-
-
-@dataclass(frozen=True)
-class Swarm:
-    config: SwarmConfig
-
-    def minimum_budget(self, n_free: int) -> int:
-        return self.config.particles
-
-    def planned_iterations(self, budget: int | None, n_free: int) -> int:
-        return planned_iterations(budget, self.config.particles, self.config.evaluations_per_iteration(), self.config.iterations)
-
-    def solve(
-        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "swarm", budget: int | None = DEFAULT_BUDGET
-    ) -> Result:
-        return run_swarm(problem, self.config, rng=rng, method=method, callback=callback, budget=budget)
 
 
 PSO = SwarmConfig(inertia=op.ConstantInertia())

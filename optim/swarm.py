@@ -5,22 +5,23 @@ followed by two optional named slots: ``perturb`` (population-level diversity: s
 breeding crossover) and ``refine`` (a move of the global best: seed eq. (2)). A pheromone trail
 exists when either slot uses it. An ablation is ``dataclasses.replace(config, refine=None)``.
 Each slot's contract is a protocol of optim/protocols.py (InertiaSchedule, Perturbation,
-Refinement, PheromoneModel).
+Refinement, PheromoneModel). ``Swarm`` is the identifier: a population method of the driver
+(optim/driver.py), whose start and step are ``swarm_steps``.
 """
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass, is_dataclass, replace
+from dataclasses import dataclass, is_dataclass
 
 import numpy as np
 
 from . import swarm_kernels as kernels
-from .budget import Evaluations, check_budget, planned_iterations
+from .budget import DEFAULT_BUDGET, Evaluations, planned_iterations
+from .driver import Row, Steps, drive
 from .operators import ConstantInertia
 from .problem import Problem
-from .protocols import InertiaSchedule, Perturbation, PheromoneModel, Refinement
-from .result import HistoryRecorder, Result, StopReason
+from .protocols import Callback, InertiaSchedule, Perturbation, PheromoneModel, Refinement
+from .result import Result
 
 
 @dataclass(frozen=True)
@@ -61,19 +62,44 @@ class SwarmState:
     tau: float  # pheromone level
 
 
+@dataclass(frozen=True)
+class Swarm:
+    """The swarm identifier of ``config``: run by the population driver (optim/driver.py) with ``swarm_steps``."""
+
+    config: SwarmConfig
+
+    def minimum_budget(self, n_free: int) -> int:
+        return self.config.particles
+
+    def planned_iterations(self, budget: int | None, n_free: int) -> int:
+        return planned_iterations(budget, self.config.particles, self.config.evaluations_per_iteration(), self.config.iterations)
+
+    def run_config(self, budget: int | None, iterations: int) -> dict:
+        return {**self.config.describe(), "iterations": iterations, "budget": budget}
+
+    def steps(self, problem: Problem, evaluate: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
+        return swarm_steps(problem, self.config, evaluate, rng, iterations)
+
+    def solve(
+        self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "swarm", budget: int | None = DEFAULT_BUDGET
+    ) -> Result:
+        return drive(self, problem, rng=rng, callback=callback, name=method, budget=budget)
+
+
 def run_swarm(
     problem: Problem, config: SwarmConfig, *, rng: np.random.Generator, method: str = "swarm", callback=None, budget: int | None = None
 ) -> Result:
     """Run the configured swarm. ``budget``: fitness evaluations (optim/budget.py); None runs ``config.iterations``."""
-    start = time.perf_counter()
+    return Swarm(config).solve(problem, rng=rng, callback=callback, method=method, budget=budget)
+
+
+def swarm_steps(problem: Problem, config: SwarmConfig, fitness: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
+    """The swarm's start and its iterations for the driver: a Row per iteration, then (gbest (F,), its fitness mm)."""
     lower, upper = problem.free_lower, problem.free_upper
     span = upper - lower
     vmax = config.velocity_clamp * span
     inv_span = 1.0 / span
     n, dims = config.particles, problem.n_free
-    check_budget(budget, n)
-    fitness = Evaluations(problem.fitness, budget)
-    iterations = planned_iterations(budget, n, config.evaluations_per_iteration(), config.iterations)
 
     x = rng.uniform(lower, upper, (n, dims))
     v = rng.uniform(-1.0, 1.0, (n, dims)) * 0.1 * span
@@ -81,8 +107,6 @@ def run_swarm(
     best = int(np.argmin(f))
     tau0 = config.pheromone.initial if config.pheromone else 1.0
     state = SwarmState(x, v, f, x.copy(), f.copy(), x[best].copy(), float(f[best]), tau0)
-    recorder = HistoryRecorder(callback)
-    trace = []  # the global best after each iteration, (F,) each
     uses_tau = config.pheromone is not None
 
     r = np.empty((2, n, dims))
@@ -111,22 +135,8 @@ def run_swarm(
             state.tau = config.pheromone.update(state.tau, improved / trials if trials else 0.0)
 
         mean, diversity = kernels.iteration_stats(state.x, state.f, inv_span)  # a partial last iteration leaves +inf in f
-        trace.append(state.gbest)
-        recorder.record(state.gbest_f, mean, state.tau if uses_tau else None, diversity, nfev=fitness.nfev)
-
-    history = recorder.history()
-    return Result(
-        method=method,
-        x=problem.full(state.gbest),
-        fun=state.gbest_f,
-        nfev=fitness.nfev,
-        nit=iterations,
-        status=StopReason.MAX_ITERATIONS if budget is None else StopReason.MAX_EVALUATIONS,
-        history=replace(history, best_x=problem.full(np.array(trace).reshape(-1, dims))),
-        config={**config.describe(), "iterations": iterations, "budget": budget},
-        identified=problem.free.copy(),
-        wall_s=time.perf_counter() - start,
-    )
+        yield Row(state.gbest_f, mean, state.gbest, state.tau if uses_tau else None, diversity)
+    return state.gbest, state.gbest_f
 
 
 def _update_bests(state: SwarmState) -> None:
