@@ -119,11 +119,10 @@ def calibrate(
         bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
         noise_mm=noise_mm, ridge=ridge_value, pending=recorded,
     )
-    doc, problem = cal.document, cal.problem
-    files = calibration_files(cal, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
-    write_json(out, doc, {**files, **recorded})
+    record, files = calibration_files(cal, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
+    write_json(out, record, {**files, **recorded})
     if not quiet:
-        print_summary(arm, dataset, doc, held_out, title, problem=problem)
+        print_summary(arm, dataset, record, held_out, title, problem=cal.problem)
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
@@ -349,19 +348,18 @@ def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation
         extra={**_robot_entries(arm), "noise": noise.describe(), **(chosen or {})}, rrd=rrd, title=title, budget=budget,
         bounds=model.default_bounds(None, None), model=model, fix=fix, free=free, ridge=ridge, pending=recorded,
     )
-    doc = cal.document
-    files = calibration_files(cal, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
-    write_json(folder / "result.json", doc, {**data_files, **files, **recorded})  # every file of the run, all or nothing
+    written, files = calibration_files(cal, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
+    write_json(folder / "result.json", written, {**data_files, **files, **recorded})  # every file of the run, all or nothing
     if echo:
         if not quiet:
-            print_summary(arm, ident, doc, held_out, f"calsim run ({noise_text}{named})", problem=cal.problem)
+            print_summary(arm, ident, written, held_out, f"calsim run ({noise_text}{named})", problem=cal.problem)
         robot_file = ", calibrated.toml" if files else ""
         say(f"wrote {folder}/result.json{robot_file}, measurements.csv (+ .json), validation.csv (+ .json)" + (", run.rrd" if record else "")
             + "".join(f", {p}" for p in (export_mjcf, export_urdf) if p is not None)
             + ("" if files else f"; the calibrated {model.name} model is in result.json (no robot file: a target plate has no single tool)"))
         if record:
             say(f"open the recording with: calsim view {rrd}")
-    return doc
+    return written.to_json()
 
 
 def _describe_noise(noise) -> str:

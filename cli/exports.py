@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ from calsim.files.limits import MAX_FILE_NUMBER
 from calsim.models.mjcf_view import viewing_spec
 from calsim.models.world import World
 from calsim.models.robot import Robot, load_robot
+from calsim.optim.records import CalibrationRecord, json_safe
 
 
 def calibrated_path(result_json: Path) -> Path:
@@ -53,24 +55,24 @@ def calibrated_arm_of(calibration):
     return exported_arm(calibration)
 
 
-def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = None, urdf: Path | None = None) -> dict[Path, str]:
-    """Texts of the calibrated robot TOML / MJCF / URDF of a ``Calibration``, keyed by path.
+def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = None, urdf: Path | None = None) -> tuple[CalibrationRecord, dict[Path, str]]:
+    """(record, texts): the calibration's record with the exported arm and the texts of the calibrated robot TOML / MJCF / URDF, keyed by path.
 
-    Also records the exported arm in the result document (``calibrated_arm``, read back by
-    ``calsim compensate`` and ``export-mjcf --from``)."""
+    The record gains ``calibrated_arm`` (the exported arm, read back by ``calsim compensate`` and
+    ``export-mjcf --from``) unless several targets leave no single tool."""
     from calsim.models.urdf import arm_urdf
 
-    doc = calibration.document
+    record = calibration.record
     notes = ()
     fixed = calibration.problem.selection.get("fixed", ())
     if fixed:  # --fix / --free: never identified, exported at nominal
         notes += (f"Held at nominal by --fix / --free (not identified): {', '.join(fixed)}",)
     if calibration.problem.frames.plate:  # several targets: no single tool; the DH part, and result.json for the plate
-        arm = CalibratedArm(calibration.problem.robot, np.asarray(doc["error_table"], float), not_determined=tuple(doc.get("not_identified", ())))
+        arm = CalibratedArm(calibration.problem.robot, np.asarray(record.error_table, float), not_determined=record.not_identified)
         notes += ("The estimated placement of the target plate (result.json frames.tool: offsets_mm) is not part of a robot file.",)
     else:
         arm, kept = calibrated_arm_of(calibration)
-        doc["calibrated_arm"] = {**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}
+        record = replace(record, calibrated_arm=json_safe({**arm.describe(), "minimum_norm_kept_mm": kept.kept_mm}))
     files = {}
     if toml is not None:
         files[Path(toml)] = arm_toml(arm, notes)
@@ -78,7 +80,7 @@ def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = Non
         files[Path(mjcf)] = arm_mjcf(arm)
     if urdf is not None:
         files[Path(urdf)] = arm_urdf(arm)
-    return files
+    return record, files
 
 
 def arm_mjcf(arm: CalibratedArm) -> str:

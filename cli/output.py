@@ -22,6 +22,7 @@ from calsim.optim.metrics import error_stats
 from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import Calibration, calibrate, prepare
 from calsim.optim.problem import Problem
+from calsim.optim.records import CalibrationRecord
 from calsim.optim.registry import check_method_budget, get_method
 from calsim.optim.misfit import format_misfit
 from calsim.optim.uncertainty import format_summary
@@ -109,34 +110,34 @@ def calibrate_and_record(
         for w in cal.warnings:
             console.print(f"[yellow]calsim: warning: {w}[/yellow]")
         if rec is not None:
-            summary = summary_markdown(robot, dataset, cal.document, validation, title, problem=cal.problem)
-            log_result(rec, cal.problem, dataset, cal.result, cal.document, validation, summary)
+            summary = summary_markdown(robot, dataset, cal.record, validation, title, problem=cal.problem)
+            log_result(rec, cal.problem, dataset, cal.result, cal.record, validation, summary)
     return cal
 
 
-def write_json(path: Path, doc: dict, also: dict[Path, str] | None = None) -> None:
-    """result.json, together with ``also`` (path -> text), all or nothing."""
-    outputs.write_files({Path(path): json.dumps(doc, indent=2) + "\n", **(also or {})})
+def write_json(path: Path, record: CalibrationRecord, also: dict[Path, str] | None = None) -> None:
+    """result.json (the record's serialisation), together with ``also`` (path -> text), all or nothing."""
+    outputs.write_files({Path(path): json.dumps(record.to_json(), indent=2) + "\n", **(also or {})})
 
 
-def _summary_rows(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, names: tuple[str, str], problem=None):
+def _summary_rows(robot: Robot, dataset: Dataset, record: CalibrationRecord, validation: Dataset | None, names: tuple[str, str], problem=None):
     """(set, model, stats, targets per pose) rows with the model the document was identified with (estimated frames included).
 
     stats["n"] counts measured points (pose x target); the tables show poses and targets apart.
-    ``problem``: the problem it was identified on; default rebuilt from the document (dh model)."""
+    ``problem``: the problem it was identified on; default rebuilt from the record (dh model)."""
     if problem is None:
-        problem = Problem.from_dataset(robot, dataset, estimate=tuple(doc.get("frames", {}).get("estimated", ())))
-    x = np.array([doc["parameters"][n] for n in problem.names], float)
+        problem = Problem.from_dataset(robot, dataset, estimate=tuple((record.frames or {}).get("estimated", ())))
+    x = np.array([record.parameters[n] for n in problem.names], float)
     sets = [(names[0], dataset)] + ([(names[1], validation)] if validation is not None else [])
     for name, ds in sets:
         for model, vector in (("nominal", np.zeros_like(x)), ("calibrated", x)):
             yield name, model, error_stats(problem.for_dataset(ds).position_errors(vector)), ds.n_targets
 
 
-def summary_table(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str, problem=None) -> Table:
+def summary_table(robot: Robot, dataset: Dataset, record: CalibrationRecord, validation: Dataset | None, title: str, problem=None) -> Table:
     """Before / after errors (mm) on the identification and validation sets."""
     table = Table(title=title)
-    rows = list(_summary_rows(robot, dataset, doc, validation, ("identify", "validate"), problem))
+    rows = list(_summary_rows(robot, dataset, record, validation, ("identify", "validate"), problem))
     several = any(k > 1 for *_, k in rows)  # a targets column only when some set measures several
     for col in ("set", "poses", *(("targets",) if several else ()), "model", "mean mm", "rms mm", "max mm", "eq.(1) mm"):
         table.add_column(col, justify="right")
@@ -163,21 +164,21 @@ def _md_table(mapping: dict, key: str = "setting", value: str = "value") -> list
     return [f"| {key} | {value} |", "| --- | --- |", *(f"| {k} | {_md_value(v)} |" for k, v in mapping.items())]
 
 
-def summary_markdown(robot: Robot, dataset: Dataset, doc: dict, validation: Dataset | None, title: str, problem=None) -> str:
+def summary_markdown(robot: Robot, dataset: Dataset, record: CalibrationRecord, validation: Dataset | None, title: str, problem=None) -> str:
     """The run's summary document: before/after table, identifiability, noise and configuration as tables."""
     tool = ", ".join(f"{v:g}" for v in robot.tool_offset_mm)
-    lines = [f"# {title}", "", f"robot **{robot.name}**, tool offset ({tool}) mm, method **{doc['method']}**, seed {doc['seed']}", ""]
-    rows = list(_summary_rows(robot, dataset, doc, validation, ("identification", "validation"), problem))
+    lines = [f"# {title}", "", f"robot **{robot.name}**, tool offset ({tool}) mm, method **{record.method}**, seed {record.seed}", ""]
+    rows = list(_summary_rows(robot, dataset, record, validation, ("identification", "validation"), problem))
     several = any(k > 1 for *_, k in rows)
     columns = ["set", "poses", *(["targets"] if several else []), "model", "mean mm", "rms mm", "max mm", "eq.(1) mm"]
     lines += ["| " + " | ".join(columns) + " |", "|" + " --- |" * len(columns)]
     for name, model, s, k in rows:
         counts = f"{s['n'] // k} | {k}" if several else f"{s['n']}"
         lines.append(f"| {name} | {counts} | {model} | {s['mean_mm']:.4f} | {s['rms_mm']:.4f} | {s['max_mm']:.4f} | {s['fitness_mm']:.4f} |")
-    if "validation" in doc and "truth" in doc["validation"]:
-        t = doc["validation"]["truth"]
-        lines += ["", f"validation against the true positions: mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm"]
-    ident = doc["identifiability"]
+    if record.validation is not None and record.validation.truth is not None:
+        t = record.validation.truth
+        lines += ["", f"validation against the true positions: mean {t.mean_mm:.4f} mm, max {t.max_mm:.4f} mm"]
+    ident = record.identifiability
     cond = ident.get("condition_number")
     lines += [
         "",
@@ -193,43 +194,43 @@ def summary_markdown(robot: Robot, dataset: Dataset, doc: dict, validation: Data
     ]
     if ident.get("observability"):
         lines += _md_table(ident["observability"], "observability index", "value (larger is better)") + [""]
-    if "noise" in doc:
-        noise = doc["noise"] if isinstance(doc["noise"], dict) else {"noise": doc["noise"]}
+    if "noise" in record.extra:  # what calsim run recorded of the simulated noise
+        noise = record.extra["noise"] if isinstance(record.extra["noise"], dict) else {"noise": record.extra["noise"]}
         lines += ["## Measurement noise", "", *_md_table(noise, "noise setting"), ""]
     lines += [
         "## Configuration",
         "",
-        *_md_table(doc["config"], "hyperparameter"),
+        *_md_table(record.config, "hyperparameter"),
         "",
-        f"nfev {doc['nfev']}, iterations {doc['nit']}, stop: {doc['message']}, wall {doc['wall_s']:.3f} s",
+        f"nfev {record.nfev}, iterations {record.nit}, stop: {record.message}, wall {record.wall_s:.3f} s",
     ]
     return "\n".join(lines) + "\n"
 
 
-def print_summary(robot, dataset, doc, validation, title, out=None, problem=None) -> None:
+def print_summary(robot, dataset, record: CalibrationRecord, validation, title, out=None, problem=None) -> None:
     con = Console(file=out)
-    emit(summary_table(robot, dataset, doc, validation, title, problem), con)
-    ident = doc["identifiability"]
+    emit(summary_table(robot, dataset, record, validation, title, problem), con)
+    ident = record.identifiability
     con.print(
-        f"method {doc['method']}  seed {doc['seed']}  nfev {doc['nfev']}  wall {doc['wall_s']:.3f} s  "
+        f"method {record.method}  seed {record.seed}  nfev {record.nfev}  wall {record.wall_s:.3f} s  "
         f"rank {ident['rank']}/{ident['n_params']}  not identifiable: {', '.join(ident['dependent']) or 'none'}",
         soft_wrap=True,  # one line each in a pipe: no hard breaks at 80 columns
     )
-    if doc.get("selection"):
-        fixed = doc["selection"]["fixed"]
+    if record.selection:
+        fixed = record.selection["fixed"]
         con.print(f"fixed at nominal by --fix / --free ({len(fixed)}): {', '.join(fixed) or 'none'}", soft_wrap=True)
-    if "robust" in doc:
-        r = doc["robust"]
+    if record.robust is not None:
+        r = record.robust
         rows = ", ".join(str(i) for i in r["discounted"]) or "none"
-        counted = f"{doc['n_poses']} poses" if doc.get("n_targets", 1) == 1 else f"{doc['n_rows']} measured points ({doc['n_poses']} poses x {doc['n_targets']} targets)"
+        counted = f"{record.n_poses} poses" if record.n_targets == 1 else f"{record.n_rows} measured points ({record.n_poses} poses x {record.n_targets} targets)"
         con.print(f"robust: discounted {len(r['discounted'])} of {counted} (0-based rows: {rows}), beyond {r['threshold_mm']:.4g} mm = "
-                  f"{doc['config']['threshold_sigmas']:g} x sigma {r['sigma_mm']:.4g} mm", highlight=False)
-    uncertainty = format_summary(doc)
+                  f"{record.config['threshold_sigmas']:g} x sigma {r['sigma_mm']:.4g} mm", highlight=False)
+    uncertainty = format_summary(record)
     if uncertainty:
         con.print(uncertainty, markup=False, highlight=False, soft_wrap=True)  # intervals print as [lo, hi]: not rich markup
-    misfit = format_misfit(doc)
+    misfit = format_misfit(record)
     if misfit:
         con.print(misfit, markup=False, highlight=False, soft_wrap=True)
-    if "validation" in doc and "truth" in doc["validation"]:
-        t = doc["validation"]["truth"]
-        con.print(f"validation against the true positions (no measurement noise): mean {t['mean_mm']:.4f} mm, max {t['max_mm']:.4f} mm", soft_wrap=True)
+    if record.validation is not None and record.validation.truth is not None:
+        t = record.validation.truth
+        con.print(f"validation against the true positions (no measurement noise): mean {t.mean_mm:.4f} mm, max {t.max_mm:.4f} mm", soft_wrap=True)

@@ -370,9 +370,9 @@ def log_summary(rec, markdown: str) -> None:
     rec.log("summary", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def log_result(rec, problem: Problem, dataset: Dataset, result: Result, doc: dict, validation: Dataset | None, summary_md: str) -> None:
-    """Everything the identification produced; ``log_inputs`` has logged the rest."""
-    dependent = set(doc.get("not_identified", [])) | set(doc["identifiability"].get("dependent", []))
+def log_result(rec, problem: Problem, dataset: Dataset, result: Result, record, validation: Dataset | None, summary_md: str) -> None:
+    """Everything the identification produced (``record``: its CalibrationRecord, optim/records.py); ``log_inputs`` has logged the rest."""
+    dependent = set(record.not_identified) | set(record.identifiability.get("dependent", []))
     # the layout can now name the method's and the parameters' entities exactly
     rec.send_blueprint(blueprint("run", result.method, tuple(problem.names), problem.length_mask, frozenset(dependent)))
     log_arm(

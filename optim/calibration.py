@@ -3,12 +3,13 @@
     from calsim.models import load_robot, read_dataset
     from calsim.optim import calibrate
     cal = calibrate(load_robot("kr10-paper"), read_dataset("m.csv"), method="lm")
-    cal.parameters["da1"], cal.validation, cal.warnings
+    cal.parameters["da1"], cal.validation.mean_mm, cal.warnings
 
 ``calibrate`` returns a frozen ``Calibration``: the identifier's ``Result`` (scipy-style fields),
 the ``Problem`` it solved, the identifiability and uncertainty reports, the validation figures
-and the warnings as data, plus ``document``, the result.json content (docs/design.md). The
-command line (``calsim calibrate`` / ``run``) is this call plus printing and file writing.
+and the warnings as data, plus ``record``, the typed result.json (optim/records.py;
+``cal.record.to_json()`` is the file's content, docs/design.md). The command line (``calsim
+calibrate`` / ``run``) is this call plus printing and file writing.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ from .idmodels import DEFAULT_MODEL, ModelBase
 from .problem import Problem
 from .registry import DEFAULT_METHOD, get_method
 from .misfit import held_out_at_stated, misfit_test, noise_statement, stated_uncertainty, suggest_models
-from .report import check_dataset, result_document
+from .records import CalibrationRecord, Prediction, Validation, json_safe
+from .report import calibration_record, check_dataset
 from .result import Result
 from .robust import inliers
 from .uncertainty import Uncertainty, parameter_uncertainty
@@ -43,7 +45,7 @@ class Calibration:
     problem: Problem  # nominal robot + identification data (+ estimated frame blocks)
     identifiability: IdentifiabilityReport  # rank, identifiable basis, dependencies at the nominal model
     uncertainty: Uncertainty  # covariance of the identifiable quantities at a least-squares optimum (the result, or a least-squares polish of it)
-    document: dict  # result.json content, JSON-ready
+    record: CalibrationRecord  # what result.json serialises (optim/records.py)
     warnings: tuple[str, ...] = ()  # things the user should know; never printed here
 
     @property
@@ -54,12 +56,12 @@ class Calibration:
     @property
     def parameters(self) -> dict[str, float]:
         """Every identified parameter by name (units in the name's block: mm lengths, rad angles)."""
-        return dict(self.document["parameters"])
+        return dict(self.record.parameters)
 
     @property
-    def validation(self) -> dict | None:
+    def validation(self) -> Validation | None:
         """Held-out figures (mean / rms / max mm, predicted error, truth when simulated), if validated."""
-        return self.document.get("validation")
+        return self.record.validation
 
     def predict(self, q_deg: np.ndarray) -> np.ndarray:
         """(N, 3) calibrated target positions, mm, at joint angles q_deg (N, J), degrees (mm for prismatic joints)."""
@@ -165,26 +167,27 @@ def _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callb
         uncertainty = replace(uncertainty, notes=(*uncertainty.notes, polish_note(method, polish)))
     if dataset.columns:  # read from a file: which of its columns, in which units (models/columns.py)
         extra = {"columns": dataset.columns, **(extra or {})}
-    doc = result_document(
+    record = calibration_record(
         result, problem, seed=seed, identifiability=report, validation=validation,
         truth=dataset.true_error_table, extra=extra, uncertainty=uncertainty, n_targets=dataset.n_targets,
     )
-    implausible = plausibility_warnings(problem, result.x, doc["identified"])
+    implausible = plausibility_warnings(problem, result.x, record.identified)
     if not implausible and polish is not None:  # a swarm cannot leave its box; its least-squares polish can
-        implausible = plausibility_warnings(problem, x_cov, doc["identified"], " at the least-squares optimum near the answer")
+        implausible = plausibility_warnings(problem, x_cov, record.identified, " at the least-squares optimum near the answer")
     warnings += implausible
-    warnings += misfit_entries(doc, problem, fit, result, uncertainty, statement, noise_note, dataset, validation)
-    if warnings:
-        doc["warnings"] = list(warnings)  # as printed by the command line (absent when there are none)
+    record, misfit_warning = with_misfit(record, problem, fit, result, uncertainty, statement, noise_note, dataset, validation)
+    warnings += misfit_warning
+    changes: dict = {"warnings": tuple(warnings)}  # as printed by the command line (absent from the file when there are none)
     if polish is not None:
-        doc["uncertainty"]["evaluated_at"] = polish
-        if "validation" in doc:  # what the covariance predicts belongs to the polish, not to the method's answer
-            doc["validation"]["predicted"]["at"] = "the least-squares optimum (uncertainty.evaluated_at), not the method's answer"
-    return Calibration(result, problem, report, uncertainty, doc, tuple(warnings))
+        changes["uncertainty"] = {**record.uncertainty, "evaluated_at": json_safe(polish)}
+        if record.validation is not None:  # what the covariance predicts belongs to the polish, not to the method's answer
+            at = "the least-squares optimum (uncertainty.evaluated_at), not the method's answer"
+            changes["validation"] = replace(record.validation, predicted=replace(record.validation.predicted, at=at))
+    return Calibration(result, problem, report, uncertainty, replace(record, **changes), tuple(warnings))
 
 
-def misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation) -> list[str]:
-    """Add the misfit test (``misfit``) and the stated-sigma prediction to ``doc``; its warning, if any."""
+def with_misfit(record, problem, fitted, result, uncertainty, statement, noise_note, dataset, validation) -> tuple[CalibrationRecord, list[str]]:
+    """``record`` with the misfit test (``misfit``) and the stated-sigma prediction; its warning, if any."""
     robust = fitted is not problem
     if statement is not None and robust:
         keep = np.ones(problem.n_poses, bool)
@@ -194,16 +197,18 @@ def misfit_entries(doc, problem, fitted, result, uncertainty, statement, noise_n
         fitted, result.x, uncertainty.basis, statement, note=noise_note if statement is None else "",
         suggestion=suggest_models(problem.model.name), meta=dataset.meta, robust=robust,
     )
-    doc["misfit"] = misfit.to_dict()
-    if statement is not None and validation is not None and "validation" in doc:
+    record = replace(record, misfit=json_safe(misfit.to_dict()))
+    if statement is not None and validation is not None and record.validation is not None:
         at_stated = stated_uncertainty(uncertainty, fitted, statement)
         if at_stated is not None:
-            doc["validation"]["predicted"]["parameter_sigma"] = "sigma-hat: estimated from the identification residuals"
-            doc["validation"]["predicted_at_stated_sigma"] = {
-                **held_out_at_stated(problem, result.x, validation, at_stated),
-                "parameter_sigma": f"stated: {statement.source}",
-            }
-    return [misfit.warning] if misfit.warning else []
+            stated = Prediction.from_json(json_safe(held_out_at_stated(problem, result.x, validation, at_stated)))
+            held_out = replace(
+                record.validation,
+                predicted=replace(record.validation.predicted, parameter_sigma="sigma-hat: estimated from the identification residuals"),
+                predicted_at_stated_sigma=replace(stated, parameter_sigma=f"stated: {statement.source}"),
+            )
+            record = replace(record, validation=held_out)
+    return record, [misfit.warning] if misfit.warning else []
 
 
 def bounds_warning(problem: Problem, result: Result, method: str) -> list[str]:

@@ -289,9 +289,9 @@ def held_out_at_stated(problem: Problem, x: np.ndarray, validation: Dataset, unc
     return out
 
 
-def format_misfit(doc: dict) -> str:
-    """Console lines for result.json's ``misfit`` block and the stated-sigma prediction."""
-    m = doc.get("misfit")
+def format_misfit(record) -> str:
+    """Console lines for a calibration record's ``misfit`` block and the stated-sigma prediction (optim/records.py)."""
+    m = record.misfit
     if not m:
         return ""
     if not m["tested"]:
@@ -302,16 +302,16 @@ def format_misfit(doc: dict) -> str:
         f"p = {m['p_value']:.3g} on {m['dof']} dof: {verdict}"
     ]
     lines += [f"  note: {n}" for n in m["notes"]]
-    val = doc.get("validation") or {}
-    hat, stated = val.get("predicted"), val.get("predicted_at_stated_sigma")
-    if hat and stated and hat.get("truth", {}).get("mean_mm") is not None and stated.get("truth", {}).get("mean_mm") is not None:
+    val = record.validation
+    hat, stated = (None, None) if val is None else (val.predicted, val.predicted_at_stated_sigma)
+    if hat and stated and hat.truth is not None and stated.truth is not None and hat.truth.mean_mm is not None and stated.truth.mean_mm is not None:
         lines.append(
-            f"predicted held-out mean error (truth): {stated['truth']['mean_mm']:.4g} mm at the stated sigma, "
-            f"{hat['truth']['mean_mm']:.4g} mm at sigma-hat (estimated from the residuals, which a misfit or an unconverged fit inflates)"
+            f"predicted held-out mean error (truth): {stated.truth.mean_mm:.4g} mm at the stated sigma, "
+            f"{hat.truth.mean_mm:.4g} mm at sigma-hat (estimated from the residuals, which a misfit or an unconverged fit inflates)"
         )
-    elif hat and stated and hat.get("mean_mm") is not None and stated.get("mean_mm") is not None:
+    elif hat and stated and hat.mean_mm is not None and stated.mean_mm is not None:
         lines.append(
-            f"predicted held-out mean error (measured): {stated['mean_mm']:.4g} mm at the stated sigma, "
-            f"{hat['mean_mm']:.4g} mm at sigma-hat (estimated from the residuals)"
+            f"predicted held-out mean error (measured): {stated.mean_mm:.4g} mm at the stated sigma, "
+            f"{hat.mean_mm:.4g} mm at sigma-hat (estimated from the residuals)"
         )
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""The result document (result.json, docs/design.md) and the checks run on a dataset before identifying."""
+"""The calibration record (result.json, docs/design.md; optim/records.py) and the checks run on a dataset before identifying."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from calsim.files.exceptions import InputError
 from .identifiability import IdentifiabilityReport, analyse, identifiable_error, structural_configurations
 from .metrics import error_stats, true_positions, validation_report
 from .problem import Problem
+from .records import CalibrationRecord, ErrorFigures, PredictedFigures, Prediction, Validation, json_safe
 from .result import Result
 from .uncertainty import measurement_sigma, parameter_uncertainty
 
@@ -125,7 +126,7 @@ def structural_rank(problem: Problem) -> int:
     return free_analysis(problem, problem.jacobian_at(q)).rank
 
 
-def result_document(
+def calibration_record(
     result: Result,
     problem: Problem,
     *,
@@ -136,8 +137,8 @@ def result_document(
     extra: dict | None = None,
     uncertainty=None,
     n_targets: int = 1,
-) -> dict:
-    """The result.json content (docs/design.md), JSON-ready.
+) -> CalibrationRecord:
+    """The calibration's record (result.json, docs/design.md; optim/records.py).
 
     ``n_targets``: targets measured per pose; ``n_poses`` counts joint configurations, ``n_rows``
     the measured points (pose x target), the rows of the residual and of ``robust.discounted``.
@@ -156,91 +157,81 @@ def result_document(
     identified = searched & np.isin(problem.names, identifiability.identifiable)  # the report may cover the free ones only
     unc = parameter_uncertainty(problem, result.x) if uncertainty is None else uncertainty
     table = problem.model.error_table(problem.model_part(result.x))
-    doc = {
-        "method": result.method,
-        "model": problem.model.name,
-        "seed": seed,
-        "config": result.config,
-        **({"error_table": np.asarray(table).tolist()} if table is not None else {}),  # DH-table models only
-        "fitness_mm": float(result.fun),  # the identifier's own eq. (1), so the history ends exactly on it
-        "mean_mm": stats["mean_mm"],
-        "rms_mm": stats["rms_mm"],
-        "max_mm": stats["max_mm"],
-        "n_poses": problem.n_poses // n_targets,
-        "n_targets": n_targets,
-        "n_rows": problem.n_poses,
-        "parameters": dict(zip(problem.names, np.asarray(result.x, float).tolist())),
-        "identified": [n for n, k in zip(problem.names, identified) if k],
-        "not_identified": [n for n, k in zip(problem.names, identified) if not k],
-        "searched": [n for n, k in zip(problem.names, searched) if k],
-        "model_description": problem.model.describe(),
-        "identifiability": identifiability.to_dict(),
-        "uncertainty": unc.to_dict(),
-        "history": result.history.best.tolist(),
-        "history_mean": result.history.mean.tolist(),
-        "nfev": result.nfev,
-        "nit": result.nit,
-        "status": result.status.name,
-        "message": result.message,
-        "wall_s": result.wall_s,
-        "calsim_version": calsim_version(),
-    }
-    if problem.selection:
-        doc["selection"] = problem.selection  # --fix / --free: the patterns and the parameters held at nominal
-    if problem.frames.n_extra:
-        doc["frames"] = problem.frames.describe(problem.model, result.x)
-    if result.history.pheromone is not None:
-        doc["history_pheromone"] = result.history.pheromone.tolist()
-    if result.history.diversity is not None:
-        doc["history_diversity"] = result.history.diversity.tolist()
-    if result.history.nfev is not None:
-        doc["history_nfev"] = result.history.nfev.tolist()  # cumulative evaluations at each history entry
-    if result.robust is not None:
-        doc["robust"] = result.robust
-    if validation is not None:
-        doc["validation"] = _validation(problem, result.x, validation, unc)
+    history = result.history
+    optional = lambda value: None if value is None else tuple(json_safe(value))  # noqa: E731
+    names = lambda mask: tuple(n for n, k in zip(problem.names, mask) if k)  # noqa: E731
+    parameter_error = None
     if truth is not None and not problem.frames.n_extra and problem.model.name == "dh":
         # with estimated frames the sidecar's DH truth alone does not define the true quantities
-        doc["parameter_error"] = identifiable_error(
+        parameter_error = identifiable_error(
             result.x, np.asarray(truth, float).reshape(-1), problem.nominal_jacobian, problem.length_mask, names=problem.names
         )
-    doc.update(extra or {})
-    return _json_safe(doc)
+    return CalibrationRecord(
+        method=result.method,
+        model=problem.model.name,
+        seed=seed,
+        config=json_safe(result.config),
+        error_table=None if table is None else tuple(tuple(row) for row in json_safe(np.asarray(table))),  # DH-table models only
+        fitness_mm=json_safe(float(result.fun)),  # the identifier's own eq. (1), so the history ends exactly on it
+        mean_mm=json_safe(stats["mean_mm"]),
+        rms_mm=json_safe(stats["rms_mm"]),
+        max_mm=json_safe(stats["max_mm"]),
+        n_poses=problem.n_poses // n_targets,
+        n_targets=n_targets,
+        n_rows=problem.n_poses,
+        parameters=dict(zip(problem.names, json_safe(np.asarray(result.x, float)))),
+        identified=names(identified),
+        not_identified=names(~identified),
+        searched=names(searched),
+        model_description=json_safe(problem.model.describe()),
+        identifiability=json_safe(identifiability.to_dict()),
+        uncertainty=json_safe(unc.to_dict()),
+        history=tuple(json_safe(history.best)),
+        history_mean=tuple(json_safe(history.mean)),
+        nfev=int(result.nfev),
+        nit=int(result.nit),
+        status=result.status.name,
+        message=result.message,
+        wall_s=json_safe(result.wall_s),
+        calsim_version=calsim_version(),
+        selection=json_safe(problem.selection) if problem.selection else None,  # --fix / --free: the patterns and the parameters held at nominal
+        frames=json_safe(problem.frames.describe(problem.model, result.x)) if problem.frames.n_extra else None,
+        history_pheromone=optional(history.pheromone),
+        history_diversity=optional(history.diversity),
+        history_nfev=optional(history.nfev),  # cumulative evaluations at each history entry
+        robust=json_safe(result.robust),
+        validation=None if validation is None else held_out_validation(problem, result.x, validation, unc),
+        parameter_error=json_safe(parameter_error),
+        extra=json_safe(dict(extra or {})),
+    )
 
 
-def _validation(problem: Problem, x: np.ndarray, validation: Dataset, unc) -> dict:
+def held_out_validation(problem: Problem, x: np.ndarray, validation: Dataset, unc) -> Validation:
     """Held-out statistics (metrics.validation_report) with the prediction of the uncertainty beside them."""
     held_out = problem.for_dataset(validation)
     if problem.frames.n_extra or problem.model.name != "dh":
         stats = error_stats(held_out.position_errors(x))
-        stats.pop("fitness_mm")
         truth = None if problem.frames.n_extra else true_positions(problem.robot, validation)  # base frame only
         if truth is not None:  # any model against the simulated world's true positions
-            t = error_stats(np.linalg.norm(held_out.predict(x) - truth, axis=1))
-            stats["truth"] = {"mean_mm": t["mean_mm"], "rms_mm": t["rms_mm"], "max_mm": t["max_mm"]}
+            stats["truth"] = error_stats(np.linalg.norm(held_out.predict(x) - truth, axis=1))
     else:
         stats = validation_report(problem.robot, x, validation)
     jac = held_out.jacobian(x).reshape(held_out.n_poses, 3, -1)  # the held-out rows' own targets
     noise = measurement_sigma(validation.meta)
     assumed = unc.sigma_mm if noise is None else noise
-    predicted = unc.predict(jac, noise_mm=assumed)
-    predicted["noise_source"] = "validation sidecar" if noise is not None else "sigma estimated on the identification set"
-    predicted["truth"] = {k: v for k, v in unc.predict(jac).items() if k != "noise_mm"}
-    stats["predicted"] = predicted
-    return stats
+    predicted = prediction(unc, jac, assumed, "validation sidecar" if noise is not None else "sigma estimated on the identification set")
+    truth = stats.get("truth")
+    return Validation(
+        json_safe(stats["mean_mm"]), json_safe(stats["rms_mm"]), json_safe(stats["max_mm"]), n=int(stats["n"]),
+        truth=None if truth is None else ErrorFigures.from_json(json_safe(truth)), predicted=predicted,
+    )
 
 
-def _json_safe(value):
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.ndarray):
-        return _json_safe(value.tolist())
-    return value
+def prediction(unc, jac: np.ndarray, noise_mm: float | None, noise_source: str, parameter_sigma: str | None = None) -> Prediction:
+    """What ``unc`` predicts on held-out rows with Jacobian ``jac`` (N, 3, P): with noise ``noise_mm`` and against the truth."""
+    with_noise = json_safe(unc.predict(jac, noise_mm=noise_mm))
+    figures = PredictedFigures.from_json(with_noise)
+    return Prediction(
+        figures.mean_mm, figures.rms_mm, figures.max_mm, figures.mean_mm_5_95, noise_mm=with_noise["noise_mm"],
+        noise_source=noise_source, truth=PredictedFigures.from_json(json_safe(unc.predict(jac))), parameter_sigma=parameter_sigma,
+    )

@@ -235,10 +235,10 @@ def quantity_unit(label: str) -> str:
     return "rad" if re.fullmatch(r"d(alpha|theta)\d+", first) or first.endswith("_rad") else "mm"
 
 
-def format_summary(doc: dict, limit: int = 40) -> str:
-    """Plain-text lines for a result document's ``uncertainty`` block: sigma, then each identifiable
-    quantity with its standard deviation and 95 % interval (mm or rad, as the quantity)."""
-    unc = doc.get("uncertainty")
+def format_summary(record, limit: int = 40) -> str:
+    """Plain-text lines for a calibration record's ``uncertainty`` block (optim/records.py): sigma, then each
+    identifiable quantity with its standard deviation and 95 % interval (mm or rad, as the quantity)."""
+    unc = record.uncertainty
     if not unc:
         return ""
     sigma = "n/a" if unc["sigma_mm"] is None else f"{unc['sigma_mm']:.4g} mm"
@@ -250,14 +250,15 @@ def format_summary(doc: dict, limit: int = 40) -> str:
         else:
             lines.append(f"  {label:20s} {e['estimate']: .4g} +- {e['std']:.2g} {unit:3s}  95 % [{e['ci95'][0]:.4g}, {e['ci95'][1]:.4g}]")
     lines += [f"  note: {n}" for n in unc["notes"]]
-    pred = doc.get("validation", {}).get("predicted")
-    if pred and pred.get("mean_mm") is not None:
-        actual = doc["validation"].get("truth", doc["validation"])
-        key = "truth" if "truth" in doc["validation"] else "measured"
-        want = pred["truth"] if key == "truth" else pred
+    val = record.validation
+    pred = None if val is None else val.predicted
+    if pred is not None and pred.mean_mm is not None:
+        actual = val.truth or val
+        key = "truth" if val.truth is not None else "measured"
+        want = pred.truth if key == "truth" else pred
         at = " at the least-squares optimum" if unc.get("evaluated_at") else ""  # a polish (optim/covariance_point.py)
         lines.append(
-            f"validation mean error ({key}): predicted{at} {want['mean_mm']:.4g} mm "
-            f"(5-95 %: {want['mean_mm_5_95'][0]:.4g}-{want['mean_mm_5_95'][1]:.4g}), actual {actual['mean_mm']:.4g} mm"
+            f"validation mean error ({key}): predicted{at} {want.mean_mm:.4g} mm "
+            f"(5-95 %: {want.mean_mm_5_95[0]:.4g}-{want.mean_mm_5_95[1]:.4g}), actual {actual.mean_mm:.4g} mm"
         )
     return "\n".join(lines)

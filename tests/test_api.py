@@ -27,7 +27,7 @@ def test_readme_example_runs_and_reaches_the_noise_floor():
     printed = out.getvalue()
     assert cal.result.status.name in printed and "held-out mean" in printed
     # 20 poses at 0.01 mm: the held-out error is the noise floor, about 0.012 mm (docs/design.md)
-    assert 0.006 < cal.validation["mean_mm"] < 0.025
+    assert 0.006 < cal.validation.mean_mm < 0.025
     assert set(cal.identifiability.dependent) == {"dd3", "dtheta5", "dd5", "dalpha6", "dtheta6"}
     assert abs(cal.parameters["da2"] - scope["errors"][1, 0]) < 0.05
 
@@ -43,9 +43,9 @@ def test_the_cli_gives_the_api_document_bit_for_bit(cli, tmp_path):
     from_cli = json.loads(out.read_text())
     robot = load_robot("kr10-paper")
     cal = calibrate(robot, read_dataset(m), method="lm", seed=0, validation=read_dataset(v))
-    from_api = json.loads(json.dumps(cal.document))
+    from_api = json.loads(json.dumps(cal.record.to_json()))
     extra = set(from_cli) - set(from_api)
     assert extra == {"dataset", "robot", "robot_name", "tool_offset_mm", "calibrated_arm"}  # what the command adds: where the data and robot came from, the exported arm
     assert {k: from_cli[k] for k in from_api if k not in TIMING_KEYS} == {k: v for k, v in from_api.items() if k not in TIMING_KEYS}
-    assert np.array_equal(np.array(from_cli["error_table"]), cal.document["error_table"])
+    assert np.array_equal(np.array(from_cli["error_table"]), cal.record.error_table)
     assert make_error_table("table2", 6).shape == (6, 4)

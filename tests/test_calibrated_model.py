@@ -39,7 +39,7 @@ def test_to_toml_writes_numpy_numbers_as_plain_floats():
 @pytest.mark.parametrize("robot_name, method, estimate", [("kr10-paper", "lm", ()), ("kr10r1420", "lm", ()), ("kr10r1420", "lm", ("tool",)), ("kr10-paper", "pso", ())])
 def test_calibrated_toml_reproduces_the_calibrations_predictions(robot_name, method, estimate):
     arm, data, cal = _calibration(robot_name, method, estimate)
-    doc = cal.document
+    doc = cal.record.to_json()
     tool = doc["frames"]["tool"]["offset_mm"] if estimate else None
     text = calibrated_toml(arm, doc["error_table"], not_identified=doc["not_identified"], tool_offset_mm=tool)
     robot = parse_robot(text)
@@ -85,7 +85,7 @@ def _urdf_point(text, q, link="tool0"):
 @pytest.mark.parametrize("robot_name", ["kr10-paper", "kr10r1420"])
 def test_urdf_of_the_calibrated_arm_reproduces_the_predictions(robot_name):
     arm, data, cal = _calibration(robot_name)
-    text = urdf_text(arm, cal.document["error_table"])
+    text = urdf_text(arm, cal.record.error_table)
     q = np.random.default_rng(2).uniform(arm.limits[:, 0], arm.limits[:, 1], (40, 6))
     expected = cal.predict(np.degrees(q))
     got = np.array([_urdf_point(text, row) for row in q])

@@ -142,7 +142,7 @@ def test_any_model_is_validated_against_a_simulated_worlds_truth():
     held_out = simulate(world, n_poses=100, noise=IsotropicNoise(0.01), seed=4)
     truth = {}
     for model in ("dh", "joint-frames"):
-        doc = calibrate(robot, ident, method="lm", validation=held_out, model=model).document
+        doc = calibrate(robot, ident, method="lm", validation=held_out, model=model).record.to_json()
         truth[model] = doc["validation"]["truth"]["mean_mm"]
         assert doc["validation"]["truth"]["mean_mm"] < doc["validation"]["mean_mm"]  # the held-out noise is left out
     assert truth["joint-frames"] < 0.02 and truth["dh"] > 3 * truth["joint-frames"]

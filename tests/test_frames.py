@@ -14,7 +14,7 @@ from calsim.optim.identifiability import analyse
 from calsim.optim.local import LevenbergMarquardt
 from calsim.optim.problem import Problem
 from calsim.optim.registry import solve
-from calsim.optim.report import check_dataset, result_document
+from calsim.optim.report import calibration_record, check_dataset
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.poses import sample_poses
 from calsim.sim.campaign import campaign_rngs
@@ -178,12 +178,12 @@ def test_raw_tracker_frame_data_start_from_a_rigid_fit(arm):
     assert np.arccos(min(1.0, z_est @ rot[:, 2])) < 1e-7
 
 
-def test_result_document_reports_frames_and_validates_with_them(arm):
+def test_the_calibration_record_reports_frames_and_validates_with_them(arm):
     data, held_out, _ = misplaced_campaign(arm, 5, 50, 0.01, n_val=100)
     problem = Problem.from_dataset(arm, data, estimate=("base", "tool"))
     report, _ = check_dataset(problem, data)
     res = solve("lm", problem, rng=np.random.default_rng(0))
-    doc = json.loads(json.dumps(result_document(res, problem, seed=0, identifiability=report, validation=held_out, truth=make_error_table("table2", 6)), allow_nan=False))
+    doc = json.loads(json.dumps(calibration_record(res, problem, seed=0, identifiability=report, validation=held_out, truth=make_error_table("table2", 6)).to_json(), allow_nan=False))
     assert doc["identifiability"]["rank"] == 26 and doc["identifiability"]["n_params"] == 33
     assert np.array(doc["error_table"]).shape == (6, 4) and len(doc["parameters"]) == 33
     assert doc["frames"]["estimated"] == ["base", "tool"] and len(doc["frames"]["tool"]["offset_mm"]) == 3

@@ -97,8 +97,9 @@ def test_poses_and_targets_are_counted_apart(cli, tmp_path, monkeypatch):
         ["validate", "30", "1", "nominal"], ["validate", "30", "1", "calibrated"],
     ]
     from calsim.cli.output import summary_markdown
+    from calsim.optim.records import CalibrationRecord
 
-    text = summary_markdown(ARM, read_dataset(data), doc, read_dataset(val), "t")
+    text = summary_markdown(ARM, read_dataset(data), CalibrationRecord.from_json(doc), read_dataset(val), "t")
     assert "| set | poses | targets | model |" in text and "| identification | 12 | 3 | calibrated |" in text and "| validation | 30 | 1 | nominal |" in text
     one = tmp_path / "one.json"
     assert cli("calibrate", val, "--method", "lm", "--out", one, "--quiet").code == 0
@@ -165,13 +166,13 @@ def test_estimate_tool_on_several_targets_places_the_plate():
     held_out, _ = _plate_case(50, 9)
     dh_only = calibrate(ARM, data, method="lm", validation=held_out)
     plate = calibrate(ARM, data, method="lm", validation=held_out, estimate=("tool",))
-    assert dh_only.validation["mean_mm"] > 0.1  # noise-free held-out set: the DH errors of link 6 cannot tilt the plate
-    assert plate.validation["mean_mm"] < 1e-6
+    assert dh_only.validation.mean_mm > 0.1  # noise-free held-out set: the DH errors of link 6 cannot tilt the plate
+    assert plate.validation.mean_mm < 1e-6
     # rank 23 (DH) + 2: of the plate's six, four are link 6's DH errors again
     assert plate.identifiability.rank == 25 and plate.problem.n_params == 30
-    assert set(plate.document["not_identified"]) == {"dd3", "dalpha6", "dtheta6", "tool_x_mm", "tool_z_mm"}
+    assert set(plate.record.not_identified) == {"dd3", "dalpha6", "dtheta6", "tool_x_mm", "tool_z_mm"}
     # the reported targets with the reported DH errors put every held-out point where it was measured
-    doc = plate.document
+    doc = plate.record.to_json()
     x = np.asarray(doc["error_table"]).reshape(-1)
     offsets = np.asarray(doc["frames"]["tool"]["offsets_mm"])
     for k, offset in enumerate(offsets):
@@ -208,7 +209,7 @@ def test_study_floor_of_a_several_target_cell_is_at_its_targets():
         noise = np.random.default_rng(seed)
         for _ in range(10):
             noisy = Dataset(exact.q_deg, exact.points_mm + noise.normal(0.0, 0.01, exact.points_mm.shape), exact.meta)
-            actual.append(calibrate(ARM, noisy, method="lm", validation=clean).validation["mean_mm"])
+            actual.append(calibrate(ARM, noisy, method="lm", validation=clean).validation.mean_mm)
     # computed at one flange-centre target instead (the defect), the floor was 0.0227 mm against 0.0123 mm measured
     assert np.mean(floors) == pytest.approx(np.mean(actual), rel=0.15)
 

@@ -67,7 +67,7 @@ def test_sidecar_tracker_noise_matches_the_simulators_model():
 
 def test_misfit_flags_a_gear_error_world_at_fifty_poses():
     cal = _fit(1, GEARS)
-    m = cal.document["misfit"]
+    m = cal.record.misfit
     assert m["tested"] and m["p_value"] < 0.01 and m["sigma_ratio"] > 1.2
     assert m["dof"] == 3 * 50 - cal.identifiability.rank and m["noise_source"] == "sidecar (isotropic)"
     assert m["warning"] and "does not explain the data" in m["warning"] and "--model" in m["warning"]
@@ -77,35 +77,35 @@ def test_misfit_flags_a_gear_error_world_at_fifty_poses():
 def test_misfit_stays_quiet_on_a_world_the_model_contains():
     for noise in (IsotropicNoise(0.01), TrackerNoise()):
         cal = _fit(1, noise=noise)
-        m = cal.document["misfit"]
+        m = cal.record.misfit
         assert m["tested"] and m["p_value"] > 0.01 and 0.8 < m["sigma_ratio"] < 1.2
         assert not any("does not explain" in w for w in cal.warnings)
 
 
 def test_prediction_at_the_stated_sigma_scales_with_the_stated_over_estimated_sigma():
     cal = _fit(1, GEARS, validation=60)
-    val = cal.document["validation"]
-    hat, stated = val["predicted"], val["predicted_at_stated_sigma"]
-    ratio = cal.document["misfit"]["sigma_ratio"]
-    assert stated["parameter_sigma"].startswith("stated") and hat["parameter_sigma"].startswith("sigma-hat")
+    val = cal.record.validation
+    hat, stated = val.predicted, val.predicted_at_stated_sigma
+    ratio = cal.record.misfit["sigma_ratio"]
+    assert stated.parameter_sigma.startswith("stated") and hat.parameter_sigma.startswith("sigma-hat")
     # isotropic noise, an LM fit: sigma-hat / sigma is the test's ratio, and the RMS prediction is linear in sigma
-    sigma_hat = cal.document["uncertainty"]["sigma_mm"]
-    assert sigma_hat / 0.01 == pytest.approx(ratio * np.sqrt(cal.document["misfit"]["dof"] / cal.uncertainty.dof), rel=1e-6)
-    assert stated["truth"]["rms_mm"] == pytest.approx(hat["truth"]["rms_mm"] * 0.01 / sigma_hat, rel=1e-6)
-    assert val["truth"]["mean_mm"] > 3 * stated["truth"]["mean_mm"]  # the misfit: held out far above the noise prediction
+    sigma_hat = cal.record.uncertainty["sigma_mm"]
+    assert sigma_hat / 0.01 == pytest.approx(ratio * np.sqrt(cal.record.misfit["dof"] / cal.uncertainty.dof), rel=1e-6)
+    assert stated.truth.rms_mm == pytest.approx(hat.truth.rms_mm * 0.01 / sigma_hat, rel=1e-6)
+    assert val.truth.mean_mm > 3 * stated.truth.mean_mm  # the misfit: held out far above the noise prediction
 
 
 def test_no_stated_noise_or_noise_free_data_is_not_tested():
     cal = _fit(1, noise=IsotropicNoise(0.0))
-    assert not cal.document["misfit"]["tested"] and "noise-free" in " ".join(cal.document["misfit"]["notes"])
+    assert not cal.record.misfit["tested"] and "noise-free" in " ".join(cal.record.misfit["notes"])
     world = make_world("table2", ROBOT, seed=0)
     data = simulate(world, n_poses=30, noise=IsotropicNoise(0.01), seed=2)
     bare = type(data)(data.q_deg, data.points_mm, {})
     cal = calibrate(ROBOT, bare, method="lm")
-    assert not cal.document["misfit"]["tested"] and "--noise-mm" in cal.document["misfit"]["notes"][0]
+    assert not cal.record.misfit["tested"] and "--noise-mm" in cal.record.misfit["notes"][0]
     stated = calibrate(ROBOT, bare, method="lm", noise_mm=0.01)
-    assert stated.document["misfit"]["tested"] and stated.document["misfit"]["noise_source"] == "stated (--noise-mm)"
-    assert stated.document["misfit"]["p_value"] > 0.01
+    assert stated.record.misfit["tested"] and stated.record.misfit["noise_source"] == "stated (--noise-mm)"
+    assert stated.record.misfit["p_value"] > 0.01
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.01, float("nan"), float("inf")])
@@ -120,12 +120,12 @@ def test_a_stated_sigma_that_is_no_sigma_is_refused(bad):
 
 def test_outliers_and_robust_fits_qualify_the_test():
     cal = _fit(4, outliers=GrossErrors(0.1))
-    assert any("gross errors" in n for n in cal.document["misfit"]["notes"])
+    assert any("gross errors" in n for n in cal.record.misfit["notes"])
     world = make_world("table2", ROBOT, seed=0)
     data = simulate(world, n_poses=50, noise=IsotropicNoise(0.01), seed=4, outliers=GrossErrors(0.1))
     robust = calibrate(ROBOT, data, method="lm-robust")
-    m = robust.document["misfit"]
-    kept = 50 - len(robust.document["robust"]["discounted"])
+    m = robust.record.misfit
+    kept = 50 - len(robust.record.robust["discounted"])
     assert m["tested"] and m["dof"] == 3 * kept - robust.identifiability.rank and any("inliers" in n for n in m["notes"])
 
 
@@ -148,7 +148,7 @@ def test_cli_states_sigma_and_refuses_a_bad_one(tmp_path, cli):
 @pytest.mark.parametrize("noise", [IsotropicNoise(0.01), TrackerNoise()], ids=["isotropic", "tracker"])
 def test_false_alarm_rate_is_the_nominal_level(noise):
     """200 worlds the dh model contains (table2, N = 50): p-values uniform, alarms at p < 0.01 about 1 %."""
-    p = np.array([_fit(100 + k, noise=noise).document["misfit"]["p_value"] for k in range(200)])
+    p = np.array([_fit(100 + k, noise=noise).record.misfit["p_value"] for k in range(200)])
     alarms = int(np.sum(p < 0.01))
     assert alarms <= 7  # Binomial(200, 0.01): P(>= 8) ~ 1e-3
     assert 0.43 < p.mean() < 0.57  # uniform: mean 0.5, sd of the mean 0.02
@@ -170,9 +170,9 @@ def test_a_per_row_sigma_column_weights_the_test():
     sigma = np.where(np.arange(60) % 2 == 0, 0.005, 0.05)  # two instruments, 10x apart
     noisy = clean.points_mm + sigma[:, None] * np.random.default_rng(3).standard_normal((60, 3))
     data = WithSigma(clean.q_deg, noisy, {}, sigma)
-    m = calibrate(ROBOT, data, method="lm").document["misfit"]
+    m = calibrate(ROBOT, data, method="lm").record.misfit
     assert m["noise_source"] == "per-row sigma column" and m["p_value"] > 0.01 and 0.7 < m["sigma_ratio"] < 1.3
-    flat = calibrate(ROBOT, data, method="lm", noise_mm=0.005).document["misfit"]  # the small sigma for every row: misfit
+    flat = calibrate(ROBOT, data, method="lm", noise_mm=0.005).record.misfit  # the small sigma for every row: misfit
     assert flat["p_value"] < 1e-6
     with pytest.raises(InputError, match="sigma column"):
         calibrate(ROBOT, WithSigma(clean.q_deg, noisy, {}, np.where(sigma > 0.01, 0.0, sigma)), method="lm")

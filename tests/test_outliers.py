@@ -45,16 +45,16 @@ def test_robust_fit_discounts_the_outliers_and_matches_the_clean_fit():
     clean = calibrate(ARM, _campaign(), method="lm", validation=validation)
     plain = calibrate(ARM, dirty, method="lm", validation=validation)
     robust = calibrate(ARM, dirty, method="lm-robust", validation=validation)
-    assert robust.document["robust"]["discounted"] == dirty.meta["outliers"]["rows"]
-    truth = lambda c: c.validation["truth"]["mean_mm"]  # noqa: E731
+    assert robust.record.robust["discounted"] == dirty.meta["outliers"]["rows"]
+    truth = lambda c: c.validation.truth.mean_mm  # noqa: E731
     assert truth(robust) < 1.3 * truth(clean) and truth(plain) > 5 * truth(clean)
-    assert robust.document["uncertainty"]["sigma_mm"] < 0.02  # estimated on the inliers
+    assert robust.record.uncertainty["sigma_mm"] < 0.02  # estimated on the inliers
 
 
 def test_robust_fit_on_clean_data_is_the_least_squares_fit():
     data = _campaign()
     lm, robust = calibrate(ARM, data, method="lm"), calibrate(ARM, data, method="lm-robust")
-    assert robust.document["robust"]["discounted"] == []
+    assert robust.record.robust["discounted"] == []
     np.testing.assert_allclose(robust.x, lm.x, atol=1e-8)
 
 

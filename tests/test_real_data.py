@@ -50,7 +50,7 @@ def test_registration_only_reproduces_figaroh_and_an_independent_fit(campaign):
     from scipy.spatial.transform import Rotation
 
     cal = _fit(campaign, model="offsets", fix="*")
-    rms = cal.validation["rms_mm"]
+    rms = cal.validation.rms_mm
     assert rms == pytest.approx(FIGAROH_RMS_MM["registration"], rel=0.02)
 
     robot, train, valid = campaign
@@ -82,7 +82,7 @@ def test_registration_only_reproduces_figaroh_and_an_independent_fit(campaign):
 
 
 def test_joint_offsets_meet_figaroh(campaign):
-    assert _fit(campaign, model="offsets").validation["rms_mm"] <= FIGAROH_RMS_MM["offsets"] + 0.005  # its figure is rounded
+    assert _fit(campaign, model="offsets").validation.rms_mm <= FIGAROH_RMS_MM["offsets"] + 0.005  # its figure is rounded
 
 
 @pytest.mark.slow  # twelve models cross-validated: about 10 s
@@ -93,4 +93,4 @@ def test_the_cross_validated_choice_beats_figaroh_best(campaign):
     robot, train, _ = campaign
     chosen = select(robot, train, folds=5, ridge="auto", estimate=("base", "tool"))
     cal = _fit(campaign, model=chosen.winner, ridge=chosen.ridge)
-    assert cal.validation["rms_mm"] < FIGAROH_RMS_MM["full_params"]
+    assert cal.validation.rms_mm < FIGAROH_RMS_MM["full_params"]

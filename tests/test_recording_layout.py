@@ -97,12 +97,13 @@ def test_view_web_prints_a_local_webgl_url(cli, run):
 
 
 def test_uncertainty_lines_carry_their_unit(run):
+    from calsim.optim.records import CalibrationRecord
     from calsim.optim.uncertainty import format_summary, quantity_unit
 
     _, doc, _ = run
     assert [quantity_unit(q) for q in ("da1", "dalpha1", "dtheta6", "dd2 + dd3", "da5 - 160*dtheta5", "dd5 + 160*dalpha5", "base_rz_rad", "tool_x_mm")] == [
         "mm", "rad", "rad", "mm", "mm", "mm", "rad", "mm"]
-    lines = {line.split()[0]: line for line in format_summary(doc).splitlines()[1:] if line.startswith("  ")}
+    lines = {line.split()[0]: line for line in format_summary(CalibrationRecord.from_json(doc)).splitlines()[1:] if line.startswith("  ")}
     assert " rad " in lines["dalpha1"] and " mm " in lines["da1"]
     # issue 17: compliances were printed in mm
     assert quantity_unit("c2_urad_per_nm") == quantity_unit("c3_urad_per_nm - 0.5*c2_urad_per_nm") == "µrad/(N m)"

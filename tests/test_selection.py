@@ -55,11 +55,11 @@ def test_lm_with_fixed_parameters_is_least_squares_on_the_free_columns():
     arm has no dalpha errors, so the reduced model is right and its fit well conditioned."""
     data = _data(keep_alpha=False)
     cal = calibrate(ROBOT, data, method="lm", fix="dalpha*")
-    fixed = [NAMES.index(n) for n in cal.document["selection"]["fixed"]]
-    assert cal.document["selection"] == {"fix": ["dalpha*"], "free": [], "fixed": [f"dalpha{i}" for i in range(1, 7)]}
+    fixed = [NAMES.index(n) for n in cal.record.selection["fixed"]]
+    assert cal.record.selection == {"fix": ["dalpha*"], "free": [], "fixed": [f"dalpha{i}" for i in range(1, 7)]}
     assert np.all(cal.x[fixed] == 0.0)
-    assert set(cal.identifiability.names).isdisjoint(cal.document["selection"]["fixed"])  # the report covers the free set
-    cols = [NAMES.index(n) for n in cal.document["identified"]]
+    assert set(cal.identifiability.names).isdisjoint(cal.record.selection["fixed"])  # the report covers the free set
+    cols = [NAMES.index(n) for n in cal.record.identified]
     assert not set(cols) & set(fixed)
     x = np.zeros(24)
     for _ in range(12):  # Gauss-Newton, independent of calsim's solver and analytic Jacobian
@@ -109,7 +109,7 @@ def test_offsets_all_fixed_with_base_is_the_textbook_rigid_registration():
     cal = calibrate(ROBOT, data, method="lm", model="offsets", fix="*", estimate=("base",))
     assert cal.problem.n_free == 6 and np.all(cal.x[:6] == 0.0)
     rot, trans = _kabsch(kinematics.positions(ROBOT, np.zeros(24), data.q), data.points_mm)
-    base = cal.document["frames"]["base"]
+    base = cal.record.frames["base"]
     np.testing.assert_allclose(base["rotation"], rot, atol=1e-9)
     np.testing.assert_allclose(base["translation_mm"], trans, atol=1e-6)
     np.testing.assert_allclose(base["rotation"], FRAME[0], atol=1e-4)  # and near the truth (0.02 mm noise over ~1 m)
@@ -120,7 +120,7 @@ def test_offsets_all_fixed_with_base_and_tool_is_registration_and_target_fit():
     against scipy's least squares over (rotation vector, shift, target) written here."""
     data = _in_tracker_frame(tool_error=(1.0, -0.5, 2.0))
     cal = calibrate(ROBOT, data, method="lm", model="offsets", fix="*", estimate=("base", "tool"))
-    assert cal.document["selection"]["fixed"] == [f"dtheta{i}" for i in range(1, 7)]
+    assert cal.record.selection["fixed"] == [f"dtheta{i}" for i in range(1, 7)]
     frames = kinematics.frames(ROBOT, np.zeros(24), data.q)[:, -1]
 
     def residual(v):
@@ -160,4 +160,4 @@ def test_offsets_is_the_dh_model_with_only_dtheta_free():
     assert a.problem.names == [f"dtheta{i}" for i in range(1, 7)]
     np.testing.assert_allclose(a.x, b.x[2::4], atol=1e-10)
     np.testing.assert_allclose(a.problem.predict(a.x), b.problem.predict(b.x), atol=1e-9)
-    assert a.document["error_table"] == b.document["error_table"]
+    assert a.record.error_table == b.record.error_table

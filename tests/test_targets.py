@@ -71,8 +71,8 @@ def test_three_targets_identify_more_and_calibrate_to_the_truth():
     held_out = simulate(ARM, TABLE, 50, noise=IsotropicNoise(0.0), seed=9, targets_mm=TRIANGLE)
     c1, c3 = calibrate(ARM, one, method="lm"), calibrate(ARM, three, method="lm", validation=held_out)
     assert c1.identifiability.rank == 19 and c3.identifiability.rank == 23  # only dd2 + dd3 stays tied (J2 || J3)
-    assert c3.document["not_identified"] == ["dd3"]
-    assert c3.validation["mean_mm"] < 1e-6
+    assert c3.record.not_identified == ("dd3",)
+    assert c3.validation.mean_mm < 1e-6
     # the problem's rows are (pose, target) pairs, each at its own offset
     problem = Problem.from_dataset(ARM, three)
     np.testing.assert_allclose(problem.predict(TABLE.reshape(-1)), three.points_mm, atol=1e-6)

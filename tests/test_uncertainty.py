@@ -14,7 +14,7 @@ from calsim.optim.identifiability import analyse
 from calsim.optim.local import LevenbergMarquardt, identifiable_basis
 from calsim.optim.problem import Problem
 from calsim.optim.registry import solve
-from calsim.optim.report import check_dataset, result_document
+from calsim.optim.report import calibration_record, check_dataset
 from calsim.optim.uncertainty import basis_and_quantities, format_summary, parameter_uncertainty
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.poses import sample_poses
@@ -196,13 +196,13 @@ def test_known_sigma_uses_normal_intervals():
 
 
 @pytest.mark.parametrize("method", ["lm", "pso"])
-def test_result_document_has_uncertainty_and_predicted_validation(method):
+def test_the_calibration_record_has_uncertainty_and_predicted_validation(method):
     robot = load_robot("kr10-paper")
     data, val = read_dataset(DATA / "table2-n20-noise10um.csv"), read_dataset(DATA / "table2-n20-noise10um-val.csv")
     problem = Problem.from_dataset(robot, data)
     report, _ = check_dataset(problem, data)
     res = solve(method, problem, rng=np.random.default_rng(0))
-    doc = json.loads(json.dumps(result_document(res, problem, seed=0, identifiability=report, validation=val, truth=data.true_error_table), allow_nan=False))
+    doc = json.loads(json.dumps((record := calibration_record(res, problem, seed=0, identifiability=report, validation=val, truth=data.true_error_table)).to_json(), allow_nan=False))
     unc = doc["uncertainty"]
     assert unc["rank"] == 19 and unc["dof"] == 41 and len(unc["combinations"]) == 19
     for e in unc["combinations"].values():
@@ -214,7 +214,7 @@ def test_result_document_has_uncertainty_and_predicted_validation(method):
     if method == "lm":  # converged: sigma is the noise, the prediction is within the noise of the actual
         assert unc["sigma_mm"] == pytest.approx(0.01, rel=0.25)
         assert pred["mean_mm"] == pytest.approx(doc["validation"]["mean_mm"], rel=0.2)
-        assert "predicted" in format_summary(doc) and "dd2 + dd3" in format_summary(doc)
+        assert "predicted" in format_summary(record) and "dd2 + dd3" in format_summary(record)
     else:  # a swarm's residual carries its misfit, and the uncertainty says so
         assert unc["sigma_mm"] > 1.5 * 0.01
 
@@ -245,8 +245,8 @@ def test_intervals_after_a_swarm_are_evaluated_at_a_least_squares_optimum_and_co
         problem0 = Problem.from_dataset(paper, Dataset(q, clean))
         reference = parameter_uncertainty(problem0, LM.solve(problem0).x).quantity_values()
         cal = calibrate(paper, Dataset(q, clean + SIGMA * rng.standard_normal(clean.shape)), method="pso-aco", seed=seed)
-        assert cal.document["parameters"] == dict(zip(cal.problem.names, cal.result.x.tolist()))  # the swarm's answer is the result
-        assert cal.document["uncertainty"]["evaluated_at"]["polish_fitness_mm"] < cal.result.fun  # the gap is stated
+        assert cal.record.parameters == dict(zip(cal.problem.names, cal.result.x.tolist()))  # the swarm's answer is the result
+        assert cal.record.uncertainty["evaluated_at"]["polish_fitness_mm"] < cal.result.fun  # the gap is stated
         for unc in (cal.uncertainty, parameter_uncertainty(cal.problem, cal.result.x)):
             inside = int(np.sum(np.abs(unc.quantity_values() - reference) <= unc.t_factor * unc.quantity_std()))
             if unc is cal.uncertainty:
@@ -263,7 +263,7 @@ def test_least_squares_methods_keep_their_own_point_for_the_intervals(paper):
     from calsim.optim.calibration import calibrate
 
     cal = calibrate(paper, read_dataset(DATA / "table2-n20-noise10um.csv"), method="lm")
-    assert "evaluated_at" not in cal.document["uncertainty"]
+    assert "evaluated_at" not in cal.record.uncertainty
     assert np.array_equal(cal.uncertainty.x, cal.result.x)
 
 

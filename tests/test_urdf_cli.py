@@ -44,7 +44,7 @@ def test_lm_on_a_simulated_tiago_reaches_the_predicted_noise_floor(tiago, errors
     world = make_world(errors, tiago, seed=3)
     train = simulate(world, None, 40, noise=IsotropicNoise(0.01), seed=11)
     held = simulate(world, None, 200, noise=IsotropicNoise(0.01), seed=12)
-    doc = calibrate(tiago, train, method="lm", model=model, validation=held).document
+    doc = calibrate(tiago, train, method="lm", model=model, validation=held).record.to_json()
     truth, predicted = doc["validation"]["truth"], doc["validation"]["predicted"]["truth"]
     low, high = predicted["mean_mm_5_95"]
     assert 0.8 * low <= truth["mean_mm"] <= 1.2 * high

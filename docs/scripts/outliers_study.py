@@ -42,9 +42,9 @@ def main():
         for m in methods:
             for kind, ds in data.items():
                 cal = calibrate(arm, ds, method=m, seed=seed, validation=held_out)
-                truth[m, kind].append(cal.validation["truth"]["mean_mm"])
+                truth[m, kind].append(cal.validation.truth.mean_mm)
                 if m == "lm-robust" and kind == "outliers":
-                    discounted.append(cal.document["robust"]["discounted"] == ds.meta["outliers"]["rows"])
+                    discounted.append(cal.record.robust["discounted"] == ds.meta["outliers"]["rows"])
         print(f"seed {seed} done", flush=True)
     floor = float(np.median(truth["lm", "clean"])) if "lm" in methods else float("nan")
     print(f"clean floor (lm, median of {args.seeds} seeds): {floor:.5f} mm")

@@ -24,7 +24,7 @@ TRIANGLE = np.array([[0.0, 0.0, 50.0], [100.0, 0.0, 50.0], [50.0, 50.0 * 3**0.5,
 
 
 def held_out_means(arm, data, held_out):
-    return [calibrate(arm, data, method="lm", validation=held_out, estimate=e).validation["mean_mm"] for e in ((), ("tool",))]
+    return [calibrate(arm, data, method="lm", validation=held_out, estimate=e).validation.mean_mm for e in ((), ("tool",))]
 
 
 def main():

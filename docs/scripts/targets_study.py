@@ -62,9 +62,9 @@ def main():
                 nominal = arm.with_tool(targets[0]) if len(targets) == 1 else arm
                 cal = calibrate(nominal, data, method="lm", validation=held_tri)
                 ranks.append(cal.identifiability.rank)
-                tri.append(cal.validation["mean_mm"])
+                tri.append(cal.validation.mean_mm)
                 other = calibrate(nominal, data, method="lm", validation=held_unseen)
-                unseen.append(other.validation["mean_mm"])
+                unseen.append(other.validation.mean_mm)
             rank = ranks[0] if len(set(ranks)) == 1 else f"{min(ranks)}-{max(ranks)}"
             print(f"| {n * factor} | {name} | {rank} | {np.median(tri):.5f} | {np.median(unseen):.5f} |", flush=True)
 

@@ -26,9 +26,9 @@ def main():
         data = simulate(arm, table, 20, noise=IsotropicNoise(0.01), seed=seed, targets_mm=TRIANGLE)
         held_out = simulate(arm, table, 300, noise=IsotropicNoise(0.01), seed=100 + seed, targets_mm=TRIANGLE)
         cal = calibrate(arm, data, method="lm", validation=held_out)
-        predicted.append(cal.validation["predicted"]["truth"]["mean_mm"])
-        actual.append(cal.validation["truth"]["mean_mm"])
-        sigma.append(cal.document["uncertainty"]["sigma_mm"])
+        predicted.append(cal.validation.predicted.truth.mean_mm)
+        actual.append(cal.validation.truth.mean_mm)
+        sigma.append(cal.record.uncertainty["sigma_mm"])
     print(f"estimated sigma {np.mean(sigma):.5f} mm; held-out mean: predicted {np.mean(predicted):.5f} mm, actual {np.mean(actual):.5f} mm")
 
 
