@@ -17,19 +17,11 @@ from calsim.models.robot import DEFAULT_ROBOT
 from calsim.sim.noise import IsotropicNoise
 
 from . import options
-from .options import ToolFrameOpt
 from .app import app
 from .campaign_check import check_same_campaign_arm
-from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP, QUIET_HELP
+from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
-MethodOpt = Annotated[Optional[str], typer.Option(help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, lm with --model auto or --ridge).")]
-BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global method (default 40000 = the seed's 200 x 200), or 'paper': its configured iterations whatever they cost.")]
-MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (full precision; compliance as joint stiffness).")]
-RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]
-UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF (world -> base_link ... tool0; no compliance).")]
-ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`), or auto: the best by cross-validation on the identification data (docs/identification.md).")]
-RidgeOpt, CvOpt = options.RidgeOpt, options.CvOpt
 
 
 @app.command()
@@ -39,7 +31,7 @@ def calibrate(
     robot: Annotated[Optional[str], typer.Option(help="Preset name, robot TOML or URDF file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
     tip_link: options.TipLinkOpt = None,
     base_link: options.BaseLinkOpt = None,
-    method: MethodOpt = None,
+    method: options.MethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
@@ -47,17 +39,17 @@ def calibrate(
     estimate: Annotated[Optional[str], typer.Option(help="Also identify frames: base (robot base pose in the measurement frame, 6), tool (target offset in the flange, 3), or base,tool.")] = None,
     bound_mm: Annotated[Optional[float], typer.Option(help=f"Search bound on length errors for swarm / global methods, +-mm (default: the model's; dh {SEED_LENGTH_MM}).")] = None,
     bound_rad: Annotated[Optional[float], typer.Option(help=f"Search bound on angle errors for swarm / global methods, +-rad (default: the model's; dh {SEED_ANGLE_RAD}).")] = None,
-    model: ModelOpt = DEFAULT_MODEL,
-    payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the sidecar's joint_effects, else 0).")] = None,
-    mass_scale: Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")] = 1.0,
-    compliance_joints: Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")] = None,
-    quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
-    export_mjcf: MjcfOpt = None,
-    export_urdf: UrdfOpt = None,
-    robust: RobustOpt = False,
-    tool_frame: ToolFrameOpt = "dh",
+    model: options.ModelOpt = DEFAULT_MODEL,
+    payload_kg: options.PayloadOpt = None,
+    mass_scale: options.MassScaleOpt = 1.0,
+    compliance_joints: options.ComplianceJointsOpt = None,
+    quiet: options.QuietOpt = False,
+    export_mjcf: options.MjcfOpt = None,
+    export_urdf: options.UrdfOpt = None,
+    robust: options.RobustOpt = False,
+    tool_frame: options.ToolFrameOpt = "dh",
     units: options.UnitsOpt = "mm",
-    budget: BudgetOpt = str(DEFAULT_BUDGET),
+    budget: options.BudgetOpt = str(DEFAULT_BUDGET),
     joint_columns: options.JointColumnsOpt = None,
     point_columns: options.PointColumnsOpt = None,
     angle_units: options.AngleUnitsOpt = "deg",
@@ -66,8 +58,8 @@ def calibrate(
     free: options.FreeOpt = None,
     targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
     noise_mm: Annotated[Optional[float], typer.Option(help="The measurement noise sigma per axis, mm, as you know it (the tracker's), for the misfit test; default: the dataset's sigma column, else its sidecar's noise.")] = None,
-    ridge: RidgeOpt = None,
-    cv: CvOpt = "5",
+    ridge: options.RidgeOpt = None,
+    cv: options.CvOpt = "5",
 ) -> None:
     """Identify the model's parameters (default: the DH errors) from a measurement CSV; write result.json and the calibrated robot beside it."""
     if noise_mm is not None:
@@ -80,6 +72,7 @@ def calibrate(
     from calsim.optim.frames import parse_estimate
     from calsim.optim.idmodels import get_model
     from calsim.optim.registry import get_method, robust_variant
+    from calsim.optim.studies.run import choose_model, robot_entries
 
     from .exports import calibrated_path, calibration_files, check_export_formats
     from .output import calibrate_and_record, print_summary, write_json
@@ -100,9 +93,10 @@ def calibrate(
     if spec is not None:
         check_export_formats(spec.name, export_urdf, export_mjcf)  # before any work; --model auto: once chosen
     joints = _joint_list(compliance_joints)
-    spec, ridge_value, chosen = _choose_model(
-        arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, quiet=quiet, estimate=blocks,
-        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free,
+    show = None if quiet else (lambda selection: typer.echo("\n".join(selection.lines())))
+    spec, ridge_value, chosen = choose_model(
+        arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, estimate=blocks,
+        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free, on_selection=show,
     )
     check_export_formats(spec.name, export_urdf, export_mjcf)
     ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
@@ -115,7 +109,7 @@ def calibrate(
     recorded: dict = {}  # the recording, written with result.json (all or nothing)
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), **_robot_entries(arm), **chosen}, rrd=rrd, title=title, estimate=blocks,
+        extra={"dataset": str(data), **robot_entries(arm), **chosen}, rrd=rrd, title=title, estimate=blocks,
         bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
         noise_mm=noise_mm, ridge=ridge_value, pending=recorded,
     )
@@ -147,27 +141,6 @@ def _selection_options(model: str, ridge: str | None, cv: str, method: str | Non
     return auto, choice, folds, method
 
 
-def _choose_model(arm, dataset, spec, auto, ridge_choice, folds, *, seed, noise_mm, quiet, estimate, model_options, fix=None, free=None):
-    """(model spec, ridge lambda, result.json entries): --model auto's winner or the named model, and the ridge to fit with."""
-    if not auto and ridge_choice != "auto":
-        return spec, float(ridge_choice or 0.0), ({"ridge": ridge_choice} if ridge_choice else {})
-    from calsim.optim.idmodels import get_model
-    from calsim.optim.misfit import noise_statement
-    from calsim.optim.model_selection import select
-
-    statement, _ = noise_statement(dataset, noise_mm)
-    selection = select(arm, dataset, models=None if auto else [spec.name], folds=folds, ridge=ridge_choice,
-                       seed=seed, noise=statement, model_options=model_options, estimate=estimate, fix=fix, free=free)
-    if not quiet:
-        typer.echo("\n".join(selection.lines()))
-    return get_model(selection.winner), float(selection.ridge), {"model_selection": selection.to_dict(), "ridge": selection.ridge}
-
-
-def _robot_entries(arm) -> dict:
-    """What result.json records of the nominal robot, so the calibrated arm can be rebuilt from it."""
-    return {"robot": arm.source or arm.name, "robot_name": arm.name, "tool_offset_mm": list(arm.tool_offset_mm)}
-
-
 def _joint_list(text: str | None) -> list[int] | None:
     """'2,3,5' -> [2, 3, 5] (1-based joints); None -> None (all)."""
     if text is None:
@@ -196,68 +169,63 @@ def run(
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
-    method: MethodOpt = None,
+    method: options.MethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,
     error_angle_rad: Annotated[Optional[float], typer.Option(help="Random error set: angle bound, rad (default 0.05).")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     record: Annotated[bool, typer.Option(help="Write the Rerun recording DIR/run.rrd.")] = True,
-    quiet: Annotated[bool, typer.Option(help=QUIET_HELP)] = False,
-    export_mjcf: MjcfOpt = None,
-    export_urdf: UrdfOpt = None,
-    robust: RobustOpt = False,
+    quiet: options.QuietOpt = False,
+    export_mjcf: options.MjcfOpt = None,
+    export_urdf: options.UrdfOpt = None,
+    robust: options.RobustOpt = False,
     outliers: Annotated[Optional[str], typer.Option(help="Gross errors on a fraction of the identification poses, FRACTION[:SIZE_MM] (default 2-5 mm); the held-out set stays clean.")] = None,
-    tool_frame: ToolFrameOpt = "dh",
+    tool_frame: options.ToolFrameOpt = "dh",
     targets: Annotated[Optional[str], typer.Option(help="Measure several targets per pose, 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), in both the identification and the held-out set.")] = None,
-    budget: BudgetOpt = str(DEFAULT_BUDGET),
-    model: ModelOpt = DEFAULT_MODEL,
-    payload_kg: Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the simulated world's joint_effects, else 0).")] = None,
-    mass_scale: Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")] = 1.0,
-    compliance_joints: Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")] = None,
+    budget: options.BudgetOpt = str(DEFAULT_BUDGET),
+    model: options.ModelOpt = DEFAULT_MODEL,
+    payload_kg: options.PayloadOpt = None,
+    mass_scale: options.MassScaleOpt = 1.0,
+    compliance_joints: options.ComplianceJointsOpt = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
     gear_error: Annotated[Optional[str], typer.Option(help=options.GEAR_HELP + " Both the identification and the held-out set.")] = None,
-    ridge: RidgeOpt = None,
-    cv: CvOpt = "5",
+    ridge: options.RidgeOpt = None,
+    cv: options.CvOpt = "5",
 ) -> None:
     """One calibration end to end: simulate the seed's case, identify, validate, write DIR/."""
     execute_run(
-        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), robot=options.robot_choice(robot, tip_link, base_link), errors=errors, poses=poses,
-        validation_poses=validation_poses, noise_mm=noise_mm, method=method, seed=seed, error_seed=error_seed,
-        error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset, record=record, quiet=quiet,
-        export_mjcf=export_mjcf, export_urdf=export_urdf, robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets,
-        budget=options.budget(budget), model=model, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=compliance_joints,
-        fix=fix, free=free, gear_error=gear_error, ridge=ridge, cv=cv,
+        out or Path("runs") / time.strftime("%Y%m%d-%H%M%S"), record=record, quiet=quiet, export_mjcf=export_mjcf, export_urdf=export_urdf,
+        robot=options.robot_choice(robot, tip_link, base_link), errors=errors, poses=poses, validation_poses=validation_poses, noise_mm=noise_mm,
+        method=method, seed=seed, error_seed=error_seed, error_length_mm=error_length_mm, error_angle_rad=error_angle_rad, tool_offset=tool_offset,
+        robust=robust, outliers=outliers, tool_frame=tool_frame, targets=targets, budget=options.budget(budget), model=model, payload_kg=payload_kg,
+        mass_scale=mass_scale, compliance_joints=compliance_joints, fix=fix, free=free, gear_error=gear_error, ridge=ridge, cv=cv,
     )
 
 
 def execute_run(
-    folder: Path, *, robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None,
-    method=None, seed=0, error_seed=DEFAULT_ERROR_SEED, error_length_mm=None, error_angle_rad=None, tool_offset=None,
-    record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None, robust=False, outliers=None, tool_frame="dh", targets=None,
-    budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0, compliance_joints=None, fix=None, free=None, gear_error=None, ridge=None, cv="5",
+    folder: Path, *, record=True, quiet=False, echo=True, export_mjcf=None, export_urdf=None,
+    robot=DEFAULT_ROBOT, errors="table2", poses=20, validation_poses=200, noise_mm=None, method=None, seed=0,
+    error_seed=DEFAULT_ERROR_SEED, error_length_mm=None, error_angle_rad=None, tool_offset=None, robust=False, outliers=None,
+    tool_frame="dh", targets=None, budget=DEFAULT_BUDGET, model=DEFAULT_MODEL, payload_kg=None, mass_scale=1.0,
+    compliance_joints=None, fix=None, free=None, gear_error=None, ridge=None, cv="5",
 ) -> dict:
-    """The body of ``calsim run``; returns the result document.
+    """The body of ``calsim run``: parse the options into a RunSpec, check the outputs, run it (optim/studies/run.py), write DIR/.
 
-    ``model`` (with ``payload_kg``, ``mass_scale``, ``compliance_joints`` for +compliance): the
-    identification model, as ``calsim calibrate --model`` (optim/idmodels); ``fix`` / ``free``: the
-    parameters held at nominal / searched, glob patterns (optim/selection.py). ``gear_error``: the
-    ``--gear-error`` text, a cyclic transmission error of the simulated arm (docs/world.md).
-    ``model="auto"``, ``ridge``, ``cv``: model selection and regularisation, as on ``calsim calibrate``."""
+    The first five keywords are about files and the console; the rest are the command's options
+    as text (``budget`` already parsed). Returns the result.json content."""
     options.check_ranges({"poses": poses, "validation_poses": validation_poses, "noise_mm": noise_mm, "seed": seed, "error_seed": error_seed,
                           "payload_kg": payload_kg, "mass_scale": mass_scale})
     from calsim.optim.idmodels import get_model
-    from calsim.optim.problem import Problem
-    from calsim.optim.registry import check_method_budget, get_method, robust_variant
-    from calsim.optim.report import check_dataset
-    from calsim.sim.campaign import simulate
+    from calsim.optim.registry import get_method, robust_variant
+    from calsim.optim.studies.run import RunSpec, prepare_run
 
     from .exports import check_export_formats
 
     auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust)
     method = robust_variant(method) if robust else get_method(method).name
-    spec = None if auto else get_model(model)
+    named = None if auto else get_model(model)
     joints = _joint_list(compliance_joints)
     gross = options.parse_outliers(outliers)
     outputs.check_folder_creatable(folder, "run folder")  # names first: a folder name too long for the file system
@@ -267,34 +235,24 @@ def execute_run(
     outputs.check_outputs(own + exports, options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:
         raise InputError("give --tool-offset (one target) or --targets (several), not both")
-    if spec is not None:
-        check_export_formats(spec.name, export_urdf, export_mjcf)
+    if named is not None:
+        check_export_formats(named.name, export_urdf, export_mjcf)
     arm = options.robot_with_tool(robot, tool_offset, "dh" if targets is not None else tool_frame)
-    offsets = options.parse_targets(targets, arm, tool_frame) if targets is not None else None
-    world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
-    noise = options.noise_model(None, noise_mm)
-    effects = options.gear_effects(gear_error, arm.n_joints)
-    meta = {"error_set": errors}
-    ident = simulate(world, None, poses, noise=noise, seed=seed, extra_meta=meta, outliers=gross, targets_mm=offsets, effects=effects)
-    held_out = simulate(world, None, validation_poses, noise=noise, seed=seed + 1, extra_meta=meta, targets_mm=offsets, effects=effects)
-    spec, ridge_value, chosen = _choose_model(
-        arm, ident, spec, auto, ridge_choice, folds, seed=seed, noise_mm=None, quiet=quiet or not echo, estimate=(),
-        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free,
+    spec = RunSpec(
+        options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad), options.noise_model(None, noise_mm), errors=errors,
+        poses=poses, validation_poses=validation_poses, seed=seed, method=method, budget=budget, model="auto" if auto else named.name,
+        payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=None if joints is None else tuple(joints), fix=fix, free=free,
+        ridge=ridge_choice, folds=folds, outliers=gross, targets_mm=options.parse_targets(targets, arm, tool_frame) if targets is not None else None,
+        effects=options.gear_effects(gear_error, arm.n_joints),
     )
-    check_export_formats(spec.name, export_urdf, export_mjcf)  # --model auto: once chosen
-    ident_model = spec.build(arm, meta=ident.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    problem = Problem.from_dataset(arm, ident, model=ident_model, fix=fix, free=free)
-    check_dataset(problem, ident)  # reject before anything is written
-    check_method_budget(method, budget, problem.n_free)
+    show = (lambda selection: typer.echo("\n".join(selection.lines()))) if echo and not quiet else None
+    case = prepare_run(spec, on_selection=show, on_model=lambda name: check_export_formats(name, export_urdf, export_mjcf))  # --model auto: once chosen
     created = not folder.exists()
     outputs.make_folder(folder, "run folder")
     with outputs.folder_lock(folder, "run folder"):
         _check_run_folder(folder)  # again, now that no other run can start in it
         try:
-            return _write_run(folder, arm, ident, held_out, noise, errors=errors, poses=poses, validation_poses=validation_poses,
-                              method=method, seed=seed, record=record, quiet=quiet, echo=echo,
-                              export_mjcf=export_mjcf, export_urdf=export_urdf, offsets=offsets, budget=budget, model=ident_model, fix=fix, free=free,
-                              ridge=ridge_value, chosen=chosen)
+            return _write_run(folder, case, record=record, quiet=quiet, echo=echo, export_mjcf=export_mjcf, export_urdf=export_urdf)
         except BaseException:  # only now is everything in the folder this run's
             _remove_failed_run(folder, created)
             raise
@@ -330,24 +288,23 @@ def _check_run_folder(folder: Path) -> None:
         raise InputError(f"run folder {folder} exists and is not empty")
 
 
-def _write_run(folder, arm, ident, held_out, noise, *, errors, poses, validation_poses, method, seed, record, quiet, echo, export_mjcf, export_urdf, offsets, budget, model, fix=None, free=None, ridge=0.0, chosen=None) -> dict:
+def _write_run(folder: Path, case, *, record: bool, quiet: bool, echo: bool, export_mjcf, export_urdf) -> dict:
+    """Identify ``case`` (a RunCase) with the progress bar and the recording, write every file of the run at once, print."""
     from .exports import calibration_files
     from .output import calibrate_and_record, print_summary, write_json
 
-    noise_text = f"noise: {_describe_noise(noise)}"
+    spec, model, ident, held_out = case.spec, case.model, case.identification, case.validation
+    arm, noise_text = spec.robot, f"noise: {_describe_noise(spec.noise)}"
     say = typer.echo if echo else (lambda *_: None)
-    each = "" if offsets is None else f" x {len(offsets)} targets"
+    each = "" if spec.targets_mm is None else f" x {len(spec.targets_mm)} targets"
     named = "" if model.name == DEFAULT_MODEL else f", model {model.name}"
-    say(f"calsim run: {arm.name}, errors {errors}, {poses} poses + {validation_poses} held out{each}, {noise_text}, method {method}{named}, seed {seed}")
+    say(f"calsim run: {arm.name}, errors {spec.errors}, {spec.poses} poses + {spec.validation_poses} held out{each}, {noise_text}, "
+        f"method {spec.method}{named}, seed {spec.seed}")
     data_files = {**dataset_texts(folder / "measurements.csv", ident), **dataset_texts(folder / "validation.csv", held_out)}
     rrd = folder / "run.rrd" if record else None
     recorded: dict = {}
-    title = f"calsim run: {arm.name}, errors {errors}, {noise_text}{named}"
-    cal = calibrate_and_record(
-        arm, ident, method, seed, validation=held_out, show_progress=not quiet,
-        extra={**_robot_entries(arm), "noise": noise.describe(), **(chosen or {})}, rrd=rrd, title=title, budget=budget,
-        bounds=model.default_bounds(None, None), model=model, fix=fix, free=free, ridge=ridge, pending=recorded,
-    )
+    title = f"calsim run: {arm.name}, errors {spec.errors}, {noise_text}{named}"
+    cal = calibrate_and_record(arm, ident, show_progress=not quiet, rrd=rrd, title=title, pending=recorded, **case.calibrate_options())
     written, files = calibration_files(cal, toml=folder / "calibrated.toml", mjcf=export_mjcf, urdf=export_urdf)
     write_json(folder / "result.json", written, {**data_files, **files, **recorded})  # every file of the run, all or nothing
     if echo:

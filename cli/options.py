@@ -19,6 +19,8 @@ from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, 
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 
+from .defaults import DEFAULT_METHOD, QUIET_HELP
+
 if TYPE_CHECKING:
     from calsim.sim.outliers import GrossErrors
 
@@ -356,3 +358,15 @@ def gear_effects(text: str | None, n_joints: int):
 
 RidgeOpt = Annotated[Optional[str], typer.Option(help="Ridge towards the nominal model: auto (chosen by cross-validation), none, or lambda >= 0 (docs/identification.md); default none, auto with --model auto. Needs --method lm.")]
 CvOpt = Annotated[str, typer.Option("--cv", help="Cross-validation of --model auto / --ridge auto: a number of folds (>= 2) or loo (leave-one-out).")]
+
+# options `calibrate` and `run` share (declared once; cli/calibrate_cmd.py)
+MethodOpt = Annotated[Optional[str], typer.Option(help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, lm with --model auto or --ridge).")]
+BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global method (default 40000 = the seed's 200 x 200), or 'paper': its configured iterations whatever they cost.")]
+MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (full precision; compliance as joint stiffness).")]
+RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]
+UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF (world -> base_link ... tool0; no compliance).")]
+ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`), or auto: the best by cross-validation on the identification data (docs/identification.md).")]
+PayloadOpt = Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the data's joint_effects - the sidecar's, or the simulated world's with run - else 0).")]
+MassScaleOpt = Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")]
+ComplianceJointsOpt = Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")]
+QuietOpt = Annotated[bool, typer.Option(help=QUIET_HELP)]

@@ -1,7 +1,8 @@
 """Experiments that both simulate and identify: studies, comparisons, evaluation campaigns.
 
 ``compare`` (the seed's Table 3 on one dataset), ``run_study`` (a resumable grid of seeded runs),
-``build_study`` (a study definition from a grid), ``seed_case`` (the seed's Table-2 datasets).
+``build_study`` (a study definition from a grid), ``seed_case`` (the seed's Table-2 datasets),
+``run`` (``calsim run`` as a call: a ``RunSpec`` in, a ``RunOutcome`` out; run.py).
 """
 
 from calsim.models.exports import lazy_exports
@@ -10,6 +11,7 @@ __getattr__, __all__ = lazy_exports(
     __name__,
     {
         "compare": "compare", "Comparison": "compare", "seed_case": "compare",
+        "run": "run", "RunSpec": "run", "RunOutcome": "run",
         "run_study": "study", "build_study": "spec", "expand": "spec",
         "summarise_folder": "summary", "read_results": "results",
     },
