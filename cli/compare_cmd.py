@@ -49,9 +49,7 @@ def compare(
     # the engine (numba, scipy, MuJoCo) and rerun: imported when the command runs, not for --help
     from calsim.optim.calibration import prepare
     from calsim.optim.registry import check_method_budget, get_method
-    from calsim.optim.studies.compare import (
-        MILESTONES_MM, budget_text, compare_methods, csv_text, fmt, markdown, milestone_text, pairwise_ranksums, seed_case,
-    )
+    from calsim.optim.studies.compare import MILESTONES_MM, budget_text, compare as compare_all, fmt, milestone_text, seed_case
 
     from .output import progress_bar
     from .recording import compare_blueprint, log_convergence, log_summary, recording
@@ -95,20 +93,19 @@ def compare(
                 task = bar.add_task(f"{name} run {r + 1}/{runs}", total=total, best=float("nan"))
                 return lambda i, best: bar.update(task, completed=i, best=best)
 
-            rows, raw = compare_methods(arm, dataset, validation, names, runs, seed, progress=progress, on_run=on_run, budget=evaluations)
-        tests = pairwise_ranksums(raw) if len(names) > 1 and runs > 1 else []
+            comparison = compare_all(arm, dataset, methods=names, runs=runs, seed=seed, validation=validation, progress=progress, on_run=on_run, budget=evaluations)
         if rec is not None:
-            log_summary(rec, markdown(rows, tests, title, evaluations))
+            log_summary(rec, comparison.markdown(title))
             rec.send_blueprint(compare_blueprint(names, runs))  # exact entity paths, now that the runs exist
     console = Console()
     table = Table(title=title)
     columns = ["method", "mean mm", "std mm", "best mm", "worst mm", "val mean mm", "val truth mm", "wall s", "nfev", "max nfev"]
     for col in columns + [f"to {level:g} mm" for level in MILESTONES_MM] + ["seed T3 mm"]:
         table.add_column(col, justify="right")
-    for r in rows:
-        table.add_row(r["method"], fmt(r["fitness_mean"]), fmt(r["fitness_std"]), fmt(r["fitness_best"]), fmt(r["fitness_worst"]),
-                      fmt(r["validation_mean_mm"]), fmt(r["validation_truth_mean_mm"]), fmt(r["wall_s_median"], 3), str(r["nfev_median"]),
-                      str(r["nfev_max"]), *(milestone_text(r, level) for level in MILESTONES_MM), fmt(r["seed_table3"]))
+    for r in comparison.rows:
+        table.add_row(r.method, fmt(r.fitness_mean), fmt(r.fitness_std), fmt(r.fitness_best), fmt(r.fitness_worst),
+                      fmt(r.validation_mean_mm), fmt(r.validation_truth_mean_mm), fmt(r.wall_s_median, 3), str(r.nfev_median),
+                      str(r.nfev_max), *(milestone_text(r, level) for level in MILESTONES_MM), fmt(r.seed_table3))
     if not quiet:
         emit(table, console)
         console.print(
@@ -120,8 +117,8 @@ def compare(
     written = []
     if out is not None:
         outputs.make_folder(out, "--out folder")
-        doc = {"title": title, "runs": runs, "budget": evaluations, "methods": rows, "ranksums": tests}
-        outputs.write_files({out / "compare.md": markdown(rows, tests, title, evaluations), out / "compare.csv": csv_text(rows), out / "compare.json": json.dumps(doc, indent=2) + "\n", **recorded})
+        doc = comparison.record(title).to_json()
+        outputs.write_files({out / "compare.md": comparison.markdown(title), out / "compare.csv": comparison.csv(), out / "compare.json": json.dumps(doc, indent=2) + "\n", **recorded})
         written.append(f"{out}/compare.md, compare.csv, compare.json")
     elif recorded:
         outputs.write_files(recorded)

@@ -256,3 +256,101 @@ class CalibrationRecord:
     def x(self) -> np.ndarray:
         """(P,) the parameter vector in the record's order (None entries, non-finite numbers, as nan)."""
         return np.array([np.nan if v is None else v for v in self.parameters.values()], float)
+
+
+# --- what a comparison produces (optim/studies/compare.py; compare.json) ---------------------------
+
+
+def milestone_key(level_mm: float) -> str:
+    """'1mm', '0.1mm': a milestone level as compare.json / compare.csv name it."""
+    return f"{level_mm:g}mm"
+
+
+@dataclass(frozen=True)
+class Milestone:
+    """Evaluations until the best eq. (1) first reached ``level_mm``: the median over the runs that did (None: none did)."""
+
+    level_mm: float
+    evals_median: float | None
+    runs_reached: int
+
+
+@dataclass(frozen=True)
+class MethodSummary:
+    """One method over a comparison's seeded runs: eq. (1) mm, held-out mean mm, wall s, evaluations, milestones."""
+
+    method: str
+    runs: int
+    fitness_mean: float
+    fitness_std: float  # ddof 1; 0 for one run
+    fitness_best: float
+    fitness_worst: float
+    validation_mean_mm: float | None  # mean over the runs of the held-out mean error (None without held-out data)
+    validation_truth_mean_mm: float | None  # the same against the true positions (simulated data)
+    wall_s_median: float
+    nfev_median: int
+    nfev_max: int
+    milestones: tuple[Milestone, ...]
+    seed_table3: float | None  # the seed's Table 3 figure for the method, if it has one
+    fitness_runs: tuple[float, ...]  # eq. (1) of each run, in seed order
+
+    def milestone(self, level_mm: float) -> Milestone | None:
+        return next((m for m in self.milestones if m.level_mm == level_mm), None)
+
+    def to_json(self) -> dict:
+        """A compare.json ``methods`` entry (and a compare.csv row without ``fitness_runs``)."""
+        doc = {name: getattr(self, name) for name in ("method", "runs", "fitness_mean", "fitness_std", "fitness_best", "fitness_worst",
+                                                      "validation_mean_mm", "validation_truth_mean_mm", "wall_s_median", "nfev_median", "nfev_max")}
+        for m in self.milestones:
+            key = milestone_key(m.level_mm)
+            doc[f"evals_to_{key}_median"] = m.evals_median
+            doc[f"runs_to_{key}"] = m.runs_reached
+        return {**doc, "seed_table3": self.seed_table3, "fitness_runs": list(self.fitness_runs)}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> MethodSummary:
+        levels = [k[len("runs_to_"):-len("mm")] for k in doc if k.startswith("runs_to_") and k.endswith("mm")]
+        marks = tuple(Milestone(float(v), doc.get(f"evals_to_{v}mm_median"), int(doc[f"runs_to_{v}mm"])) for v in levels)
+        plain = {f.name: doc[f.name] for f in fields(cls) if f.name not in ("milestones", "fitness_runs")}
+        return cls(**plain, milestones=marks, fitness_runs=tuple(doc["fitness_runs"]))
+
+
+@dataclass(frozen=True)
+class RankSum:
+    """Two-sided Wilcoxon rank-sum test of two methods' final eq. (1); ``lower``: the one with the lower median."""
+
+    a: str
+    b: str
+    statistic: float
+    p_value: float
+    lower: str
+
+    def to_json(self) -> dict:
+        return {"a": self.a, "b": self.b, "statistic": self.statistic, "p_value": self.p_value, "lower": self.lower}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> RankSum:
+        return cls(doc["a"], doc["b"], doc["statistic"], doc["p_value"], doc["lower"])
+
+
+@dataclass(frozen=True)
+class ComparisonRecord:
+    """compare.json: the title, runs per method, the budget (None: configured iterations), one summary per method, the tests."""
+
+    title: str
+    runs: int
+    budget: int | None
+    methods: tuple[MethodSummary, ...]
+    ranksums: tuple[RankSum, ...] = ()
+    schema_version: int = SCHEMA_VERSION
+
+    def to_json(self) -> dict:
+        return {"title": self.title, "runs": self.runs, "budget": self.budget, "methods": [m.to_json() for m in self.methods],
+                "ranksums": [t.to_json() for t in self.ranksums], "schema_version": self.schema_version}
+
+    @classmethod
+    def from_json(cls, doc: dict) -> ComparisonRecord:
+        """A compare.json's content; files without ``schema_version`` read as version 1."""
+        check_schema(doc, "comparison file")
+        return cls(doc["title"], int(doc["runs"]), doc["budget"], tuple(MethodSummary.from_json(m) for m in doc["methods"]),
+                   tuple(RankSum.from_json(t) for t in doc["ranksums"]))

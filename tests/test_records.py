@@ -102,3 +102,50 @@ def test_a_record_is_frozen(lm):
     with pytest.raises(AttributeError):
         cal.record.method = "pso"
     assert replace(cal.record, warnings=("w",)).to_json()["warnings"] == ["w"]
+
+
+# --- comparisons -----------------------------------------------------------------------------------
+
+from calsim.optim.records import ComparisonRecord, MethodSummary, RankSum  # noqa: E402
+
+BEFORE_COMPARE = BEFORE.with_name("compare.json")
+
+
+@pytest.fixture(scope="module")
+def comparison():
+    from calsim.optim.studies.compare import compare, seed_case
+
+    robot = load_robot("kr10-paper")
+    data, val = seed_case(robot)
+    return compare(robot, data, methods=("lm", "pso"), runs=3, validation=val, budget=1000)
+
+
+def test_a_comparison_summarises_its_runs(comparison):
+    import statistics
+
+    for row in comparison.rows:
+        funs = [r.result.fun for r in comparison.runs[row.method]]
+        assert isinstance(row, MethodSummary) and row.runs == 3 and row.fitness_runs == tuple(funs)
+        assert row.fitness_mean == pytest.approx(statistics.fmean(funs), rel=1e-12) and row.fitness_std == pytest.approx(statistics.stdev(funs), rel=1e-9)
+        assert row.validation_mean_mm == pytest.approx(statistics.fmean(r.val_mean for r in comparison.runs[row.method]), rel=1e-12)
+        assert [m.level_mm for m in row.milestones] == [1.0, 0.1]
+    (test,) = comparison.ranksums
+    assert isinstance(test, RankSum) and (test.a, test.b, test.lower) == ("lm", "pso", "lm")
+    # the rank-sum statistic by hand: lm's three runs rank 1..3 of 6, z = (6 - 3 * 7 / 2) / sqrt(3 * 3 * 7 / 12)
+    assert test.statistic == pytest.approx((6 - 10.5) / (63 / 12) ** 0.5, rel=1e-12)
+
+
+def test_a_comparison_record_reads_back_from_its_json(comparison):
+    record = comparison.record("t")
+    assert ComparisonRecord.from_json(json.loads(json.dumps(record.to_json()))) == record
+    assert MethodSummary.from_json(record.methods[0].to_json()) == record.methods[0]
+    assert comparison.csv().splitlines()[0].startswith("method,runs,fitness_mean") and "fitness_runs" not in comparison.csv()
+
+
+def test_a_compare_json_written_before_the_schema_field_reads_into_the_record():
+    old = json.loads(BEFORE_COMPARE.read_text())
+    assert "schema_version" not in old
+    record = ComparisonRecord.from_json(old)
+    assert {k: v for k, v in record.to_json().items() if k != "schema_version"} == old
+    lm = next(m for m in record.methods if m.method == "lm")
+    assert lm.runs == 2 and lm.milestone(1.0).runs_reached == 2 and record.budget == 4000

@@ -22,15 +22,13 @@ from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import identify
 from calsim.optim.metrics import position_errors, truth_errors
 from calsim.optim.problem import Problem
+from calsim.optim.records import ComparisonRecord, MethodSummary, Milestone, RankSum, milestone_key
+from calsim.optim.result import Result
 from calsim.sim.noise import IsotropicNoise
 from calsim.sim.campaign import simulate
 
 SEED_TABLE3 = {"pso": 5.39, "wpso": 4.02, "bpso": 4.58, "pso-aco": 3.12}  # the seed's "average adaptation"
 MILESTONES_MM = (1.0, 0.1)  # eq. (1) levels whose first crossing is reported, mm
-
-
-def milestone_key(level_mm: float) -> str:
-    return f"{level_mm:g}mm"
 
 
 def evaluations_to_reach(history, level_mm: float) -> int | None:
@@ -44,12 +42,30 @@ def evaluations_to_reach(history, level_mm: float) -> int | None:
 def milestones(results) -> dict:
     """Per level: median evaluations over the runs that reached it (None if none did) and how many reached it."""
     out = {}
+    for m in milestone_marks(results):
+        key = milestone_key(m.level_mm)
+        out[f"evals_to_{key}_median"] = m.evals_median
+        out[f"runs_to_{key}"] = m.runs_reached
+    return out
+
+
+def milestone_marks(results) -> tuple[Milestone, ...]:
+    """Per level of MILESTONES_MM: median evaluations over the runs that reached it and how many did."""
+    marks = []
     for level in MILESTONES_MM:
         reached = [n for n in (evaluations_to_reach(r.history, level) for r in results) if n is not None]
-        key = milestone_key(level)
-        out[f"evals_to_{key}_median"] = float(np.median(reached)) if reached else None
-        out[f"runs_to_{key}"] = len(reached)
-    return out
+        marks.append(Milestone(level, float(np.median(reached)) if reached else None, len(reached)))
+    return tuple(marks)
+
+
+@dataclass(frozen=True, eq=False)
+class MethodRun:
+    """One seeded run of a method in a comparison: its Result and its mean held-out errors, mm (None without held-out data)."""
+
+    seed: int
+    result: Result
+    val_mean: float | None
+    truth_mean: float | None
 
 
 def seed_case(robot):
@@ -63,7 +79,7 @@ def seed_case(robot):
 
 
 def compare_methods(robot, dataset, validation, names, runs, base_seed, *, progress=None, on_run=None, budget=DEFAULT_BUDGET):
-    """Run each method `runs` times (seeds base_seed .. base_seed + runs - 1). Returns rows and raw results.
+    """Run each method `runs` times (seeds base_seed .. base_seed + runs - 1). Returns (summaries, {method: (MethodRun, ...)}).
 
     ``budget``: fitness evaluations every global method may spend; None: their configured iterations.
     ``progress(name, run)`` may return an iteration callback for that run (a progress bar);
@@ -78,48 +94,40 @@ def compare_methods(robot, dataset, validation, names, runs, base_seed, *, progr
             res = identify(problem, name, seed, None if progress is None else progress(name, r), budget)
             val = position_errors(robot, res.x, validation) if validation is not None else None
             truth = truth_errors(robot, res.x, validation) if validation is not None else None
-            raw[name].append({"seed": seed, "result": res, "val_mean": None if val is None else float(val.mean()), "truth_mean": None if truth is None else float(truth.mean())})
+            raw[name].append(MethodRun(seed, res, None if val is None else float(val.mean()), None if truth is None else float(truth.mean())))
             if on_run is not None:
                 on_run(name, r, res)
+    raw = {name: tuple(done) for name, done in raw.items()}
     return summarise(raw), raw
 
 
-def summarise(raw: dict) -> list[dict]:
+def summarise(raw: dict) -> tuple[MethodSummary, ...]:
+    """One MethodSummary per method of ``raw`` ({method: (MethodRun, ...)})."""
     rows = []
     for name, runs in raw.items():
-        f = np.array([r["result"].fun for r in runs])
-        val = [r["val_mean"] for r in runs if r["val_mean"] is not None]
-        truth = [r["truth_mean"] for r in runs if r["truth_mean"] is not None]
-        rows.append(
-            {
-                "method": name,
-                "runs": len(runs),
-                "fitness_mean": float(f.mean()),
-                "fitness_std": float(f.std(ddof=1)) if len(f) > 1 else 0.0,
-                "fitness_best": float(f.min()),
-                "fitness_worst": float(f.max()),
-                "validation_mean_mm": float(np.mean(val)) if val else None,
-                "validation_truth_mean_mm": float(np.mean(truth)) if truth else None,
-                "wall_s_median": float(np.median([r["result"].wall_s for r in runs])),
-                "nfev_median": int(np.median([r["result"].nfev for r in runs])),
-                "nfev_max": int(max(r["result"].nfev for r in runs)),
-                **milestones([r["result"] for r in runs]),
-                "seed_table3": SEED_TABLE3.get(name),
-                "fitness_runs": f.tolist(),
-            }
-        )
-    return rows
+        f = np.array([r.result.fun for r in runs])
+        val = [r.val_mean for r in runs if r.val_mean is not None]
+        truth = [r.truth_mean for r in runs if r.truth_mean is not None]
+        rows.append(MethodSummary(
+            method=name, runs=len(runs), fitness_mean=float(f.mean()), fitness_std=float(f.std(ddof=1)) if len(f) > 1 else 0.0,
+            fitness_best=float(f.min()), fitness_worst=float(f.max()),
+            validation_mean_mm=float(np.mean(val)) if val else None, validation_truth_mean_mm=float(np.mean(truth)) if truth else None,
+            wall_s_median=float(np.median([r.result.wall_s for r in runs])), nfev_median=int(np.median([r.result.nfev for r in runs])),
+            nfev_max=int(max(r.result.nfev for r in runs)), milestones=milestone_marks([r.result for r in runs]),
+            seed_table3=SEED_TABLE3.get(name), fitness_runs=tuple(f.tolist()),
+        ))
+    return tuple(rows)
 
 
-def pairwise_ranksums(raw: dict) -> list[dict]:
+def pairwise_ranksums(raw: dict) -> tuple[RankSum, ...]:
     """Wilcoxon rank-sum test of final eq.-(1) fitness between every pair of methods (two-sided)."""
     out = []
     for a, b in combinations(raw, 2):
-        fa = [r["result"].fun for r in raw[a]]
-        fb = [r["result"].fun for r in raw[b]]
+        fa = [r.result.fun for r in raw[a]]
+        fb = [r.result.fun for r in raw[b]]
         stat, p = ranksums(fa, fb)
-        out.append({"a": a, "b": b, "statistic": float(stat), "p_value": float(p), "lower": a if np.median(fa) < np.median(fb) else b})
-    return out
+        out.append(RankSum(a, b, float(stat), float(p), a if np.median(fa) < np.median(fb) else b))
+    return tuple(out)
 
 
 def fmt(v, digits=4):
@@ -130,23 +138,23 @@ def budget_text(budget) -> str:
     return "the configured iterations (the paper's 200 x 200 reading)" if budget is None else f"{budget} fitness evaluations per run"
 
 
-def milestone_text(row, level_mm: float) -> str:
+def milestone_text(row: MethodSummary, level_mm: float) -> str:
     """'9,500 (6/6)': median evaluations to reach the level over the runs that did, and how many did."""
-    key = milestone_key(level_mm)
-    median, hits = row.get(f"evals_to_{key}_median"), row[f"runs_to_{key}"]
-    return f"{'-' if median is None else f'{median:.0f}'} ({hits}/{row['runs']})"
+    m = row.milestone(level_mm)
+    return f"{'-' if m.evals_median is None else f'{m.evals_median:.0f}'} ({m.runs_reached}/{row.runs})"
 
 
 def markdown(rows, tests, title, budget=DEFAULT_BUDGET) -> str:
+    """compare.md: the summaries (MethodSummary) and the rank-sum tests (RankSum) as tables."""
     levels = " | ".join(f"evals to {level:g} mm" for level in MILESTONES_MM)
     header = f"| method | runs | mean eq.(1) mm | std | best | worst | validation mean mm | validation vs truth mm | median wall s | median nfev | max nfev | {levels} | seed's Table 3 |"
     lines = [f"# {title}", "", f"Budget: {budget_text(budget)}.", "", header, "|" + " --- |" * (12 + len(MILESTONES_MM))]
     for r in rows:
         marks = " | ".join(milestone_text(r, level) for level in MILESTONES_MM)
         lines.append(
-            f"| {r['method']} | {r['runs']} | {fmt(r['fitness_mean'])} | {fmt(r['fitness_std'])} | {fmt(r['fitness_best'])} | "
-            f"{fmt(r['fitness_worst'])} | {fmt(r['validation_mean_mm'])} | {fmt(r['validation_truth_mean_mm'])} | {fmt(r['wall_s_median'], 3)} | "
-            f"{r['nfev_median']} | {r['nfev_max']} | {marks} | {fmt(r['seed_table3'])} |"
+            f"| {r.method} | {r.runs} | {fmt(r.fitness_mean)} | {fmt(r.fitness_std)} | {fmt(r.fitness_best)} | "
+            f"{fmt(r.fitness_worst)} | {fmt(r.validation_mean_mm)} | {fmt(r.validation_truth_mean_mm)} | {fmt(r.wall_s_median, 3)} | "
+            f"{r.nfev_median} | {r.nfev_max} | {marks} | {fmt(r.seed_table3)} |"
         )
     lines += [
         "",
@@ -155,30 +163,40 @@ def markdown(rows, tests, title, budget=DEFAULT_BUDGET) -> str:
     ]
     lines += ["", "Pairwise Wilcoxon rank-sum tests on final eq.-(1) fitness (two-sided):", "", "| a | b | statistic | p | lower median |", "| --- | --- | --- | --- | --- |"]
     for t in tests:
-        lines.append(f"| {t['a']} | {t['b']} | {t['statistic']:.3f} | {t['p_value']:.3g} | {t['lower']} |")
+        lines.append(f"| {t.a} | {t.b} | {t.statistic:.3f} | {t.p_value:.3g} | {t.lower} |")
     return "\n".join(lines) + "\n"
 
 
 def csv_text(rows) -> str:
+    """compare.csv: one row per MethodSummary, its JSON fields without ``fitness_runs``."""
+    docs = [r.to_json() for r in rows]
     buf = io.StringIO()
-    keys = [k for k in rows[0] if k != "fitness_runs"]
+    keys = [k for k in docs[0] if k != "fitness_runs"]
     writer = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore", lineterminator="\n")
     writer.writeheader()
-    writer.writerows(rows)
+    writer.writerows(docs)
     return buf.getvalue()
 
 
 @dataclass(frozen=True, eq=False)
 class Comparison:
-    """What ``compare`` returns: one summary row per method, the rank-sum tests, every run's Result."""
+    """What ``compare`` returns: one summary per method, the rank-sum tests, every run (optim/records.py)."""
 
-    rows: list[dict]  # per method: fitness mean/std/best/worst (eq. 1, mm), validation, wall, nfev, milestones
-    ranksums: list[dict]  # pairwise Wilcoxon rank-sum tests of the final fitness
-    runs: dict  # method -> [{"seed", "result", "val_mean", "truth_mean"}, ...]
+    rows: tuple[MethodSummary, ...]  # per method: fitness mean/std/best/worst (eq. 1, mm), validation, wall, nfev, milestones
+    ranksums: tuple[RankSum, ...]  # pairwise Wilcoxon rank-sum tests of the final fitness
+    runs: dict[str, tuple[MethodRun, ...]]  # method -> its runs in seed order
     budget: int | None = DEFAULT_BUDGET  # fitness evaluations per run of a global method; None: configured iterations
 
     def markdown(self, title: str = "calsim compare") -> str:
         return markdown(self.rows, self.ranksums, title, self.budget)
+
+    def csv(self) -> str:
+        return csv_text(self.rows)
+
+    def record(self, title: str = "calsim compare") -> ComparisonRecord:
+        """What compare.json serialises (the runs' Results are not in it)."""
+        n = self.rows[0].runs if self.rows else 0
+        return ComparisonRecord(title, n, self.budget, self.rows, self.ranksums)
 
 
 def compare(robot, dataset, *, methods=("pso", "wpso", "bpso", "pso-aco", "lm"), runs: int = 6, seed: int = 0,
@@ -186,8 +204,9 @@ def compare(robot, dataset, *, methods=("pso", "wpso", "bpso", "pso-aco", "lm"),
     """Every method in ``methods`` over ``runs`` seeded runs (seeds seed .. seed + runs - 1) on ``dataset``.
 
     ``budget``: fitness evaluations each global method may spend per run (default 40,000, the
-    seed's 200 x 200); None runs each method's configured iterations.
+    seed's 200 x 200); None runs each method's configured iterations. ``progress`` / ``on_run``:
+    as ``compare_methods``.
     """
     rows, raw = compare_methods(robot, dataset, validation, list(methods), runs, seed, progress=progress, on_run=on_run, budget=budget)
-    tests = pairwise_ranksums(raw) if len(raw) > 1 and runs > 1 else []
+    tests = pairwise_ranksums(raw) if len(raw) > 1 and runs > 1 else ()
     return Comparison(rows, tests, raw, budget)
