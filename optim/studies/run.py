@@ -27,6 +27,9 @@ from calsim.optim.calibration import Calibration, calibrate
 from calsim.optim.idmodels import DEFAULT_MODEL, ModelBase
 from calsim.optim.records import CalibrationRecord
 from calsim.optim.registry import DEFAULT_METHOD
+from calsim.sim.joint_effects import JointEffects
+from calsim.sim.noise import NoiseModel
+from calsim.sim.outliers import GrossErrors
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,7 +50,7 @@ class RunSpec:
     """
 
     world: World
-    noise: object
+    noise: NoiseModel
     errors: str = "table2"
     poses: int = 20
     validation_poses: int = 200
@@ -62,9 +65,9 @@ class RunSpec:
     free: str | tuple[str, ...] | None = None
     ridge: float | str | None = None
     folds: int = 5
-    outliers: object | None = None
+    outliers: GrossErrors | None = None
     targets_mm: np.ndarray | None = None
-    effects: object | None = None
+    effects: JointEffects | None = None
 
     @property
     def robot(self) -> Robot:
