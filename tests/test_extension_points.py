@@ -110,26 +110,26 @@ def case():
 def test_a_custom_identifier_gives_a_calibration_recorded_under_its_name(case):
     robot, data, held_out = case
     cal = calibrate(robot, data, method=RandomSearch(), seed=3, validation=held_out)
-    assert cal.result.method == cal.document["method"] == "random-search"
+    assert cal.result.method == cal.record.method == "random-search"
     # the identifier got the seeded generator calibrate() makes: the same 300 draws, scored independently
     problem = Problem.from_dataset(robot, data)
     draws = np.random.default_rng(3).uniform(problem.free_lower, problem.free_upper, (300, problem.n_free))
     assert cal.result.fun == float(problem.fitness(draws).min())
     assert np.array_equal(cal.x, problem.full(draws[int(np.argmin(problem.fitness(draws)))]))
     assert [cal.parameters[n] for n in problem.names] == cal.x.tolist()
-    assert np.isfinite(cal.validation["mean_mm"]) and cal.validation["mean_mm"] > 0
+    assert np.isfinite(cal.validation.mean_mm) and cal.validation.mean_mm > 0
     # family "global" by default: the covariance is evaluated at a polish, and the note names the method
-    assert "evaluated_at" in cal.document["uncertainty"]
+    assert "evaluated_at" in cal.record.uncertainty
     assert any("polish of random-search's answer" in note for note in cal.uncertainty.notes)
 
 
 def test_a_custom_local_identifier_reaches_the_noise_free_optimum_without_a_polish(case):
     robot, data, held_out = case
     cal = calibrate(robot, data, method=ScipyTrf(), validation=held_out)
-    assert cal.document["method"] == "ScipyTrf"  # no name attribute: the class name
+    assert cal.record.method == "ScipyTrf"  # no name attribute: the class name
     assert cal.result.fun < 1e-6  # noise-free data: the model fits exactly
-    assert cal.validation["mean_mm"] < 1e-5  # and predicts held-out poses exactly
-    assert "evaluated_at" not in cal.document["uncertainty"]  # family "local": its answer is a least-squares optimum
+    assert cal.validation.mean_mm < 1e-5  # and predicts held-out poses exactly
+    assert "evaluated_at" not in cal.record.uncertainty  # family "local": its answer is a least-squares optimum
 
 
 def test_an_object_that_is_no_identifier_is_refused_naming_what_it_lacks(case):
