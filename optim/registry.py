@@ -79,7 +79,7 @@ _ENTRIES = [
     Method("sa", SimulatedAnnealing(), "simulated annealing (scipy dual_annealing, no local search)", "global"),
     Method("ga", GeneticAlgorithm(), "real-coded genetic algorithm", "global"),
     Method("gwo", GreyWolf(), "grey wolf optimiser", "global"),
-    Method("cmaes", CMAES(), "CMA-ES (pycma, population 50, box rescaled to [-1, 1], repaired onto the box and penalised)", "global"),
+    Method("cmaes", CMAES(), "CMA-ES (fcmaes, population 50, box rescaled to [-1, 1], repaired onto the box and penalised)", "global"),
     Method("pso-aco+lm", Memetic(Swarm(PSO_ACO), LevenbergMarquardt()), "memetic: pso-aco, then LM polish", "memetic"),
     Method("cmaes+lm", Memetic(CMAES(), LevenbergMarquardt()), "memetic: CMA-ES, then LM polish", "memetic"),
 ]
