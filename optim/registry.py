@@ -45,9 +45,13 @@ PSO_ACO = replace(
 )  # the seed's algorithm read literally: eqs. (2)-(4)
 PSO_ACO_PLUS = replace(PSO_ACO, perturb=op.ArchiveSampling(), refine=op.ArchiveStep())  # ACO_R pheromone model
 # PSO-ACO_R (beyond the paper, docs/paper-to-implementation.md): ACO_R's archive sampling in both slots, rotated
-# kernels, no tau (the archive is the pheromone); 100 particles, pm = 0.2, 40 refine samples: tuned on dev cases
+# kernels, no tau (the archive is the pheromone); 70 particles, archive k = 40, pm = 0.2, 40 refine samples: tuned on dev cases
 PSO_ACOR = replace(
-    WPSO, particles=100, perturb=op.ArchiveKernelSampling(pm=0.2), refine=op.ArchiveKernelStep(tries=40), pheromone=None
+    WPSO,
+    particles=70,
+    perturb=op.ArchiveKernelSampling(pm=0.2, archive=op.SolutionArchive(k=40)),
+    refine=op.ArchiveKernelStep(tries=40, archive=op.SolutionArchive(k=40)),
+    pheromone=None,
 )
 
 

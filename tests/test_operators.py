@@ -115,3 +115,24 @@ def test_rotated_archive_samples_along_a_narrow_diagonal_valley():
     plain = SolutionArchive(rotate=False).sample(pbest, f, 5000, np.random.default_rng(3))
     across = np.array([1.0, -1.0]) / np.sqrt(2)
     assert np.std(rotated @ across) < 0.01 * np.std(plain @ across)  # axis-aligned kernels leave the valley
+
+
+@pytest.mark.slow  # 40,000 evaluations: about 0.5 s of CPU, several seconds on a loaded machine
+def test_pso_acor_closes_on_the_truth_of_a_dev_case():
+    # a dev case of the tuning (docs/paper-to-implementation.md): Table-2 errors, 20 other poses (seed 101),
+    # noise-free, so eq. (1) is 0 at the truth; 40,000 evaluations = 70 + 322 x 124 (+ a partial iteration)
+    from calsim.models.error_sets import make_error_table
+    from calsim.models.robot import load_robot
+    from calsim.optim.problem import Problem
+    from calsim.optim.registry import PSO_ACOR, solve
+    from calsim.sim.campaign import simulate
+    from calsim.sim.noise import IsotropicNoise
+
+    robot = load_robot("kr10-paper")
+    data = simulate(robot, make_error_table("table2", robot.n_joints), 20, noise=IsotropicNoise(0.0), seed=101)
+    problem = Problem.from_dataset(robot, data)
+    assert PSO_ACOR.evaluations_per_iteration() == 70 + 14 + 40
+    res = solve("pso-acor", problem, rng=np.random.default_rng(0), budget=40_000)
+    assert res.nfev == 40_000 and res.nit == 323
+    assert res.fun < 1e-2  # tuning runs on this case: 8e-4 .. 3.7e-3 mm (the literal pso-aco: about 3 mm)
+    assert res.fun == pytest.approx(float(problem.position_errors(res.x).sum()), rel=1e-12)
