@@ -69,7 +69,7 @@ _ENTRIES = [
     Method("bpso", Swarm(BPSO), "WPSO + breeding crossover and random perturbation of pm = 0.2 of particles", "swarm"),
     Method("pso-aco", Swarm(PSO_ACO), "the seed's PSO-ACO, literal: WPSO + eq. 2 pheromone step + eq. 3 multiplicative perturbation", "swarm"),
     Method("pso-aco+", Swarm(PSO_ACO_PLUS), "PSO-ACO with the ACO_R pheromone model for eqs. 2 and 3", "swarm"),
-    Method("pso-acor", Swarm(PSO_ACOR), "PSO-ACO_R hybrid (beyond the paper): WPSO + ACO_R archive sampling (k 50, q 1e-4, xi 0.85, rotated kernels)", "swarm"),
+    Method("pso-acor", Swarm(PSO_ACOR), "PSO-ACO_R hybrid (beyond the paper): WPSO, 70 particles + ACO_R archive sampling (k 40, q 1e-4, xi 0.85, rotated kernels)", "swarm"),
     Method("pso-aco-no-eq2", Swarm(replace(PSO_ACO, refine=None)), "ablation: pso-aco without the global-best move", "swarm"),
     Method(
         "pso-aco-no-eq3",
