@@ -3,7 +3,7 @@
 One function per figure (``FIGURES``): each takes the ``Case`` and returns its entries of the
 section, merged in order. pso-aco in the paper's configuration beside pyswarms' GlobalBestPSO on
 a 4x4-matrix fitness (the issue-22 target: >= 12x); pso-aco and LM at the default budget;
-``cmaes`` beside its configuration before issue 22.
+``cmaes`` beside the pycma configuration it replaced (bench_cmaes.py).
 """
 
 from __future__ import annotations
@@ -45,36 +45,12 @@ def pso_aco_budget_figure(case: Case) -> dict:
 
 
 def cmaes_figure(case: Case) -> dict:
-    """``cmaes`` (population 50, repair + penalty) beside its configuration before issue 22
-    (population 13, pycma's BoundTransform), interleaved, same seeds, 40,000 evaluations each."""
-    from calsim.optim.cmaes import CMAES
-    from calsim.optim.registry import get_method
+    """``cmaes`` (fcmaes, population 50) beside the pycma configuration it replaced and CyberAgent's
+    ``cmaes`` where installed, interleaved, same seeds, 40,000 evaluations each (bench_cmaes.py)."""
+    from .bench_cmaes import bench_cmaes
 
-    runs = min(case.runs, 6)
-    new, before = get_method("cmaes").identifier, CMAES(popsize=None, bounds="library")
-    new.solve(case.problem, rng=np.random.default_rng(0), budget=200)  # import pycma untimed
-    times: dict[str, list[float]] = {"new": [], "before": []}
-    fits: dict[str, list[float]] = {"new": [], "before": []}
-    for seed in range(runs):
-        for key, ident in (("before", before), ("new", new)):
-            start = time.perf_counter()
-            res = ident.solve(case.problem, rng=np.random.default_rng(seed))
-            times[key].append(time.perf_counter() - start)
-            fits[key].append(float(res.fun))
-    cma = {
-        "runs": runs,
-        "cmaes_median_s": float(np.median(times["new"])),
-        "cmaes_before_median_s": float(np.median(times["before"])),
-        "speedup": float(np.median(times["before"]) / np.median(times["new"])),
-        "target_s": 1.0,
-        "cmaes_mean_fitness_mm": float(np.mean(fits["new"])),
-        "cmaes_before_mean_fitness_mm": float(np.mean(fits["before"])),
-        "cmaes_fitness_range_mm": [min(fits["new"]), max(fits["new"])],
-        "cmaes_before_fitness_range_mm": [min(fits["before"]), max(fits["before"])],
-        "config": repr(new),
-        "config_before": repr(before),
-    }
-    return {"cmaes_budget_40000_median_s": cma["cmaes_median_s"], "cmaes_vs_before": cma}
+    cma = bench_cmaes(runs=min(case.runs, 6), problem=case.problem)
+    return {"cmaes_budget_40000_median_s": cma["new"]["median_s"], "cmaes_vs_today": cma}
 
 
 def lm_figure(case: Case) -> dict:
