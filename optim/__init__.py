@@ -12,8 +12,8 @@ __getattr__, __all__ = lazy_exports(
     {
         "calibrate": "calibration", "Calibration": "calibration", "prepare": "calibration",
         "Problem": "problem", "DEFAULT_BUDGET": "budget",
-        "METHODS": "registry", "DEFAULT_METHOD": "registry", "get_method": "registry",
-        "MODELS": "idmodels", "DEFAULT_MODEL": "idmodels", "get_model": "idmodels", "build_model": "idmodels",
+        "METHODS": "registry", "DEFAULT_METHOD": "defaults", "get_method": "registry",
+        "MODELS": "idmodels", "DEFAULT_MODEL": "defaults", "get_model": "idmodels", "build_model": "idmodels",
         "Result": "result", "StopReason": "result", "History": "result",
         "analyse": "identifiability", "IdentifiabilityReport": "identifiability",
         "parameter_uncertainty": "uncertainty",

@@ -48,6 +48,7 @@ import numpy as np
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
+from .defaults import POSE_CRITERIA
 from .frames import FrameModel
 
 from .identifiability import identifiable_quantities
@@ -312,6 +313,8 @@ CRITERIA: dict[str, Criterion] = {
         Criterion("i", "I-optimal: pool-average prediction variance", lambda info, n_rows, pool_mean: _i_value(info, pool_mean), _i_trials, True),
     )
 }
+# the names the command line offers without importing this module (optim/defaults.py)
+assert tuple(CRITERIA) == POSE_CRITERIA, "optim/defaults.POSE_CRITERIA must name CRITERIA's entries in order"
 
 
 def pool_jacobian(arm: Robot, q_deg: np.ndarray, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, list[str], np.ndarray]:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, replace
 
 from calsim.files.exceptions import InputError
 
-from . import operators as op
+from . import defaults, operators as op
 from .budget import DEFAULT_BUDGET, planned_iterations
 from .cmaes import CMAES
 from .global_methods import DifferentialEvolution, GeneticAlgorithm, GreyWolf, SimulatedAnnealing
@@ -84,7 +84,7 @@ _ENTRIES = [
     Method("cmaes+lm", Memetic(CMAES(), LevenbergMarquardt()), "memetic: CMA-ES, then LM polish", "memetic"),
 ]
 METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
-DEFAULT_METHOD = "pso-aco"
+DEFAULT_METHOD = defaults.DEFAULT_METHOD  # a plain value in defaults.py, so the help imports no identifier
 
 
 def get_method(name: str) -> Method:

@@ -8,7 +8,7 @@ from calsim.models.exports import lazy_exports
 __getattr__, __all__ = lazy_exports(
     __name__,
     {
-        "simulate": "campaign", "candidate_pool": "campaign",
+        "simulate": "campaign", "candidate_pool": "campaign", "DEFAULT_POOL": "defaults", "DEFAULT_MARGIN_DEG": "defaults",
         "VirtualTracker": "tracker", "TrackerPlacement": "tracker",
         "IsotropicNoise": "noise", "TrackerNoise": "noise",
         "JointEffects": "joint_effects", "Compliance": "compliance",

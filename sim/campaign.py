@@ -14,6 +14,7 @@ from calsim.models.world import World, as_world
 from .joint_effects import JointEffects
 from .noise import NoiseModel, sample_noise
 from .outliers import GrossErrors, outlier_rng
+from .defaults import DEFAULT_POOL  # noqa: F401  (candidate poses of a pose selection; a plain value there, for the help)
 from .poses import DEFAULT_MARGIN_DEG, sample_poses
 from .tracker import TrackerPlacement, VirtualTracker
 
@@ -106,7 +107,6 @@ def _measure_targets(tracker: VirtualTracker, targets_mm: np.ndarray, q_rad: np.
     return tracker.assumed_placement.to_base(local + sample_noise(tracker.noise, local, rng))
 
 
-DEFAULT_POOL = 2000  # candidate poses of a pose selection
 
 
 def candidate_pool(arm: Robot, n: int, seed: int, margin_deg: float = DEFAULT_MARGIN_DEG) -> np.ndarray:

@@ -6,9 +6,9 @@ import numpy as np
 
 from calsim.files.exceptions import InputError
 
+from .defaults import DEFAULT_MARGIN_DEG  # a plain value there, for the help
 from .tracker import VirtualTracker, check_margin, joint_margin
 
-DEFAULT_MARGIN_DEG = 5.0
 BATCH = 256  # candidates drawn per round; the accepted sequence depends only on the rng
 MAX_CANDIDATES_PER_POSE = 200
 

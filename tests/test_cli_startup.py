@@ -34,34 +34,42 @@ def test_help_imports_no_heavy_library(args):
 # engine modules the help must not load: the identification models (numba kernels), the exports
 # (MJCF / URDF writers), the world and the outlier model are imported by the commands that use them
 ENGINE = ("calsim.optim", "calsim.cli.exports", "calsim.cli.output", "calsim.models.world", "calsim.sim.outliers", "calsim.sim.campaign")
+# ... except the plain values the option defaults come from (cli/defaults.py) and the packages that hold them
+DEFAULTS_MODULES = {"calsim.optim", "calsim.optim.defaults", "calsim.optim.budget", "calsim.optim.studies", "calsim.optim.studies.folder", "calsim.sim", "calsim.sim.defaults"}
 
 
-@pytest.mark.parametrize("args", [("--help",), ("calibrate", "--help"), ("models", "--help"), ("identifiability", "--help"), ("bench", "--help")])
+@pytest.mark.parametrize("args", [("--help",), ("calibrate", "--help"), ("models", "--help"), ("identifiability", "--help"), ("bench", "--help"), ("poses-evaluate", "--help")])
 def test_help_imports_no_engine_module(args):
-    loaded = sorted(n for n in imported_names(*args) if n.startswith(ENGINE))
+    loaded = sorted(n for n in imported_names(*args) if n.startswith(ENGINE) and n not in DEFAULTS_MODULES)
     assert not loaded, f"calsim {' '.join(args)} imports {loaded}"
 
 
-def test_signature_defaults_equal_the_library_values():
-    from calsim.optim.pose_selection import CRITERIA
+def test_the_defaults_of_the_signatures_load_no_engine():
+    """What the help may load for its defaults (DEFAULTS_MODULES) stays cheap: no other calsim module, no heavy library."""
+    code = "import sys; import calsim.cli.defaults; print(' '.join(sorted(sys.modules)))"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    loaded = set(proc.stdout.split())
+    assert not set(HEAVY) & {n.split(".")[0] for n in loaded}
+    assert {n for n in loaded if n.startswith(("calsim.optim", "calsim.sim"))} <= DEFAULTS_MODULES
+
+
+def test_signature_defaults_are_the_library_values():
+    """cli/defaults.py holds no copies: every default is the library's own object."""
+    from calsim.models.error_sets import DEFAULT_ERROR_SEED
+    from calsim.optim.budget import DEFAULT_BUDGET
     from calsim.optim.idmodels import DEFAULT_MODEL
+    from calsim.optim.pose_selection import CRITERIA
     from calsim.optim.registry import DEFAULT_METHOD
     from calsim.optim.studies.results import STUDY_FILE
-    from calsim.sim.poses import DEFAULT_MARGIN_DEG
     from calsim.sim.campaign import DEFAULT_POOL
+    from calsim.sim.poses import DEFAULT_MARGIN_DEG
 
-    assert defaults.DEFAULT_METHOD == DEFAULT_METHOD
-    assert defaults.DEFAULT_MODEL == DEFAULT_MODEL
-    from calsim.optim.budget import DEFAULT_BUDGET
-
-    assert defaults.DEFAULT_BUDGET == DEFAULT_BUDGET
-    assert defaults.DEFAULT_MARGIN_DEG == DEFAULT_MARGIN_DEG
-    assert defaults.DEFAULT_POOL == DEFAULT_POOL
-    from calsim.models.error_sets import DEFAULT_ERROR_SEED
-
-    assert defaults.DEFAULT_ERROR_SEED == DEFAULT_ERROR_SEED
-    assert defaults.POSE_CRITERIA == tuple(CRITERIA)
-    assert defaults.STUDY_FILE == STUDY_FILE
+    assert defaults.DEFAULT_METHOD is DEFAULT_METHOD and defaults.DEFAULT_MODEL is DEFAULT_MODEL
+    assert defaults.DEFAULT_BUDGET is DEFAULT_BUDGET and defaults.DEFAULT_ERROR_SEED is DEFAULT_ERROR_SEED
+    assert defaults.DEFAULT_MARGIN_DEG is DEFAULT_MARGIN_DEG and defaults.DEFAULT_POOL is DEFAULT_POOL
+    assert defaults.POSE_CRITERIA == tuple(CRITERIA) and defaults.STUDY_FILE is STUDY_FILE
+    assert (DEFAULT_METHOD, DEFAULT_MODEL, DEFAULT_BUDGET, DEFAULT_MARGIN_DEG, DEFAULT_POOL, DEFAULT_ERROR_SEED) == ("pso-aco", "dh", 40_000, 5.0, 2000, 0)
 
 
 def test_interval_factor_is_the_student_t_quantile():

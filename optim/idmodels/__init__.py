@@ -15,6 +15,7 @@ from typing import Callable
 
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
+from calsim.optim import defaults
 
 from .base import ModelBase
 from .compliance import CompliantModel, assumed_masses, compliant_model
@@ -23,7 +24,7 @@ from .gravity import GravityModel, gravity_model
 from .joint_frames import JointFramesModel
 from .offsets import OffsetsModel
 
-DEFAULT_MODEL = "dh"
+DEFAULT_MODEL = defaults.DEFAULT_MODEL  # a plain value in optim/defaults.py, so the help imports no model
 COMPLIANCE = "compliance"
 GRAVITY = "gravity"
 

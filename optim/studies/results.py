@@ -31,9 +31,7 @@ from calsim.files.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_si
 from calsim.optim.studies.records import FIELDS, RunRow, cell, from_cells
 from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, LATER_AXES, check_definition
 
-STUDY_FILE = "study.json"
-RESULTS = "results.csv"
-LOCK = ".lock"
+from calsim.optim.studies.folder import LOCK, RESULTS, STUDY_FILE
 COLUMNS = (*FIELDS, "check")  # the RunRow fields, then the line's CRC-32
 assert FIELDS[1 : 1 + len(AXIS_COLUMNS)] == AXIS_COLUMNS, "RunRow must list the study axes in spec.AXES order"
 # A study that leaves the later axes at their defaults (spec.LATER_AXES) keeps the layout results.csv
