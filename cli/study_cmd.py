@@ -36,8 +36,8 @@ def _split(text: str, sep: str = ",") -> list[str]:
     return [part.strip() for part in text.split(sep)] if text.strip() else []
 
 
-def study_from_options(values: dict) -> dict:
-    """Study definition from the command-line grid options (comma-separated lists)."""
+def study_from_options(values: dict):
+    """The ``Study`` of the command-line grid options (comma-separated lists)."""
     from calsim.optim.studies.spec import build_study
 
     grid = {}
@@ -60,27 +60,28 @@ def _progress(show: bool) -> Progress:
     )
 
 
-def _print_cells(table: list[dict]) -> None:
+def _print_cells(cells) -> None:
+    """The cells of a ``StudySummary``, one line each."""
     typer.echo("held-out error, mm (median over repeats [IQR]) against the noise floor:")
-    for c in table:
-        p, q = c["params"], c["val_mean_mm"]
-        med = "-" if q["median"] is None else f"{q['median']:.4g} [{q['q25']:.3g}, {q['q75']:.3g}]"
-        floor = "-" if c["floor_mm"] is None else f"{c['floor_mm']:.3g}"
+    for c in cells:
+        p, q = dict(c.params), c.val_mean_mm
+        med = "-" if q.median is None else f"{q.median:.4g} [{q.q25:.3g}, {q.q75:.3g}]"
+        floor = "-" if c.floor_mm is None else f"{c.floor_mm:.3g}"
         extra = "" if p["compliance"] == "off" else f" compliance {p['compliance']} payload {p['payload_kg']:g} kg"
         extra += f" encoder {p['encoder_step_deg']:g} deg" if p["encoder_step_deg"] else ""
         extra += f" backlash {p['backlash_deg']:g} deg" if p["backlash_deg"] else ""
         typer.echo(f"  {p['method']:10s} noise {p['noise']!s:8s} poses {p['poses']:4d}{extra}: {med}  floor {floor}")
 
 
-def _summarise(folder: Path, study: dict, quiet: bool, ran: bool = False) -> None:
+def _summarise(folder: Path, study, quiet: bool, ran: bool = False) -> None:
     from calsim.optim.studies.spec import expand
     from calsim.optim.studies.summary import summarise_folder
 
     from .study_recording import write_recording  # rerun
 
-    _, table = summarise_folder(folder, total_runs=len(expand(study)), recorder=write_recording)
+    summary = summarise_folder(folder, total_runs=len(expand(study)), recorder=write_recording)
     if not quiet:
-        _print_cells(table)
+        _print_cells(summary.cells)
     runs = f"{folder / STUDY_FILE}, {folder / 'results.csv'}, " if ran else ""
     typer.echo(f"wrote {runs}{folder / 'summary.md'}, {folder / 'summary.rrd'}")
 
@@ -151,7 +152,7 @@ def study(
     if executor.warning:
         console.print(f"[yellow]calsim: warning: {executor.warning}[/yellow]", soft_wrap=True)
     try:
-        counts = execute_study(definition, out, executor, show_progress=not quiet and sys.stderr.isatty(), say=say)
+        outcome = execute_study(definition, out, executor, show_progress=not quiet and sys.stderr.isatty(), say=say)
     except KeyboardInterrupt:
         raise SystemExit(130) from None  # typer would turn it into a return value main() drops
     except StudyError as exc:
@@ -159,13 +160,13 @@ def study(
         raise SystemExit(1) from None  # not typer.Exit: main() runs typer with standalone_mode=False
     finally:
         executor.close()
-    if counts["failed"]:
-        console.print(f"[yellow]calsim: warning: {counts['failed']} run(s) failed; see the error column of {out / 'results.csv'}[/yellow]", soft_wrap=True)
+    if outcome.failed:
+        console.print(f"[yellow]calsim: warning: {outcome.failed} run(s) failed; see the error column of {out / 'results.csv'}[/yellow]", soft_wrap=True)
     _summarise(out, definition, quiet, ran=True)
 
 
-def execute_study(study: dict, folder: Path, executor, *, show_progress: bool = False, say=None) -> dict:
-    """``run_study`` with a progress bar on the terminal."""
+def execute_study(study, folder: Path, executor, *, show_progress: bool = False, say=None):
+    """``run_study`` with a progress bar on the terminal; its ``StudyOutcome``."""
     from calsim.optim.studies.study import run_study
 
     with _progress(show_progress) as bar:
@@ -180,5 +181,5 @@ def execute_study(study: dict, folder: Path, executor, *, show_progress: bool = 
 
         return run_study(
             study, folder, executor, say=say, on_start=on_start,
-            on_row=lambda row, counts: bar.update(task, advance=1, failed=counts["failed"]), on_interrupt=on_interrupt,
+            on_row=lambda row, outcome: bar.update(task, advance=1, failed=outcome.failed), on_interrupt=on_interrupt,
         )

@@ -60,8 +60,8 @@ def _series(curves: dict) -> tuple[list[tuple], list[rrb.TimeSeriesView]]:
             for method, points in methods.items():
                 xs = [to_x(x) for x, _ in points]
                 for leaf, stat in SERIES:
-                    out.append((entity(scen, group, method, leaf), timeline, xs, [c["val_mean_mm"][stat] for _, c in points], f"{method} {LEGEND[stat]}"))
-                floors.update({to_x(x): c["floor_mm"] for x, c in points})
+                    out.append((entity(scen, group, method, leaf), timeline, xs, [getattr(c.val_mean_mm, stat) for _, c in points], f"{method} {LEGEND[stat]}"))
+                floors.update({to_x(x): c.floor_mm for x, c in points})
             xs = sorted(floors)
             out.append((entity(scen, group, FLOOR, "mean_mm"), timeline, xs, [floors[x] for x in xs], "noise floor"))
             title = f"held-out error vs {'pose count' if kind == 'vs_poses' else 'noise (nm)'}, {group.replace('_', ' ')}"
@@ -79,12 +79,12 @@ def _style(name: str) -> rr.SeriesLines:
     return rr.SeriesLines(names=name, colors=[method_color(method)], widths=WIDTH[stat])
 
 
-def write_recording(path: Path, study: dict, curves: dict) -> None:
-    """Write the curves of a summarised study (``optim.studies.summary.curves``) to ``path``."""
+def write_recording(path: Path, study, curves: dict) -> None:
+    """Write the curves of a summarised study (a ``Study``, ``optim.studies.summary.curves``) to ``path``."""
     path = Path(path)
     series, views = _series(curves)
     # the same study summarised twice gives the same recording id
-    recording_id = hashlib.sha256(json.dumps(study, sort_keys=True).encode()).hexdigest()[:32]
+    recording_id = hashlib.sha256(json.dumps(study.to_json(), sort_keys=True).encode()).hexdigest()[:32]
     stream = rr.RecordingStream(APP_ID, recording_id=recording_id)
     memory = stream.memory_recording()
     if views:

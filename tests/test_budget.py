@@ -159,18 +159,18 @@ def test_calibrate_takes_a_budget_and_the_papers_reading(cli, tmp_path):
 
 def test_a_study_carries_its_budget_and_an_old_study_runs_as_it_was_written():
     from calsim.optim.studies.runner import run_one
-    from calsim.optim.studies.spec import build_study, expand
+    from calsim.optim.studies.spec import build_study, check_definition, expand
 
-    assert build_study({"poses": [10]}, {})["budget"] == 40_000
-    assert build_study({"poses": [10]}, {"budget": "paper"})["budget"] is None
+    assert build_study({"poses": [10]}, {}).budget == 40_000
+    assert build_study({"poses": [10]}, {"budget": "paper"}).budget is None
     for bad in (0, -5, "x", 2.5, True):
         with pytest.raises(InputError):
             build_study({"poses": [10]}, {"budget": bad})
     study = build_study({"poses": [10], "methods": ["pso"]}, {"repeats": 1, "budget": "700"})
     (run,) = expand(study)
     assert run.budget == 700 and run_one(run).nfev == 700
-    old = {k: v for k, v in study.items() if k != "budget"}  # a study.json from before budgets
-    (run,) = expand(old)
+    old = {k: v for k, v in study.to_json().items() if k != "budget"}  # a study.json from before budgets
+    (run,) = expand(check_definition(old, "study.json"))
     assert run.budget is None
 
 

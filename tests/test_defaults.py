@@ -23,4 +23,4 @@ def test_run_calibrate_and_studies_share_the_default_method_and_noise(cli, tmp_p
     doc = json.loads((tmp_path / "r" / "result.json").read_text())
     assert doc["method"] == DEFAULT_METHOD and doc["noise"]["model"] == "tracker"
     study = build_study({}, {})
-    assert study["grid"]["methods"] == [DEFAULT_METHOD] and study["grid"]["noise"] == ["tracker"]
+    assert study.values("methods") == (DEFAULT_METHOD,) and study.values("noise") == ("tracker",)

@@ -254,13 +254,13 @@ def test_a_failing_run_is_recorded_and_the_summary_counts_it(tmp_path):
     bad = dataclasses.replace(bad, params=tuple((k, "no-such-method" if k == "method" else v) for k, v in bad.params))
     row = run_one(bad)
     assert row.status is StopReason.FAILED and "no-such-method" in row.error and row.val_mean_mm is None
-    (tmp_path / "study.json").write_text(json.dumps(study))
+    (tmp_path / "study.json").write_text(json.dumps(study.to_json()))
     with ResultsFile(tmp_path) as results:
         results.recover()
         results.append(run_one(good))
         results.append(dataclasses.replace(row, method=good.param("method")))  # as if the registered method had failed
-    _, table = summarise_folder(tmp_path, total_runs=2)
-    assert table[0]["runs"] == 2 and table[0]["failed"] == 1
+    summary = summarise_folder(tmp_path, total_runs=2)
+    assert summary.cells[0].runs == 2 and summary.cells[0].failed == 1
     assert "2 of 2 runs finished, 1 failed" in (tmp_path / "summary.md").read_text()
 
 

@@ -31,13 +31,13 @@ def test_study_file_gives_the_canonical_grid(tmp_path):
     path = tmp_path / "study.toml"
     path.write_text(FULL)
     study = load_study_file(path)
-    grid = study["grid"]
-    assert grid["tool_offsets_mm"] == ["robot", "30.0,20.0,100.0"]
-    assert grid["errors"] == ["table2", "random:1:0.1:0.001", "random:2:0.1:0.001"]
-    assert grid["noise"] == [0.0, 0.01, "tracker"]
-    assert grid["compliance"] == ["off", "kr10", "soft"]
-    assert study["compliance_models"]["soft"]["stiffness_nm_per_rad"][0] == 1e5
-    assert (study["seed"], study["repeats"], study["validation_poses"]) == (7, 2, 50)
+    assert study.values("tool_offsets_mm") == ("robot", "30.0,20.0,100.0")
+    assert study.values("errors") == ("table2", "random:1:0.1:0.001", "random:2:0.1:0.001")
+    assert study.values("noise") == (0.0, 0.01, "tracker")
+    assert study.values("compliance") == ("off", "kr10", "soft")
+    assert study.compliance_model("soft").stiffness_nm_per_rad[0] == 1e5 and study.compliance_model("soft").payload_kg == 0.0
+    assert (study.seed, study.repeats, study.validation_poses) == (7, 2, 50)
+    assert study.to_json()["compliance_models"]["soft"]["stiffness_nm_per_rad"][0] == 1e5  # study.json's form
     runs = expand(study)
     # repeats x tools x errors x noise x poses x methods x (compliance, payload) x encoder; with
     # compliance off the payload does nothing and is one cell: 1 + 2 + 2 combinations

@@ -86,8 +86,8 @@ def test_study_with_a_urdf_robot_records_the_chain_in_study_json():
 
     values = {"robots": robot_ref(str(TIAGO), TIP), "errors": "realistic", "methods": "lm", "poses": "20", "noise": "0.01", "runs": 1}
     study = study_from_options(values)
-    assert study["grid"]["robots"] == [f"{TIAGO}#tip={TIP}"]
-    assert load_robot(study["grid"]["robots"][0]).joint_names[0] == "torso_lift_joint"
+    assert study.values("robots") == (f"{TIAGO}#tip={TIP}",)
+    assert load_robot(study.values("robots")[0]).joint_names[0] == "torso_lift_joint"
 
 
 def _bad_urdf(tmp_path, body: str) -> Path:

@@ -23,7 +23,7 @@ DATA = Path(__file__).resolve().parent / "data"
 
 def test_realistic_error_set_has_a_canonical_seeded_form():
     study = build_study({"errors": ["realistic", "realistic:7", {"set": "realistic", "seeds": [1, 2]}, "table2"]}, {})
-    assert study["grid"]["errors"] == ["realistic:0", "realistic:7", "realistic:1", "realistic:2", "table2"]
+    assert study.values("errors") == ("realistic:0", "realistic:7", "realistic:1", "realistic:2", "table2")
     world = world_of("realistic:7", load_robot("kr10-paper"))
     want = es.make_world("realistic", load_robot("kr10-paper"), seed=7)  # the world of `calsim simulate --errors realistic --seed 7`
     assert not world.is_dh_only

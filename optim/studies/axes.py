@@ -143,7 +143,7 @@ def canonical_model(value) -> str:
 
 
 def canonical_compliance(value, custom: dict) -> str:
-    """'off', a preset name, or a custom table {name, stiffness_nm_per_rad, link_mass_kg[, payload_com_mm]}."""
+    """'off', a preset name, or a custom table {name, stiffness_nm_per_rad, link_mass_kg[, payload_com_mm]} (added to ``custom``, name -> Compliance)."""
     if isinstance(value, dict):
         unknown = set(value) - {"name", "stiffness_nm_per_rad", "link_mass_kg", "payload_com_mm"}
         if unknown:
@@ -155,16 +155,10 @@ def canonical_compliance(value, custom: dict) -> str:
         if not all(isinstance(v, list) for v in lists.values()) or not lists["stiffness_nm_per_rad"]:
             raise InputError(f"compliance {name!r}: needs lists stiffness_nm_per_rad and link_mass_kg, one number per joint")
         numbers = {key: tuple(_number(v, f"compliance {name!r}: {key}") for v in vals) for key, vals in lists.items()}
-        model = Compliance(name, numbers["stiffness_nm_per_rad"], numbers["link_mass_kg"], 0.0, numbers["payload_com_mm"])
-        custom[name] = model.describe()
+        custom[name] = Compliance(name, numbers["stiffness_nm_per_rad"], numbers["link_mass_kg"], 0.0, numbers["payload_com_mm"])  # payload: its own axis
         return name
     name = str(value).strip()
     if name != "off" and name not in PRESETS and name not in custom:
         raise InputError(f"unknown compliance {name!r}; choose from off, {', '.join(PRESETS)} or give a table")
     return name
 
-
-def compliance_model(name: str, custom: dict) -> dict | None:
-    if name == "off":
-        return None
-    return custom[name] if name in custom else PRESETS[name].describe()

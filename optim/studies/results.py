@@ -29,9 +29,10 @@ from calsim.files.exceptions import InputError
 from calsim.files.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_size
 
 from calsim.optim.studies.records import FIELDS, RunRow, cell, from_cells
+from calsim.optim.studies.definition import Study
+from calsim.optim.studies.folder import LOCK, RESULTS, STUDY_FILE
 from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, LATER_AXES, check_definition
 
-from calsim.optim.studies.folder import LOCK, RESULTS, STUDY_FILE
 COLUMNS = (*FIELDS, "check")  # the RunRow fields, then the line's CRC-32
 assert FIELDS[1 : 1 + len(AXIS_COLUMNS)] == AXIS_COLUMNS, "RunRow must list the study axes in spec.AXES order"
 # A study that leaves the later axes at their defaults (spec.LATER_AXES) keeps the layout results.csv
@@ -43,9 +44,9 @@ LATER_COLUMNS = ("misfit_sigma_ratio", "misfit_p_value")
 LAYOUTS = (COLUMNS, COLUMNS_BEFORE_LATER_AXES, *(tuple(c for c in cols if c not in LATER_COLUMNS) for cols in (COLUMNS, COLUMNS_BEFORE_LATER_AXES)))
 
 
-def columns_for(study: dict) -> tuple[str, ...]:
+def columns_for(study: Study) -> tuple[str, ...]:
     """The results.csv layout of a study definition."""
-    return COLUMNS if any(key in study["grid"] for key in LATER_AXES) else COLUMNS_BEFORE_LATER_AXES
+    return COLUMNS if any(key in study.written_axes for key in LATER_AXES) else COLUMNS_BEFORE_LATER_AXES
 
 
 def _csv_line(values) -> str:
@@ -256,23 +257,28 @@ def read_results(folder: Path, run_ids: set[str] | None = None) -> list[RunRow]:
     return out
 
 
-def study_differences(stored: dict, wanted: dict) -> list[str]:
-    """Names of the settings and axes in which two study definitions differ."""
-    keys = sorted((set(stored) | set(wanted)) - {"grid"})
-    out = [k for k in keys if stored.get(k) != wanted.get(k)]
-    sg, wg = stored.get("grid", {}), wanted.get("grid", {})
-    out += [k for k in AXIS_KEYS if sg.get(k) != wg.get(k)]
-    return out
+def _settings(study: Study) -> dict:
+    """The settings of a study by their study.json names (a study.json without "budget" runs with None: the same)."""
+    return {
+        "budget": study.budget, "compliance_models": {m.name: m for m in study.compliance_models}, "margin_deg": study.margin_deg,
+        "repeats": study.repeats, "seed": study.seed, "validation_poses": study.validation_poses,
+    }
 
 
-def read_study_json(folder: Path) -> dict:
+def study_differences(stored: Study, wanted: Study) -> list[str]:
+    """Names of the settings (alphabetical) and axes (spec.AXES order) in which two study definitions differ."""
+    a, b = _settings(stored), _settings(wanted)
+    return [k for k in a if a[k] != b[k]] + [k for k in AXIS_KEYS if stored.values(k) != wanted.values(k)]
+
+
+def read_study_json(folder: Path) -> Study:
     """DIR/study.json, read bounded and checked as the command line checks a study (spec.check_definition)."""
     path = Path(folder) / STUDY_FILE
     doc = documents.read_json_file(path, f"{folder}: no {STUDY_FILE}; is this a study folder?")
     return check_definition(doc, path)
 
 
-def check_folder(folder: Path, study: dict) -> bool:
+def check_folder(folder: Path, study: Study) -> bool:
     """True if ``folder`` already holds this study (a resume), False if it is new or empty.
 
     Raises InputError if it holds a different study, or anything that is not a study.

@@ -31,7 +31,6 @@ from calsim.optim.registry import get_method
 from calsim.optim.result import StopReason
 from calsim.optim.robust import inliers
 from calsim.optim.uncertainty import parameter_uncertainty
-from calsim.sim.compliance import Compliance
 from calsim.sim.joint_effects import JointEffects
 from calsim.sim.noise import IsotropicNoise, TrackerNoise
 from calsim.sim.campaign import simulate
@@ -45,15 +44,7 @@ ERROR_TEXT_LIMIT = 300  # characters of an exception message kept in the results
 
 def effects_of(run: Run) -> JointEffects:
     model = run.compliance_model
-    compliance = None
-    if model is not None:
-        compliance = Compliance(
-            model["name"],
-            tuple(model["stiffness_nm_per_rad"]),
-            tuple(model["link_mass_kg"]),
-            float(run.param("payload_kg")),
-            tuple(model["payload_com_mm"]),
-        )
+    compliance = None if model is None else model.with_payload(float(run.param("payload_kg")))
     return JointEffects(float(run.param("encoder_step_deg")), float(run.param("backlash_deg")), compliance)
 
 

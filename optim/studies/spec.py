@@ -27,7 +27,7 @@ import hashlib
 import itertools
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,44 +38,19 @@ from calsim.files.exceptions import InputError
 from calsim.files.limits import MAX_POSES, MAX_RUNS, POSES_WHY, check_seed
 from calsim.models.robot import Robot, load_robot
 from calsim.models.world import World
-from calsim.optim.budget import DEFAULT_BUDGET, check_budget_limit
+from calsim.optim.budget import check_budget_limit
+from calsim.optim.defaults import DEFAULT_MODEL
 from calsim.optim.identifiability import analyse_model, analyse_robot, structural_configurations
-from calsim.optim.idmodels import DEFAULT_MODEL, get_model
-from calsim.optim.registry import DEFAULT_METHOD
+from calsim.optim.idmodels import get_model
+from calsim.sim.compliance import Compliance
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 from calsim.sim.tracker import check_margin
 
 from .axes import (  # canonical_tool is part of this module's interface too (tests)
-    _non_negative, canonical_tool, canonical_errors, canonical_noise, canonical_poses, canonical_method, canonical_model, canonical_compliance, compliance_model,
+    _non_negative, canonical_tool, canonical_errors, canonical_noise, canonical_poses, canonical_method, canonical_model, canonical_compliance,
 )
-
-FORMAT = 1  # version of study.json
-# (key in the file's [grid] table, column in results.csv, default values)
-AXES = (
-    ("robots", "robot", ["kr10-paper"]),
-    ("tool_offsets_mm", "tool_offset_mm", ["robot"]),
-    ("errors", "errors", ["table2"]),
-    ("noise", "noise", ["tracker"]),  # the measuring commands' default too (cli/options.noise_model)
-    ("poses", "poses", [20]),
-    ("methods", "method", [DEFAULT_METHOD]),  # one default method across commands
-    ("models", "model", [DEFAULT_MODEL]),  # identification models (docs/models.md)
-    ("compliance", "compliance", ["off"]),
-    ("payload_kg", "payload_kg", [10.0]),
-    ("encoder_step_deg", "encoder_step_deg", [0.0]),
-    ("backlash_deg", "backlash_deg", [0.0]),
-)
-AXIS_KEYS = tuple(a[0] for a in AXES)
-AXIS_COLUMNS = tuple(a[1] for a in AXES)
-AXIS_DEFAULTS = {key: default for key, _, default in AXES}
-# Axes added after study files existed: study.json leaves them out at their default and run ids
-# and seeds ignore them there, so a study written before they existed is byte for byte the same
-# study, with the same runs and seeds (and results.csv keeps its older layout, results.py).
-LATER_AXES = {"models": ("model", DEFAULT_MODEL)}
-SETTINGS = {"seed": 0, "repeats": 3, "validation_poses": 200, "margin_deg": 5.0, "budget": DEFAULT_BUDGET}
-# "budget": fitness evaluations per run of a global method (optim/budget.py); null ("paper") runs
-# the configured iterations. A study.json without it was written before budgets existed and
-# resumes with the configured iterations, as it was run.
+from .definition import AXES, AXIS_COLUMNS, AXIS_DEFAULTS, AXIS_KEYS, FORMAT, LATER_AXES, SETTINGS, Study  # noqa: F401  (this module's interface too)
 
 
 @dataclass(frozen=True)
@@ -89,7 +64,7 @@ class Run:
     method_seed: int  # the identifier's rng
     validation_poses: int
     margin_deg: float
-    compliance_model: dict | None  # Compliance.describe() without the payload, or None for "off"
+    compliance_model: Compliance | None  # the cell's compliance (its payload is the payload_kg axis), or None for "off"
     budget: int | None = None  # fitness evaluations of a global method; None: its configured iterations
 
     def param(self, column: str):
@@ -125,11 +100,6 @@ def _hashed(params: dict) -> list:
     return [[c, params[c]] for c in AXIS_COLUMNS if not (c in later and params[c] == later[c])]
 
 
-def grid_values(study: dict, key: str) -> list:
-    """The values of one axis of a study definition (a later axis left out: its default)."""
-    return study["grid"].get(key, AXIS_DEFAULTS[key])
-
-
 # ---- the study ------------------------------------------------------------------------------
 
 
@@ -160,8 +130,8 @@ def _canonical_axis(key: str, values, custom: dict) -> list:
     return out
 
 
-def build_study(grid: dict, settings: dict, source: str = "options") -> dict:
-    """Canonical study definition (the content of study.json) from raw axis values and settings.
+def build_study(grid: dict, settings: dict, source: str = "options") -> Study:
+    """The canonical study (``Study.to_json()`` is study.json) from raw axis values and settings.
 
     Raises InputError, before any run, on an unknown key, method, robot or error set, an empty
     axis, a negative noise, mass, step or count, or a pose count too small to identify anything.
@@ -192,20 +162,21 @@ def build_study(grid: dict, settings: dict, source: str = "options") -> dict:
         )
     merged["margin_deg"] = _non_negative(merged["margin_deg"], "margin_deg")
     merged["budget"] = _budget_setting(merged["budget"], source)
-    for key, (_, default) in LATER_AXES.items():
-        if axes[key] == [default]:
-            del axes[key]  # left out at its default: the study.json of a study that never varied it
-    study = {"format": FORMAT, **merged, "grid": axes, "compliance_models": custom}
+    study = Study(
+        axes=tuple((key, tuple(values)) for key, values in axes.items()), seed=merged["seed"], repeats=merged["repeats"],
+        validation_poses=merged["validation_poses"], margin_deg=merged["margin_deg"], budget=merged["budget"],
+        compliance_models=tuple(custom.values()),
+    )
     _check_combinations(study)
     return study
 
 
-def check_definition(doc, source) -> dict:
-    """A stored definition (study.json) checked as the command line checks one; InputError if it is not.
+def check_definition(doc, source) -> Study:
+    """The study of a stored definition (study.json), checked as the command line checks one; InputError if it is not.
 
     It must be exactly what ``build_study`` makes of its own settings and grid (a hand edit that
     changes a type, drops a key or steps outside a limit is refused), so a resumed study and
-    ``--summary`` never trust more than a new study would.
+    ``--summary`` never trust more than a new study would. Returns ``Study.from_json(doc)``.
     """
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise InputError(f"{source}: not a study definition of this calsim version")
@@ -224,12 +195,13 @@ def check_definition(doc, source) -> dict:
         raise InputError(text if text.startswith(str(source)) else f"{source}: {text}") from None
     except (TypeError, ValueError, KeyError, AttributeError, OverflowError) as exc:
         raise InputError(f"{source}: not a valid study definition ({type(exc).__name__}: {exc})") from None
-    if "budget" not in doc:
-        del rebuilt["budget"]  # written before budgets existed: resumed with the configured iterations
-    if rebuilt != doc:
-        changed = sorted(k for k in set(rebuilt) | set(doc) if rebuilt.get(k) != doc.get(k))
+    if "budget" not in doc:  # written before budgets existed: resumed with the configured iterations
+        rebuilt = replace(rebuilt, budget=None, budget_written=False)
+    written = rebuilt.to_json()
+    if written != doc:
+        changed = sorted(k for k in set(written) | set(doc) if written.get(k) != doc.get(k))
         raise InputError(f"{source}: is not what calsim writes for its own settings (it differs in {', '.join(changed)}); was it edited by hand?")
-    return doc
+    return Study.from_json(doc)  # the document's own values (equal to the rebuilt ones)
 
 
 def _budget_setting(value, source: str) -> int | None:
@@ -246,25 +218,24 @@ def _budget_setting(value, source: str) -> int | None:
     return budget
 
 
-def _check_combinations(study: dict) -> None:
+def _check_combinations(study: Study) -> None:
     """Checks that need two axes at once: joint counts, and enough poses for the identifiable rank."""
-    grid = study["grid"]
-    models = {name: compliance_model(name, study["compliance_models"]) for name in grid["compliance"]}
-    for robot_name, tool in itertools.product(grid["robots"], grid["tool_offsets_mm"]):
+    models = {name: study.compliance_model(name) for name in study.values("compliance")}
+    for robot_name, tool in itertools.product(study.values("robots"), study.values("tool_offsets_mm")):
         robot = robot_for(robot_name, tool)
-        for errors in grid["errors"]:
+        for errors in study.values("errors"):
             world_of(errors, robot)
         for name, model in models.items():
-            if model is not None and len(model["stiffness_nm_per_rad"]) != robot.n_joints:
-                raise InputError(f"compliance {name!r} describes {len(model['stiffness_nm_per_rad'])} joints, robot {robot.name} has {robot.n_joints}")
-        check_margin(robot, math.radians(study["margin_deg"]))
+            if model is not None and model.n_joints != robot.n_joints:
+                raise InputError(f"compliance {name!r} describes {model.n_joints} joints, robot {robot.name} has {robot.n_joints}")
+        check_margin(robot, math.radians(study.margin_deg))
         q = structural_configurations(robot)
-        for model_name in grid_values(study, "models"):
+        for model_name in study.values("models"):
             if model_name == DEFAULT_MODEL:
                 rank = analyse_robot(robot, q).rank
             else:  # builds the model: a Hayati model on an arm without parallel axes, masses missing, ...
                 rank = analyse_model(get_model(model_name).build(robot), q).rank
-            too_few = [n for n in grid["poses"] if 3 * n <= rank]
+            too_few = [n for n in study.values("poses") if 3 * n <= rank]
             if too_few:
                 raise InputError(
                     f"pose count {too_few[0]} gives {3 * too_few[0]} equations for the {rank} parameters robot {robot.name} "
@@ -313,7 +284,7 @@ def noise_model(noise) -> NoiseModel:
     return sim_noise_model("tracker") if noise == "tracker" else sim_noise_model("isotropic", float(noise))
 
 
-def load_study_file(path: Path) -> dict:
+def load_study_file(path: Path) -> Study:
     """Study definition from a TOML file: top-level settings and a [grid] table of axes."""
     path = Path(path)
     doc = read_toml_file(path, f"no such study file: {path}", "study file")
@@ -323,7 +294,7 @@ def load_study_file(path: Path) -> dict:
     return build_study(grid, doc, source=str(path))
 
 
-def expand(study: dict) -> list[Run]:
+def expand(study: Study) -> list[Run]:
     """Every run of the study, repeat outermost (so a partial study covers every cell early).
 
     A payload only loads a compliant arm: with compliance off the payload axis collapses to one
@@ -331,8 +302,8 @@ def expand(study: dict) -> list[Run]:
     """
     runs = []
     seen = set()
-    for repeat in range(study["repeats"]):
-        for values in itertools.product(*(grid_values(study, key) for key in AXIS_KEYS)):
+    for repeat in range(study.repeats):
+        for values in itertools.product(*(study.values(key) for key in AXIS_KEYS)):
             params = dict(zip(AXIS_COLUMNS, values))
             if params["compliance"] == "off":
                 params["payload_kg"] = 0.0
@@ -340,7 +311,7 @@ def expand(study: dict) -> list[Run]:
             if key in seen:
                 continue
             seen.add(key)
-            data_seed, method_seed = seeds(params, repeat, study["seed"])
+            data_seed, method_seed = seeds(params, repeat, study.seed)
             runs.append(
                 Run(
                     params=tuple(params.items()),
@@ -348,10 +319,10 @@ def expand(study: dict) -> list[Run]:
                     run_id=run_id(params, repeat),
                     data_seed=data_seed,
                     method_seed=method_seed,
-                    validation_poses=study["validation_poses"],
-                    margin_deg=study["margin_deg"],
-                    compliance_model=compliance_model(params["compliance"], study["compliance_models"]),
-                    budget=study.get("budget"),  # absent: a study from before budgets, run as it was
+                    validation_poses=study.validation_poses,
+                    margin_deg=study.margin_deg,
+                    compliance_model=study.compliance_model(params["compliance"]),
+                    budget=study.budget,  # None for a study.json from before budgets too: run as it was
                 )
             )
     return runs

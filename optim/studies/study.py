@@ -10,14 +10,17 @@ from __future__ import annotations
 import json
 import os
 import signal
+from dataclasses import replace
 from pathlib import Path
 from typing import Callable
 
 from calsim.files import outputs
 
 from .execution import FAULT_ENV, PoolExecutor, default_workers
-from .records import RunRow
-from .results import STUDY_FILE, ResultsFile, check_folder, columns_for
+from .definition import Study
+from .folder import STUDY_FILE
+from .records import RunRow, StudyOutcome
+from .results import ResultsFile, check_folder, columns_for
 from .spec import expand
 
 
@@ -52,20 +55,20 @@ def _fault_hook():
 
 
 def run_study(
-    study: dict,
+    study: Study,
     folder: Path,
     executor=None,
     *,
     say: Callable[[str], None] | None = None,
     on_start: Callable[[int, int], None] | None = None,
-    on_row: Callable[[RunRow, dict], None] | None = None,
+    on_row: Callable[[RunRow, StudyOutcome], None] | None = None,
     on_interrupt: Callable[[int, int, Path], None] | None = None,
-) -> dict:
-    """Run every unfinished run of ``study`` into ``folder`` (created if new). Returns counts.
+) -> StudyOutcome:
+    """Run every unfinished run of ``study`` into ``folder`` (created if new). Returns what it did.
 
     ``executor``: a PoolExecutor or DaskExecutor (default: a local pool, one worker per core).
     ``say(text)``: status lines; ``on_start(total, finished)`` once before the runs;
-    ``on_row(row, counts)`` after each finished run is written; ``on_interrupt(done, total,
+    ``on_row(row, outcome)`` after each finished run is written (the outcome so far); ``on_interrupt(done, total,
     results_path)`` on Ctrl-C, before the KeyboardInterrupt propagates.
     """
     say = say or (lambda text: None)
@@ -75,7 +78,7 @@ def run_study(
     resumed = check_folder(folder, study)
     outputs.make_folder(folder, "study folder")
     if not resumed:
-        outputs.write_files({folder / STUDY_FILE: json.dumps(study, indent=2) + "\n"})
+        outputs.write_files({folder / STUDY_FILE: json.dumps(study.to_json(), indent=2) + "\n"})
     hook = _fault_hook()
     with ResultsFile(folder, columns_for(study)) as results:
         done, dropped = results.recover()
@@ -89,23 +92,23 @@ def run_study(
         if foreign:
             say(f"ignored {foreign} row(s) of {results.path.name} that are no run of this study (run ids not in the grid)")
         say(f"{len(runs)} runs: {finished} already done, {len(pending)} to run on {executor.describe()}")
-        counts = {"runs": len(runs), "skipped": finished, "ran": 0, "failed": 0}
+        outcome = StudyOutcome(runs=len(runs), skipped=finished)
         if on_start is not None:
             on_start(len(runs), finished)
 
         def written(row: RunRow) -> None:
-            if hook is not None and hook(results, row, counts["ran"]):
+            nonlocal outcome
+            if hook is not None and hook(results, row, outcome.ran):
                 return
             results.append(row)
-            counts["ran"] += 1
-            counts["failed"] += row.failed
+            outcome = replace(outcome, ran=outcome.ran + 1, failed=outcome.failed + row.failed)
             if on_row is not None:
-                on_row(row, counts)
+                on_row(row, outcome)
 
         try:
             executor.run(pending, written)
         except KeyboardInterrupt:
             if on_interrupt is not None:
-                on_interrupt(finished + counts["ran"], len(runs), results.path)
+                on_interrupt(finished + outcome.ran, len(runs), results.path)
             raise
-    return counts
+    return outcome

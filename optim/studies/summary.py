@@ -8,7 +8,8 @@ equivalent noise sigma, on the poses of its first FLOOR_REPEATS runs (median), w
 For kr10-paper at the flange centre it reproduces docs/design.md's measured 0.012 mm (N = 20,
 sigma = 0.01 mm); the tests check it against repeated runs on another robot and tool offset.
 
-Writes DIR/summary.md and DIR/summary.json; the Rerun recording is ``study_recording``.
+Writes DIR/summary.md and DIR/summary.json (``StudySummary.to_json()``, records.py); the Rerun
+recording is ``study_recording``.
 """
 
 from __future__ import annotations
@@ -20,15 +21,16 @@ import numpy as np
 
 from calsim.files import outputs
 
+from calsim.optim.studies.definition import Study
+from calsim.optim.studies.folder import SUMMARY_JSON, SUMMARY_MD, SUMMARY_RRD
 from calsim.optim.studies.results import read_results, read_study_json
-from calsim.optim.studies.records import RunRow
+from calsim.optim.studies.records import STATS, CellSummary, EffectComparison, Quartiles, RunRow, StudySummary
 from calsim.optim.studies.runner import predicted_floor_mm
-from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, Run, expand, grid_values
+from calsim.optim.studies.spec import AXIS_COLUMNS, AXIS_KEYS, Run, expand
 
 FLOOR_REPEATS = 3  # runs of a cell whose poses the predicted floor is computed on
 CORE = ("method", "noise", "poses")  # the axes the curves run along or split by
 SCENARIO_AXES = tuple(c for c in AXIS_COLUMNS if c not in CORE)
-STATS = ("val_mean_mm", "val_max_mm", "fitness_mm", "param_rms_position_mm", "mismatch_mm", "noise_sigma_mm", "wall_s", "nfev")
 NO_EFFECTS = {"compliance": "off", "payload_kg": 0.0, "encoder_step_deg": 0.0, "backlash_deg": 0.0}
 
 
@@ -39,21 +41,21 @@ def noise_floor_mm(runs: list[Run], sigma_mm: float) -> float | None:
     return float(np.median(floors)) if floors else None
 
 
-def _quartiles(values) -> dict:
+def _quartiles(values) -> Quartiles:
     v = np.asarray([x for x in values if x is not None], float)
     if v.size == 0:
-        return {"median": None, "q25": None, "q75": None}
+        return Quartiles()
     q25, med, q75 = np.percentile(v, [25, 50, 75])
-    return {"median": float(med), "q25": float(q25), "q75": float(q75)}
+    return Quartiles(median=float(med), q25=float(q25), q75=float(q75))
 
 
 def has_effects(params: dict) -> bool:
     return any(params[k] != v for k, v in NO_EFFECTS.items())
 
 
-def cells(study: dict, rows: list[RunRow]) -> list[dict]:
+def cells(study: Study, rows: list[RunRow]) -> list[CellSummary]:
     """Per cell, in grid order: its axis values, run counts and quartiles of every statistic."""
-    order = {col: {v: i for i, v in enumerate(grid_values(study, key))} for key, col in zip(AXIS_KEYS, AXIS_COLUMNS)}
+    order = {col: {v: i for i, v in enumerate(study.values(key))} for key, col in zip(AXIS_KEYS, AXIS_COLUMNS)}
     order["payload_kg"].setdefault(0.0, -1)  # cells with compliance off carry payload 0 (spec.expand)
     groups: dict[tuple, list[dict]] = {}
     for row in rows:
@@ -65,24 +67,23 @@ def cells(study: dict, rows: list[RunRow]) -> list[dict]:
     for key in sorted(groups, key=lambda k: tuple(order[c][v] for v, c in zip(k, AXIS_COLUMNS))):
         runs = groups[key]
         ok = [r for r in runs if not r.failed]
-        cell = {"params": dict(zip(AXIS_COLUMNS, key)), "runs": len(runs), "failed": len(runs) - len(ok)}
-        cell.update({stat: _quartiles(getattr(r, stat) for r in ok) for stat in STATS})
-        sigma = cell["noise_sigma_mm"]["median"]
+        stats = {stat: _quartiles(getattr(r, stat) for r in ok) for stat in STATS}
+        sigma = stats["noise_sigma_mm"].median
         planned = sorted((by_id[r.run_id] for r in ok if r.run_id in by_id), key=lambda run: run.repeat)
-        cell["floor_mm"] = None if sigma is None else noise_floor_mm(planned, sigma)
-        out.append(cell)
+        floor = None if sigma is None else noise_floor_mm(planned, sigma)
+        out.append(CellSummary(tuple(zip(AXIS_COLUMNS, key)), len(runs), len(runs) - len(ok), **stats, floor_mm=floor))
     return out
 
 
-def varying_scenario_axes(study: dict) -> list[str]:
-    return [col for key, col in zip(AXIS_KEYS, AXIS_COLUMNS) if col in SCENARIO_AXES and len(grid_values(study, key)) > 1]
+def varying_scenario_axes(study: Study) -> list[str]:
+    return [col for key, col in zip(AXIS_KEYS, AXIS_COLUMNS) if col in SCENARIO_AXES and study.varies(key)]
 
 
 def scenario_of(params: dict, varying: list[str]) -> tuple:
     return tuple((c, params[c]) for c in varying)
 
 
-def curves(study: dict, table: list[dict]) -> dict:
+def curves(study: Study, table: list[CellSummary]) -> dict:
     """{"vs_noise": {(scenario, poses): {method: [(sigma, cell)]}}, "vs_poses": {(scenario, noise): {method: [(N, cell)]}}}.
 
     Tracker-noise cells have no sigma on the noise axis and appear only in the cell table.
@@ -91,7 +92,7 @@ def curves(study: dict, table: list[dict]) -> dict:
     vs_noise: dict = {}
     vs_poses: dict = {}
     for cell in table:
-        p = cell["params"]
+        p = dict(cell.params)
         scen = scenario_of(p, varying)
         if p["noise"] != "tracker":
             vs_noise.setdefault((scen, p["poses"]), {}).setdefault(p["method"], []).append((p["noise"], cell))
@@ -103,27 +104,27 @@ def curves(study: dict, table: list[dict]) -> dict:
     return {"vs_noise": vs_noise, "vs_poses": vs_poses}
 
 
-def effect_comparisons(table: list[dict]) -> list[dict]:
+def effect_comparisons(table: list[CellSummary]) -> list[EffectComparison]:
     """Cells with non-geometric effects on, against the same cell with them off and the floor."""
-    by_params = {tuple(c["params"][k] for k in AXIS_COLUMNS): c for c in table}
+    by_params = {tuple(c.param(k) for k in AXIS_COLUMNS): c for c in table}
     out = []
     for cell in table:
-        p = cell["params"]
-        if not has_effects(p) or cell["val_mean_mm"]["median"] is None:
+        p = dict(cell.params)
+        if not has_effects(p) or cell.val_mean_mm.median is None:
             continue
         base = by_params.get(tuple({**p, **NO_EFFECTS}[k] for k in AXIS_COLUMNS))
-        on = cell["val_mean_mm"]["median"]
-        off = None if base is None else base["val_mean_mm"]["median"]
+        on = cell.val_mean_mm.median
+        off = None if base is None else base.val_mean_mm.median
         out.append(
-            {
-                "params": p,
-                "on_mm": on,
-                "off_mm": off,
-                "floor_mm": cell["floor_mm"],
-                "excess_over_floor_mm": None if cell["floor_mm"] is None else on - cell["floor_mm"],
-                "excess_over_off_mm": None if off is None else on - off,
-                "mismatch_mm": cell["mismatch_mm"]["median"],
-            }
+            EffectComparison(
+                params=cell.params,
+                on_mm=on,
+                off_mm=off,
+                floor_mm=cell.floor_mm,
+                excess_over_floor_mm=None if cell.floor_mm is None else on - cell.floor_mm,
+                excess_over_off_mm=None if off is None else on - off,
+                mismatch_mm=cell.mismatch_mm.median,
+            )
         )
     return out
 
@@ -136,10 +137,10 @@ def _fmt(v, digits=3) -> str:
     return str(v)
 
 
-def _iqr(q: dict, digits=3) -> str:
-    if q["median"] is None:
+def _iqr(q: Quartiles, digits=3) -> str:
+    if q.median is None:
         return "-"
-    return f"{_fmt(q['median'], digits)} [{_fmt(q['q25'], digits)}, {_fmt(q['q75'], digits)}]"
+    return f"{_fmt(q.median, digits)} [{_fmt(q.q25, digits)}, {_fmt(q.q75, digits)}]"
 
 
 def _label(scenario: tuple) -> str:
@@ -150,20 +151,20 @@ def _table(head: list[str], rows: list[list[str]]) -> list[str]:
     return ["| " + " | ".join(head) + " |", "|" + " --- |" * len(head), *("| " + " | ".join(r) + " |" for r in rows)]
 
 
-def _cell_rows(table: list[dict], varying: list[str]) -> list[str]:
+def _cell_rows(table: list[CellSummary], varying: list[str]) -> list[str]:
     head = [*varying, "method", "noise", "poses", "runs", "held-out mean mm", "held-out max mm", "floor mm", "ratio",
             "param error mm", "mismatch mm", "median wall s"]
     rows = []
     for c in table:
-        p, med, floor = c["params"], c["val_mean_mm"]["median"], c["floor_mm"]
-        runs = f"{c['runs'] - c['failed']}" + (f" ({c['failed']} failed)" if c["failed"] else "")
+        p, med, floor = dict(c.params), c.val_mean_mm.median, c.floor_mm
+        runs = f"{c.runs - c.failed}" + (f" ({c.failed} failed)" if c.failed else "")
         rows.append([*(_fmt(p[v]) for v in varying), p["method"], _fmt(p["noise"]), str(p["poses"]), runs,
-                     _iqr(c["val_mean_mm"]), _iqr(c["val_max_mm"]), _fmt(floor), _fmt(med / floor if med is not None and floor else None),
-                     _fmt(c["param_rms_position_mm"]["median"]), _fmt(c["mismatch_mm"]["median"]), _fmt(c["wall_s"]["median"])])
+                     _iqr(c.val_mean_mm), _iqr(c.val_max_mm), _fmt(floor), _fmt(med / floor if med is not None and floor else None),
+                     _fmt(c.param_rms_position_mm.median), _fmt(c.mismatch_mm.median), _fmt(c.wall_s.median)])
     return _table(head, rows)
 
 
-def _curve_sections(study: dict, table: list[dict]) -> list[str]:
+def _curve_sections(study: Study, table: list[CellSummary]) -> list[str]:
     """One table per curve family: methods side by side along sigma or N, with the floor."""
     lines = []
     cv = curves(study, table)
@@ -175,14 +176,14 @@ def _curve_sections(study: dict, table: list[dict]) -> list[str]:
             rows = []
             for x in xs:
                 at = [dict(points).get(x) for points in methods.values()]
-                floor = next((c["floor_mm"] for c in at if c is not None), None)
-                rows.append([_fmt(x), _fmt(floor), *(_iqr(c["val_mean_mm"]) if c else "-" for c in at)])
+                floor = next((c.floor_mm for c in at if c is not None), None)
+                rows.append([_fmt(x), _fmt(floor), *(_iqr(c.val_mean_mm) if c else "-" for c in at)])
             lines += ["", f"## Held-out error vs {what} ({fixed_name} {_fmt(fixed)}; {_label(scen)})", ""]
             lines += _table([axis, "floor mm", *methods], rows)
     return lines
 
 
-def _effect_section(table: list[dict], varying: list[str]) -> list[str]:
+def _effect_section(table: list[CellSummary], varying: list[str]) -> list[str]:
     effects = effect_comparisons(table)
     if not effects:
         return []
@@ -191,23 +192,23 @@ def _effect_section(table: list[dict], varying: list[str]) -> list[str]:
             "effects off", "floor", "excess over floor", "on / floor", "mismatch"]
     rows = []
     for e in effects:
-        p = e["params"]
+        p = dict(e.params)
         rows.append([*(_fmt(p[c]) for c in scenario), p["compliance"], _fmt(p["payload_kg"]), _fmt(p["encoder_step_deg"]), _fmt(p["backlash_deg"]), p["method"],
-                     _fmt(p["noise"]), str(p["poses"]), _fmt(e["on_mm"]), _fmt(e["off_mm"]), _fmt(e["floor_mm"]),
-                     _fmt(e["excess_over_floor_mm"]), _fmt(e["on_mm"] / e["floor_mm"] if e["floor_mm"] else None), _fmt(e["mismatch_mm"])])
+                     _fmt(p["noise"]), str(p["poses"]), _fmt(e.on_mm), _fmt(e.off_mm), _fmt(e.floor_mm),
+                     _fmt(e.excess_over_floor_mm), _fmt(e.on_mm / e.floor_mm if e.floor_mm else None), _fmt(e.mismatch_mm)])
     intro = ("How far the geometric-only calibration stays above the noise floor when the arm sags, has backlash or "
              "quantised encoders (held-out mean error, medians over repeats, mm).")
     return ["", "## Non-geometric effects", "", intro, "", *_table(head, rows)]
 
 
-def markdown(study: dict, table: list[dict], total_runs: int, title: str) -> str:
-    done = sum(c["runs"] for c in table)
-    failed = sum(c["failed"] for c in table)
+def markdown(study: Study, table: list[CellSummary], total_runs: int, title: str) -> str:
+    done = sum(c.runs for c in table)
+    failed = sum(c.failed for c in table)
     lines = [
         f"# {title}",
         "",
-        f"{done} of {total_runs} runs finished, {failed} failed. Study seed {study['seed']}, {study['repeats']} repeats, "
-        f"{study['validation_poses']} held-out poses per run.",
+        f"{done} of {total_runs} runs finished, {failed} failed. Study seed {study.seed}, {study.repeats} repeats, "
+        f"{study.validation_poses} held-out poses per run.",
         "",
         "Held-out error: mean over the held-out poses of |calibrated model - true position| (noise-free truth), mm; "
         "median over the repeats [interquartile range]. Floor: the held-out error the noise alone leaves, predicted for "
@@ -224,8 +225,8 @@ def markdown(study: dict, table: list[dict], total_runs: int, title: str) -> str
     return "\n".join(lines) + "\n"
 
 
-def summarise_folder(folder: Path, *, total_runs: int, title: str | None = None, recorder=None) -> tuple[dict, list[dict]]:
-    """Write DIR/summary.md and summary.json; return (study, cell table).
+def summarise_folder(folder: Path, *, total_runs: int, title: str | None = None, recorder=None) -> StudySummary:
+    """Write DIR/summary.md and summary.json (the summary's ``to_json()``); return the summary.
 
     ``recorder(path, study, curves)``, when given, writes DIR/summary.rrd (the CLI passes its Rerun
     writer; the library itself never imports rerun).
@@ -235,18 +236,17 @@ def summarise_folder(folder: Path, *, total_runs: int, title: str | None = None,
     rows = read_results(folder)
     ours = read_results(folder, {run.run_id for run in expand(study)})
     table = cells(study, ours)
-    ignored = len(rows) - len(ours)
-    doc = {"study": study, "total_runs": total_runs, "cells": table, "effects": effect_comparisons(table), "ignored_rows": ignored}
+    summary = StudySummary(study, total_runs, tuple(table), tuple(effect_comparisons(table)), ignored_rows=len(rows) - len(ours))
     text = markdown(study, table, total_runs, title or f"calsim study: {folder.name}")
-    if ignored:
-        text += f"\n{ignored} row(s) of results.csv are no run of this study (their run ids are not in the grid) and were ignored.\n"
+    if summary.ignored_rows:
+        text += f"\n{summary.ignored_rows} row(s) of results.csv are no run of this study (their run ids are not in the grid) and were ignored.\n"
     outputs.write_files(
         {
-            folder / "summary.md": text,
-            folder / "summary.json": json.dumps(doc, indent=2) + "\n",
+            folder / SUMMARY_MD: text,
+            folder / SUMMARY_JSON: json.dumps(summary.to_json(), indent=2) + "\n",
         },
         derived=True,  # a summary written meanwhile by `study --summary` is of the same folder
     )
     if recorder is not None:
-        recorder(folder / "summary.rrd", study, curves(study, table))
-    return study, table
+        recorder(folder / SUMMARY_RRD, study, curves(study, table))
+    return summary
