@@ -122,16 +122,18 @@ def test_the_progress_bar_shows_no_nan_before_the_first_iteration():
 
 def test_study_quartiles_are_paired_with_their_median(tmp_path):
     from calsim.cli.study_recording import write_recording
+    from calsim.optim.studies.definition import Study
+    from calsim.optim.studies.records import CellSummary, Quartiles
 
     def cell(m, floor):
-        return {"val_mean_mm": {"median": m, "q25": 0.8 * m, "q75": 1.3 * m}, "floor_mm": floor}
+        return CellSummary((), runs=1, failed=0, val_mean_mm=Quartiles(m, 0.8 * m, 1.3 * m), floor_mm=floor)
 
     curves = {
         "vs_poses": {((), 0.01): {"lm": [(10, cell(0.02, 0.015)), (20, cell(0.012, 0.011))], "pso": [(10, cell(0.5, 0.015)), (20, cell(0.3, 0.011))]}},
         "vs_noise": {},
     }
     path = tmp_path / "summary.rrd"
-    write_recording(path, {"name": "t"}, curves)
+    write_recording(path, Study(axes=()), curves)
     entities = read_back(path)
     style = {}
     for method in ("lm", "pso"):
