@@ -24,7 +24,7 @@ import numpy as np
 
 from calsim.files.exceptions import InputError
 
-from . import operators as op
+from . import defaults, operators as op
 from .budget import DEFAULT_BUDGET
 from .cmaes import CMAES
 from .global_methods import DifferentialEvolution, GeneticAlgorithm, GreyWolf, SimulatedAnnealing
@@ -107,7 +107,7 @@ _ENTRIES = [
     Method("cmaes+lm", Memetic(CMAES(), LevenbergMarquardt()), "memetic: CMA-ES, then LM polish", "memetic"),
 ]
 METHODS: dict[str, Method] = {m.name: m for m in _ENTRIES}
-DEFAULT_METHOD = "pso-aco"
+DEFAULT_METHOD = defaults.DEFAULT_METHOD  # a plain value in defaults.py, so the help imports no identifier
 
 
 def resolve_method(method: str | Identifier | Method) -> Method:
