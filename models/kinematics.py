@@ -9,7 +9,8 @@ deviation from the nominal table, docs/design.md order); ``errors`` of shape (P,
 The target position needs no 4x4 products: walking from the tool back to the base, each link
 maps a point v to ``Rz(theta) (Rx(alpha) v + (a, 0, d))``, about twenty flops. The angle sum is
 split as cos(theta0 + q) = cos theta0 cos q - sin theta0 sin q, so no trigonometry is evaluated
-per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba); `frames` is the
+per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba, models/dh_kernels.py:
+vectorised over poses, parallel over parameter vectors for large batches); `frames` is the
 plain numpy 4x4 version used for drawing, the Jacobian and as the reference in tests. Modified-DH
 arms, and joint angles that differ per parameter vector (``walk_positions``, used by the
 compliance models), take a numpy path; the compiled standard-DH path is untouched.
@@ -25,11 +26,12 @@ frame, and the distance objectives map the measured points into DH frame 0 once 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
 
-from . import threads
+from . import dh_kernels, threads
 from .robot import Robot
 
 
@@ -51,6 +53,11 @@ class PoseSet:
     def n(self) -> int:
         return self.q.shape[0]
 
+    @cached_property
+    def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cos, sin, shift) transposed, (J, N), (J, N), (3, N): the compiled kernels' pose-contiguous layout, made once."""
+        return tuple(np.ascontiguousarray(a.T) for a in (self.cos, self.sin, self.shift))
+
 
 def prepare_poses(robot: Robot, q: np.ndarray, targets_mm: np.ndarray | None = None) -> PoseSet:
     """targets_mm: (N, 3) per-row target offsets in DH frame J, mm (default: the robot's tool for every row)."""
@@ -64,13 +71,6 @@ def prepare_poses(robot: Robot, q: np.ndarray, targets_mm: np.ndarray | None = N
     return PoseSet(q, np.cos(signed), np.sin(signed), shift)
 
 
-def _link_terms(robot: Robot, errors: np.ndarray):
-    """Per-particle link constants from a (P, 4J) error batch: a, cos/sin alpha, cos/sin theta0, d."""
-    dh = robot.dh[None, :, :] + errors.reshape(errors.shape[0], robot.n_joints, 4)
-    a, alpha, theta, d = np.ascontiguousarray(dh.transpose(2, 0, 1))  # one copy: (4, P, J), each row contiguous
-    return a, np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta), d
-
-
 def _batch(errors) -> tuple[np.ndarray, bool]:
     errors = np.asarray(errors, dtype=float)
     single = errors.ndim == 1
@@ -79,6 +79,14 @@ def _batch(errors) -> tuple[np.ndarray, bool]:
 
 def _tool_batch(tool, robot: Robot, p: int) -> np.ndarray:
     tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
+
+
+def _tool_rows(tool, robot: Robot, p: int) -> np.ndarray:
+    """The kernels' tool argument: (1, 3) when every parameter vector shares it, else (P, 3), mm."""
+    tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    if tool.ndim == 1:
+        return tool.reshape(1, 3)
     return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
 
 
@@ -115,8 +123,11 @@ def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
         out = walk_positions(robot, errors, poses.q, tool)
         return out[0] if single else out
     out = np.empty((errors.shape[0], poses.n, 3))
-    kernel = _positions_kernel_parallel if _parallel(errors.shape[0], poses.n) else _positions_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, out)
+    args = (*_links(robot, errors), *poses.columns, _tool_rows(tool, robot, len(errors)), out)
+    if _parallel(errors.shape[0], poses.n):
+        dh_kernels.positions_kernel_parallel(*args, numba.get_num_threads())
+    else:
+        dh_kernels.positions_kernel(*args)
     out = to_base(robot, out)
     return out[0] if single else out
 
@@ -130,11 +141,7 @@ def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, too
     if robot.modified:
         out = np.linalg.norm(walk_positions(robot, errors, poses.q, tool) - measured, axis=-1).sum(axis=-1)
         return out[0] if single else out
-    out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
-    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, False, out)
-    return out[0] if single else out
+    return _fused(robot, errors, single, poses, measured, tool, False)
 
 
 def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
@@ -146,47 +153,27 @@ def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool
     if robot.modified:
         out = np.sum((walk_positions(robot, errors, poses.q, tool) - measured) ** 2, axis=(-1, -2))
         return out[0] if single else out
+    return _fused(robot, errors, single, poses, measured, tool, True)
+
+
+def _fused(robot: Robot, errors: np.ndarray, single: bool, poses: PoseSet, measured, tool, squared: bool):
+    """The compiled eq.-(1) (or squared) sum of a standard-DH revolute arm; measured (N, 3) in the base frame."""
     out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
-    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, True, out)
+    measured = np.asarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
+    args = (*_links(robot, errors), *poses.columns, _tool_rows(tool, robot, len(errors)), np.ascontiguousarray(measured.T), squared, out)
+    if _parallel(errors.shape[0], poses.n):
+        dh_kernels.distance_kernel_parallel(*args, numba.get_num_threads())
+    else:
+        dh_kernels.distance_kernel(*args)
     return out[0] if single else out
 
 
-@numba.njit(cache=True)
-def _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift):
-    vx, vy, vz = tool[p, 0] + shift[n, 0], tool[p, 1] + shift[n, 1], tool[p, 2] + shift[n, 2]
-    for i in range(a.shape[1] - 1, -1, -1):
-        c = ct[p, i] * cq[n, i] - st[p, i] * sq[n, i]
-        s = st[p, i] * cq[n, i] + ct[p, i] * sq[n, i]
-        ux = vx + a[p, i]
-        uy = ca[p, i] * vy - sa[p, i] * vz
-        uz = sa[p, i] * vy + ca[p, i] * vz + d[p, i]
-        vx = c * ux - s * uy
-        vy = s * ux + c * uy
-        vz = uz
-    return vx, vy, vz
-
-
-@numba.njit(cache=True)
-def _positions_kernel(a, ca, sa, ct, st, d, cq, sq, tool, shift, out):
-    for p in range(a.shape[0]):
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            out[p, n, 0] = x
-            out[p, n, 1] = y
-            out[p, n, 2] = z
-
-
-@numba.njit(cache=True)
-def _distance_kernel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
-    for p in range(a.shape[0]):
-        total = 0.0
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
-            total += e2 if squared else np.sqrt(e2)
-        out[p] = total
+def _links(robot: Robot, errors: np.ndarray) -> tuple:
+    """The kernels' (dh, errors, links, fill): link constants computed in the kernel when its trig is numpy's."""
+    if dh_kernels.trig_in_kernel():
+        return robot.dh, errors, np.empty((errors.shape[0], 6, robot.n_joints)), True
+    return robot.dh, errors, dh_kernels.link_terms(robot.dh, errors), False
+    return out[0] if single else out
 
 
 def walk_positions(robot: Robot, errors, q: np.ndarray, tool=None, beta=None) -> np.ndarray:
@@ -368,10 +355,9 @@ def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None) -> np.ndar
     return jac.reshape(f.shape[0], 3, 4 * robot.n_joints)
 
 
-# ---------------------------------------------------------------- parallel variants (both cores)
-# The same per-particle loop bodies as _positions_kernel / _distance_kernel, with the loop over
-# parameter vectors run by numba's prange: each particle's sum over its poses is still one thread's
-# loop in pose order, so every output is bit-identical to the serial kernel's (tests/test_parallel_kernels.py).
+# ---------------------------------------------------------------- parallel kernels (both cores)
+# models/dh_kernels.py: the parameter vectors split into one chunk per thread; bit-identical to
+# the serial kernel (tests/test_parallel_kernels.py).
 
 PARALLEL_MIN_PAIRS = 2000  # (parameter vector, pose) pairs below which a thread hand-off costs more than it saves
 
@@ -388,24 +374,3 @@ def _parallel(n_vectors: int, n_poses: int) -> bool:
     if numba.get_num_threads() != wanted:
         numba.set_num_threads(wanted)
     return True
-
-
-@numba.njit(cache=True, parallel=True)
-def _positions_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, out):
-    for p in numba.prange(a.shape[0]):
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            out[p, n, 0] = x
-            out[p, n, 1] = y
-            out[p, n, 2] = z
-
-
-@numba.njit(cache=True, parallel=True)
-def _distance_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
-    for p in numba.prange(a.shape[0]):
-        total = 0.0
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
-            total += e2 if squared else np.sqrt(e2)
-        out[p] = total

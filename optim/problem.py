@@ -116,9 +116,13 @@ class Problem:
         poses = kinematics.prepare_poses(self.robot, dataset.q, dataset.targets_mm)
         return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float))
 
-    @property
+    @cached_property
     def n_params(self) -> int:
         return self.model.n_params + self.frames.n_extra
+
+    @cached_property
+    def _all_free(self) -> bool:
+        return bool(self.free.all())
 
     @property
     def n_model(self) -> int:
@@ -153,6 +157,8 @@ class Problem:
     def full(self, x_free: np.ndarray) -> np.ndarray:
         """(..., F) free parameters -> (..., P) error vectors, zeros elsewhere."""
         x_free = np.asarray(x_free, dtype=float)
+        if self._all_free and x_free.shape[-1:] == (self.n_params,):  # the same numbers without the scatter (every fitness call)
+            return x_free.copy()
         out = np.zeros(x_free.shape[:-1] + (self.n_params,))
         out[..., self.free] = x_free
         return out

@@ -1,28 +1,49 @@
-"""The parallel kernels (numba prange over parameter vectors) give the serial kernels' numbers bit for bit,
-and the thread setting decides which runs."""
+"""The compiled kernels: pose-vectorised (models/dh_kernels.py) and parallel, they give the pair-at-a-time
+kernels' numbers (models/kinematics_pairs.py, the code before issue 22) bit for bit; the thread
+setting decides which runs."""
 
 import numpy as np
 import pytest
 
+from calsim.models import dh_kernels
 from calsim.models import kinematics as K
+from calsim.models import kinematics_pairs as pairs
 from calsim.models import threads
 from calsim.models.robot import load_robot
 
 
+def _case(p, n, seed, per_vector_tool=False):
+    robot = load_robot("kr10-paper")
+    rng = np.random.default_rng(seed)
+    errors = rng.uniform(-0.05, 0.05, (p, robot.n_params))
+    q = rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (n, robot.n_joints))
+    targets = rng.uniform(-50, 50, (n, 3))
+    poses = K.prepare_poses(robot, q, targets)
+    measured = K.positions(robot, np.zeros(robot.n_params), poses) + rng.normal(0, 0.1, (n, 3))
+    tool = rng.uniform(-100, 100, (p, 3)) if per_vector_tool else None
+    return robot, errors, poses, measured, tool
+
+
 @pytest.fixture(scope="module")
 def batch():
-    robot = load_robot("kr10-paper")
-    rng = np.random.default_rng(3)
-    errors = rng.uniform(-0.05, 0.05, (257, robot.n_params))  # odd size: uneven thread chunks
-    q = rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (23, robot.n_joints))
-    targets = rng.uniform(-50, 50, (23, 3))
-    poses = K.prepare_poses(robot, q, targets)
-    measured = K.positions(robot, np.zeros(robot.n_params), poses) + rng.normal(0, 0.1, (23, 3))
+    robot, errors, poses, measured, _ = _case(257, 23, 3)  # odd size: uneven thread chunks
     return robot, errors, poses, measured
 
 
-def _all(robot, errors, poses, measured):
-    return K.positions(robot, errors, poses), K.distance_sum(robot, errors, poses, measured), K.squared_sum(robot, errors, poses, measured)
+def _all(robot, errors, poses, measured, tool=None):
+    return (K.positions(robot, errors, poses, tool), K.distance_sum(robot, errors, poses, measured, tool),
+            K.squared_sum(robot, errors, poses, measured, tool))
+
+
+def _pairs(robot, errors, poses, measured, tool=None):
+    """The same three through the kernels before issue 22."""
+    terms = pairs.link_terms(robot.dh, errors)
+    tools = K._tool_batch(tool, robot, len(errors))
+    pos, dist, sq = np.empty((len(errors), poses.n, 3)), np.empty(len(errors)), np.empty(len(errors))
+    pairs.positions_kernel(*terms, poses.cos, poses.sin, tools, poses.shift, pos)
+    pairs.distance_kernel(*terms, poses.cos, poses.sin, tools, poses.shift, measured, False, dist)
+    pairs.distance_kernel(*terms, poses.cos, poses.sin, tools, poses.shift, measured, True, sq)
+    return pos, dist, sq
 
 
 def test_parallel_kernels_are_the_serial_kernels_bit_for_bit(batch):
@@ -36,10 +57,33 @@ def test_parallel_kernels_are_the_serial_kernels_bit_for_bit(batch):
         parallel = _all(robot, errors, poses, measured)
     for a, b in zip(serial, parallel):
         assert np.array_equal(a, b)
-    # and against the kernels called directly
-    out = np.empty(len(errors))
-    K._distance_kernel_parallel(*K._link_terms(robot, errors), poses.cos, poses.sin, K._tool_batch(None, robot, len(errors)), poses.shift, measured, False, out)
-    assert np.array_equal(out, serial[1])
+
+
+# poses across and inside a POSE_BLOCK, one vector, per-vector tools
+SHAPES = [(1, 1, False), (1, 20, False), (3, 63, True), (200, 20, False), (7, 2 * dh_kernels.POSE_BLOCK + 5, True), (2, 3000, False)]
+
+
+@pytest.mark.parametrize("p, n, per_vector_tool", SHAPES)
+@pytest.mark.parametrize("trig", ["in kernel", "numpy"])
+def test_vectorised_kernels_are_the_pair_kernels_bit_for_bit(p, n, per_vector_tool, trig, monkeypatch):
+    robot, errors, poses, measured, tool = _case(p, n, 11 + p + n, per_vector_tool)
+    want = _pairs(robot, errors, poses, measured, tool)
+    if trig == "numpy":  # the path of a CPU whose numpy trig is not the kernels' (dh_kernels.trig_in_kernel)
+        monkeypatch.setattr(dh_kernels, "_trig_ok", [False])
+    elif not dh_kernels.trig_in_kernel():
+        pytest.skip("numpy's cos / sin are not the C library's here: the kernels use numpy's")
+    for context in (threads.limited_kernel_threads(1), threads.forced_parallel()):
+        with context:
+            for a, b in zip(_all(robot, errors, poses, measured, tool), want):
+                assert np.array_equal(a, b)
+
+
+def test_the_trig_probe_compares_bits(monkeypatch):
+    """A kernel whose cos differs from numpy's in the last bit is caught by the probe."""
+    monkeypatch.setattr(dh_kernels, "_trig_ok", [None])
+    real = dh_kernels.link_terms
+    monkeypatch.setattr(dh_kernels, "link_terms", lambda dh, e: np.nextafter(real(dh, e), np.inf))
+    assert dh_kernels.trig_in_kernel() is False
 
 
 def test_small_batches_and_single_vectors_stay_serial(batch):
