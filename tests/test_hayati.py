@@ -112,3 +112,17 @@ def test_hayati_refuses_an_arm_without_parallel_axes():
     with pytest.raises(InputError, match="modified DH"):
         build_model("dh-hayati", parse_robot('convention = "modified"\n' + NO_PARALLEL))
     assert kinematics.positions(arm, np.zeros(12), np.zeros((1, 3))).shape == (1, 3)
+
+
+def test_hayati_jacobians_in_one_pass_are_the_separate_jacobians_bit_for_bit():
+    """+compliance asks both Jacobians each LM iteration: one pass over the frames, the same numbers."""
+    from calsim.optim.idmodels.base import ModelBase
+
+    robot = load_robot("kr10-paper")
+    model = build_model("dh-hayati", robot)
+    rng = np.random.default_rng(4)
+    x = rng.uniform(-0.01, 0.01, model.n_params)
+    q = rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (9, robot.n_joints))
+    both = model.jacobians(x, q)
+    assert np.array_equal(both[0], model.jacobian(x, q))
+    assert np.array_equal(both[1], ModelBase.joint_jacobian(model, x, q))  # the generic path: joint_axes and target on their own

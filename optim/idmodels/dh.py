@@ -166,10 +166,29 @@ class HayatiModel(ModelBase):
 
     def jacobian(self, x, q, tool=None):
         """Standard DH columns, with the a / alpha axis x taken before Ry(beta) and dbeta about y_i at o_i."""
+        return self.jacobians(x, q, tool)[0]
+
+    def jacobians(self, x, q, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3, P) parameter Jacobian and (N, 3, J) joint Jacobian (``joint_jacobian``) from one pass over the frames.
+
+        The same arithmetic as ``jacobian`` and ``joint_jacobian`` called apart (the +compliance
+        models ask both at every LM iteration), without computing the frames three times."""
         x = np.asarray(x, dtype=float).reshape(-1)
         f = self.frames(x, q)
         tool = self.robot.tool if tool is None else np.asarray(tool, dtype=float)
         target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]
+        return self._parameter_columns(x, f, target), self._joint_columns(f, target)
+
+    def _joint_columns(self, f, target):
+        """ModelBase.joint_jacobian on frames f: standard DH turns joint i about s_i z_{i-1} through o_{i-1}."""
+        axes, points = kinematics.joint_axes(self.robot, f)
+        out = screw_columns(axes, points, target)
+        slide = self.robot.prismatic
+        if slide.any():  # a prismatic joint moves the target along its axis, mm per mm
+            out[:, :, slide] = np.moveaxis(axes[:, slide], 2, 1)
+        return out
+
+    def _parameter_columns(self, x, f, target):
         _, beta = self._split(x[None])
         before_ry = f[:, 1:] @ _ry(-beta[0])  # frame i without its final Ry(beta_i)
         x_axis, y_axis = before_ry[:, :, :3, 0], f[:, 1:, :3, 1]
