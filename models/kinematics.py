@@ -324,18 +324,18 @@ def joint_axes(robot: Robot, frames_: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return frames_[:, sel, :3, 2] * robot.signs[:, None], frames_[:, sel, :3, 3]
 
 
-def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None) -> np.ndarray:
+def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None, frames_: np.ndarray | None = None) -> np.ndarray:
     """(N, 3, 4J) derivative of each target position (mm) with respect to the error vector.
 
     q_or_poses: (N, J) rad, or a PoseSet (whose per-row target shifts then count).
     Column order per joint (da, dalpha, dtheta, dd). Geometric form, standard DH: dtheta_i and
     dd_i act about / along z_{i-1} at o_{i-1}; da_i and dalpha_i along / about x_i at o_i.
     Modified DH: dalpha_i and da_i about / along x_{i-1} at o_{i-1}; dtheta_i and dd_i about /
-    along z_i at o_i.
+    along z_i at o_i. ``frames_``: ``frames(robot, errors, q)`` when the caller has them already.
     """
     tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
     q, shift = (q_or_poses.q, q_or_poses.shift) if isinstance(q_or_poses, PoseSet) else (q_or_poses, None)
-    f = frames(robot, errors, q)
+    f = frames(robot, errors, q) if frames_ is None else frames_
     flange_tool = tool if shift is None else tool + shift  # (3,) or (N, 3)
     target = np.einsum("nij,nj->ni", f[:, -1, :3, :3], np.broadcast_to(flange_tool, (len(f), 3))) + f[:, -1, :3, 3]  # (N, 3)
     z_prev, o_prev = f[:, :-1, :3, 2], f[:, :-1, :3, 3]  # (N, J, 3)

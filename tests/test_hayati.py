@@ -126,3 +126,18 @@ def test_hayati_jacobians_in_one_pass_are_the_separate_jacobians_bit_for_bit():
     both = model.jacobians(x, q)
     assert np.array_equal(both[0], model.jacobian(x, q))
     assert np.array_equal(both[1], ModelBase.joint_jacobian(model, x, q))  # the generic path: joint_axes and target on their own
+
+
+@pytest.mark.parametrize("name", ["dh", "dh-hayati", "offsets"])
+def test_dh_chain_jacobians_equal_the_generic_paths_on_a_pose_set(name):
+    from calsim.optim.idmodels.base import ModelBase
+
+    robot = load_robot("kr10-paper")
+    model = build_model(name, robot)
+    rng = np.random.default_rng(8)
+    x = rng.uniform(-0.01, 0.01, model.n_params)
+    poses = kinematics.prepare_poses(robot, rng.uniform(robot.limits[:, 0], robot.limits[:, 1], (6, robot.n_joints)))
+    for q in (poses, poses.q):
+        param, joint = model.jacobians(x, q)
+        assert np.array_equal(param, model.jacobian(x, q))
+        assert np.array_equal(joint, ModelBase.joint_jacobian(model, x, q))

@@ -72,6 +72,13 @@ class DHModel(ModelBase):
             return kinematics.distance_sum(self.robot, x, poses, measured)
         return super().fitness(x, poses, measured)
 
+    def jacobians(self, x, q, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 3, 4J) parameter and (N, 3, J) joint Jacobians from one pass over the frames (the +compliance
+        models ask both at every LM iteration): the numbers of ``jacobian`` and ``joint_jacobian`` apart."""
+        f = self.frames(x, q)
+        param = kinematics.jacobian(self.robot, x, q if isinstance(q, kinematics.PoseSet) else joint_angles(q), tool, frames_=f)
+        return param, joint_columns(self.robot, f, tool)
+
     def frames(self, x, q):
         return kinematics.frames(self.robot, x, joint_angles(q))
 
@@ -88,6 +95,18 @@ class DHModel(ModelBase):
     def world_terms(self, x) -> dict:
         j = self.robot.n_joints
         return {"dh_errors": self.error_table(x).copy(), "base": np.zeros(6), "placements": np.zeros((j, 6))}
+
+
+def joint_columns(robot: Robot, f: np.ndarray, tool=None) -> np.ndarray:
+    """``ModelBase.joint_jacobian`` of a DH-chain model from its frames f (N, J+1, 4, 4): (N, 3, J), same arithmetic."""
+    tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]  # ModelBase.target
+    axes, points = kinematics.joint_axes(robot, f)
+    out = screw_columns(axes, points, target)
+    slide = robot.prismatic
+    if slide.any():  # a prismatic joint moves the target along its axis, mm per mm
+        out[:, :, slide] = np.moveaxis(axes[:, slide], 2, 1)
+    return out
 
 
 def parallel_links(robot: Robot) -> tuple[int, ...]:
@@ -177,16 +196,7 @@ class HayatiModel(ModelBase):
         f = self.frames(x, q)
         tool = self.robot.tool if tool is None else np.asarray(tool, dtype=float)
         target = f[:, -1, :3, :3] @ tool + f[:, -1, :3, 3]
-        return self._parameter_columns(x, f, target), self._joint_columns(f, target)
-
-    def _joint_columns(self, f, target):
-        """ModelBase.joint_jacobian on frames f: standard DH turns joint i about s_i z_{i-1} through o_{i-1}."""
-        axes, points = kinematics.joint_axes(self.robot, f)
-        out = screw_columns(axes, points, target)
-        slide = self.robot.prismatic
-        if slide.any():  # a prismatic joint moves the target along its axis, mm per mm
-            out[:, :, slide] = np.moveaxis(axes[:, slide], 2, 1)
-        return out
+        return self._parameter_columns(x, f, target), joint_columns(self.robot, f, tool)
 
     def _parameter_columns(self, x, f, target):
         _, beta = self._split(x[None])

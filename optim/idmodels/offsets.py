@@ -80,6 +80,11 @@ class OffsetsModel(ModelBase):
     def jacobian(self, x, q, tool=None):
         return self._dh.jacobian(self.expand(np.asarray(x, float).reshape(-1)), q, tool)[..., self.columns]
 
+    def jacobians(self, x, q, tool=None) -> tuple[np.ndarray, np.ndarray]:
+        """The parameter and joint Jacobians from one pass over the frames (``DHModel.jacobians``): +compliance asks both."""
+        param, joint = self._dh.jacobians(self.expand(np.asarray(x, float).reshape(-1)), q, tool)
+        return param[..., self.columns], joint
+
     def error_table(self, x):
         return self.expand(np.asarray(x, dtype=float).reshape(-1)[: self.robot.n_joints]).reshape(-1, 4)
 
