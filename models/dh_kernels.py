@@ -138,28 +138,24 @@ def distance_kernel_parallel(dh, errors, links, fill, cq, sq, shift, tool, measu
         _distance_rows(c * p // chunks, (c + 1) * p // chunks, dh, errors, links, fill, cq, sq, shift, tool, measured, squared, out)
 
 
-_trig_ok: list[bool | None] = [None]
+_trig_ok: dict[bool, bool] = {}  # parallel kernel? -> its cos / sin give numpy's bits
 
 
-def trig_in_kernel() -> bool:
-    """The kernels' own cos / sin give numpy's bits (checked once per process, serial and parallel kernels).
+def trig_in_kernel(parallel: bool = False) -> bool:
+    """The serial (or parallel) kernels' own cos / sin give numpy's bits (checked once per process each).
 
-    The probe: 4096 link angles over [-2 pi, 2 pi] (the DH tables' range and beyond) through each
+    The probe: 4,096 link angles over [-2 pi, 2 pi] (the DH tables' range and beyond) through the
     compiled kernel with ``fill=True``; the link constants it wrote must equal ``link_terms``'s.
-    Two different implementations of cos / sin differ on a good share of such inputs."""
-    if _trig_ok[0] is None:
+    Two different implementations of cos / sin differ on a good share of such inputs. The parallel
+    kernel is probed only when it is about to run (study workers, on one thread, never load it)."""
+    if parallel not in _trig_ok:
         rng = np.random.default_rng(20260101)
         j = 8
         dh = np.column_stack([rng.uniform(-500, 500, j), rng.uniform(-np.pi, np.pi, j), rng.uniform(-np.pi, np.pi, j), rng.uniform(-500, 500, j)])
         errors = rng.uniform(-np.pi, np.pi, (256, 4 * j))
         want = link_terms(dh, errors)
-        cq, sq, shift = np.ones((j, 1)), np.zeros((j, 1)), np.zeros((3, 1))
-        tool, measured = np.zeros((1, 3)), np.zeros((3, 1))
-        ok = True
-        for parallel in (False, True):
-            links = np.empty_like(want)
-            args = (dh, errors, links, True, cq, sq, shift, tool, measured, False, np.empty(len(errors)))
-            distance_kernel_parallel(*args, 2) if parallel else distance_kernel(*args)
-            ok = ok and np.array_equal(links, want)
-        _trig_ok[0] = bool(ok)
-    return _trig_ok[0]
+        links = np.empty_like(want)
+        args = (dh, errors, links, True, np.ones((j, 1)), np.zeros((j, 1)), np.zeros((3, 1)), np.zeros((1, 3)), np.zeros((3, 1)), False, np.empty(len(errors)))
+        distance_kernel_parallel(*args, 2) if parallel else distance_kernel(*args)
+        _trig_ok[parallel] = bool(np.array_equal(links, want))
+    return _trig_ok[parallel]

@@ -123,8 +123,9 @@ def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
         out = walk_positions(robot, errors, poses.q, tool)
         return out[0] if single else out
     out = np.empty((errors.shape[0], poses.n, 3))
-    args = (*_links(robot, errors), *poses.columns, _tool_rows(tool, robot, len(errors)), out)
-    if _parallel(errors.shape[0], poses.n):
+    parallel = _parallel(errors.shape[0], poses.n)
+    args = (*_links(robot, errors, parallel), *poses.columns, _tool_rows(tool, robot, len(errors)), out)
+    if parallel:
         dh_kernels.positions_kernel_parallel(*args, numba.get_num_threads())
     else:
         dh_kernels.positions_kernel(*args)
@@ -160,17 +161,18 @@ def _fused(robot: Robot, errors: np.ndarray, single: bool, poses: PoseSet, measu
     """The compiled eq.-(1) (or squared) sum of a standard-DH revolute arm; measured (N, 3) in the base frame."""
     out = np.empty(errors.shape[0])
     measured = np.asarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
-    args = (*_links(robot, errors), *poses.columns, _tool_rows(tool, robot, len(errors)), np.ascontiguousarray(measured.T), squared, out)
-    if _parallel(errors.shape[0], poses.n):
+    parallel = _parallel(errors.shape[0], poses.n)
+    args = (*_links(robot, errors, parallel), *poses.columns, _tool_rows(tool, robot, len(errors)), np.ascontiguousarray(measured.T), squared, out)
+    if parallel:
         dh_kernels.distance_kernel_parallel(*args, numba.get_num_threads())
     else:
         dh_kernels.distance_kernel(*args)
     return out[0] if single else out
 
 
-def _links(robot: Robot, errors: np.ndarray) -> tuple:
+def _links(robot: Robot, errors: np.ndarray, parallel: bool) -> tuple:
     """The kernels' (dh, errors, links, fill): link constants computed in the kernel when its trig is numpy's."""
-    if dh_kernels.trig_in_kernel():
+    if dh_kernels.trig_in_kernel(parallel):
         return robot.dh, errors, np.empty((errors.shape[0], 6, robot.n_joints)), True
     return robot.dh, errors, dh_kernels.link_terms(robot.dh, errors), False
     return out[0] if single else out

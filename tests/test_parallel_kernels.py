@@ -69,8 +69,8 @@ def test_vectorised_kernels_are_the_pair_kernels_bit_for_bit(p, n, per_vector_to
     robot, errors, poses, measured, tool = _case(p, n, 11 + p + n, per_vector_tool)
     want = _pairs(robot, errors, poses, measured, tool)
     if trig == "numpy":  # the path of a CPU whose numpy trig is not the kernels' (dh_kernels.trig_in_kernel)
-        monkeypatch.setattr(dh_kernels, "_trig_ok", [False])
-    elif not dh_kernels.trig_in_kernel():
+        monkeypatch.setattr(dh_kernels, "_trig_ok", {False: False, True: False})
+    elif not (dh_kernels.trig_in_kernel(False) and dh_kernels.trig_in_kernel(True)):
         pytest.skip("numpy's cos / sin are not the C library's here: the kernels use numpy's")
     for context in (threads.limited_kernel_threads(1), threads.forced_parallel()):
         with context:
@@ -80,10 +80,11 @@ def test_vectorised_kernels_are_the_pair_kernels_bit_for_bit(p, n, per_vector_to
 
 def test_the_trig_probe_compares_bits(monkeypatch):
     """A kernel whose cos differs from numpy's in the last bit is caught by the probe."""
-    monkeypatch.setattr(dh_kernels, "_trig_ok", [None])
+    monkeypatch.setattr(dh_kernels, "_trig_ok", {})
     real = dh_kernels.link_terms
     monkeypatch.setattr(dh_kernels, "link_terms", lambda dh, e: np.nextafter(real(dh, e), np.inf))
-    assert dh_kernels.trig_in_kernel() is False
+    assert dh_kernels.trig_in_kernel(False) is False
+    assert dh_kernels.trig_in_kernel(True) is False
 
 
 def test_small_batches_and_single_vectors_stay_serial(batch):

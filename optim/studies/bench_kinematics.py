@@ -112,7 +112,7 @@ def bench_kinematics(repeats: int, particles: int = 200, poses: int = 20) -> dic
         "eq1_fitness_two_threads_vs_before_one_thread_fastest_tenth": fastest_tenth["fit_before_1"] / fastest_tenth["fit_2"],
         "eq1_fitness_one_thread_vs_before_one_thread": med["fit_before_1"] / med["fit_1"],
         "target_two_threads_vs_before_one_thread": 2.0,  # issue 22
-        "trig_in_kernel": dh_kernels.trig_in_kernel(),
+        "trig_in_kernel": dh_kernels.trig_in_kernel(False) and dh_kernels.trig_in_kernel(True),
         "threads": threads.kernel_threads(),
         "matrix_baseline_evals_per_s": evals / t_mat,
         "speedup_vs_matrix_baseline": t_mat / med["positions_1"],
