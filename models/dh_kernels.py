@@ -11,7 +11,8 @@ Link constants ``links`` (P, 6, J): a, cos alpha, sin alpha, cos theta0, sin the
 parameter vector (nominal table + errors). ``fill=True``: the kernel computes them itself, per
 vector, inside the parallel loop; that needs its cos / sin to give numpy's bits, which
 ``trig_in_kernel()`` checks once per process on the compiled kernels themselves (numpy's float64
-cos / sin may be SIMD approximations on some CPUs, not the C library's). Otherwise the caller
+cos / sin may be SIMD approximations on some CPUs, not the C library's; LLVM also fuses each
+cos / sin pair into one sincos call, which the probe covers as well). Otherwise the caller
 fills them with numpy (``link_terms``), as before. Poses: ``cq``, ``sq`` (J, N) cos / sin of the
 signed joint variables, ``shift`` (3, N) per-row target shifts (``PoseSet.columns``); ``tool``
 (1 or P, 3) mm; ``measured`` (3, N) mm in DH frame 0.
