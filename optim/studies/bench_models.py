@@ -61,6 +61,9 @@ def bench_models(repeats: int, particles: int = 200) -> dict:
             "lm_median_s": med["model"],
             "lm_dh_beside_median_s": med["dh"],
             "lm_ratio_to_dh": med["model"] / med["dh"],
+            # on a busy machine: the ratio of the fastest runs, and the median of back-to-back pairs
+            "lm_ratio_to_dh_fastest": min(times["model"]) / min(times["dh"]),
+            "lm_ratio_to_dh_median_of_pairs": float(np.median(np.divide(times["model"], times["dh"]))),
             "lm_ratio_target": LM_RATIO_TARGET,
             "lm_baseline_per_solve_analysis_median_s": med["before"],
         }
