@@ -9,7 +9,8 @@ deviation from the nominal table, docs/design.md order); ``errors`` of shape (P,
 The target position needs no 4x4 products: walking from the tool back to the base, each link
 maps a point v to ``Rz(theta) (Rx(alpha) v + (a, 0, d))``, about twenty flops. The angle sum is
 split as cos(theta0 + q) = cos theta0 cos q - sin theta0 sin q, so no trigonometry is evaluated
-per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba); `frames` is the
+per (particle, pose) pair. The loop over (particle, pose) runs compiled (numba, models/dh_kernels.py:
+vectorised over poses, parallel over parameter vectors for large batches); `frames` is the
 plain numpy 4x4 version used for drawing, the Jacobian and as the reference in tests. Modified-DH
 arms, and joint angles that differ per parameter vector (``walk_positions``, used by the
 compliance models), take a numpy path; the compiled standard-DH path is untouched.
@@ -25,11 +26,12 @@ frame, and the distance objectives map the measured points into DH frame 0 once 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numba
 import numpy as np
 
-from . import threads
+from . import dh_kernels, threads
 from .robot import Robot
 
 
@@ -51,6 +53,11 @@ class PoseSet:
     def n(self) -> int:
         return self.q.shape[0]
 
+    @cached_property
+    def columns(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cos, sin, shift) transposed, (J, N), (J, N), (3, N): the compiled kernels' pose-contiguous layout, made once."""
+        return tuple(np.ascontiguousarray(a.T) for a in (self.cos, self.sin, self.shift))
+
 
 def prepare_poses(robot: Robot, q: np.ndarray, targets_mm: np.ndarray | None = None) -> PoseSet:
     """targets_mm: (N, 3) per-row target offsets in DH frame J, mm (default: the robot's tool for every row)."""
@@ -64,13 +71,6 @@ def prepare_poses(robot: Robot, q: np.ndarray, targets_mm: np.ndarray | None = N
     return PoseSet(q, np.cos(signed), np.sin(signed), shift)
 
 
-def _link_terms(robot: Robot, errors: np.ndarray):
-    """Per-particle link constants from a (P, 4J) error batch: a, cos/sin alpha, cos/sin theta0, d."""
-    dh = robot.dh[None, :, :] + errors.reshape(errors.shape[0], robot.n_joints, 4)
-    a, alpha, theta, d = np.ascontiguousarray(dh.transpose(2, 0, 1))  # one copy: (4, P, J), each row contiguous
-    return a, np.cos(alpha), np.sin(alpha), np.cos(theta), np.sin(theta), d
-
-
 def _batch(errors) -> tuple[np.ndarray, bool]:
     errors = np.asarray(errors, dtype=float)
     single = errors.ndim == 1
@@ -79,6 +79,14 @@ def _batch(errors) -> tuple[np.ndarray, bool]:
 
 def _tool_batch(tool, robot: Robot, p: int) -> np.ndarray:
     tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
+
+
+def _tool_rows(tool, robot: Robot, p: int) -> np.ndarray:
+    """The kernels' tool argument: (1, 3) when every parameter vector shares it, else (P, 3), mm."""
+    tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
+    if tool.ndim == 1:
+        return tool.reshape(1, 3)
     return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
 
 
@@ -115,8 +123,12 @@ def positions(robot: Robot, errors, q_or_poses, tool=None) -> np.ndarray:
         out = walk_positions(robot, errors, poses.q, tool)
         return out[0] if single else out
     out = np.empty((errors.shape[0], poses.n, 3))
-    kernel = _positions_kernel_parallel if _parallel(errors.shape[0], poses.n) else _positions_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, out)
+    parallel = _parallel(errors.shape[0], poses.n)
+    args = (*_links(robot, errors, parallel), *poses.columns, _tool_rows(tool, robot, len(errors)), out)
+    if parallel:
+        dh_kernels.positions_kernel_parallel(*args, numba.get_num_threads())
+    else:
+        dh_kernels.positions_kernel(*args)
     out = to_base(robot, out)
     return out[0] if single else out
 
@@ -130,11 +142,7 @@ def distance_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, too
     if robot.modified:
         out = np.linalg.norm(walk_positions(robot, errors, poses.q, tool) - measured, axis=-1).sum(axis=-1)
         return out[0] if single else out
-    out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
-    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, False, out)
-    return out[0] if single else out
+    return _fused(robot, errors, single, poses, measured, tool, False)
 
 
 def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool=None) -> np.ndarray:
@@ -146,47 +154,28 @@ def squared_sum(robot: Robot, errors, poses: PoseSet, measured: np.ndarray, tool
     if robot.modified:
         out = np.sum((walk_positions(robot, errors, poses.q, tool) - measured) ** 2, axis=(-1, -2))
         return out[0] if single else out
+    return _fused(robot, errors, single, poses, measured, tool, True)
+
+
+def _fused(robot: Robot, errors: np.ndarray, single: bool, poses: PoseSet, measured, tool, squared: bool):
+    """The compiled eq.-(1) (or squared) sum of a standard-DH revolute arm; measured (N, 3) in the base frame."""
     out = np.empty(errors.shape[0])
-    measured = np.ascontiguousarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
-    kernel = _distance_kernel_parallel if _parallel(errors.shape[0], poses.n) else _distance_kernel
-    kernel(*_link_terms(robot, errors), poses.cos, poses.sin, _tool_batch(tool, robot, len(errors)), poses.shift, measured, True, out)
+    measured = np.asarray(measured, dtype=float) if not robot.has_base else from_base(robot, measured)  # B^-1 once
+    parallel = _parallel(errors.shape[0], poses.n)
+    args = (*_links(robot, errors, parallel), *poses.columns, _tool_rows(tool, robot, len(errors)), np.ascontiguousarray(measured.T), squared, out)
+    if parallel:
+        dh_kernels.distance_kernel_parallel(*args, numba.get_num_threads())
+    else:
+        dh_kernels.distance_kernel(*args)
     return out[0] if single else out
 
 
-@numba.njit(cache=True)
-def _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift):
-    vx, vy, vz = tool[p, 0] + shift[n, 0], tool[p, 1] + shift[n, 1], tool[p, 2] + shift[n, 2]
-    for i in range(a.shape[1] - 1, -1, -1):
-        c = ct[p, i] * cq[n, i] - st[p, i] * sq[n, i]
-        s = st[p, i] * cq[n, i] + ct[p, i] * sq[n, i]
-        ux = vx + a[p, i]
-        uy = ca[p, i] * vy - sa[p, i] * vz
-        uz = sa[p, i] * vy + ca[p, i] * vz + d[p, i]
-        vx = c * ux - s * uy
-        vy = s * ux + c * uy
-        vz = uz
-    return vx, vy, vz
-
-
-@numba.njit(cache=True)
-def _positions_kernel(a, ca, sa, ct, st, d, cq, sq, tool, shift, out):
-    for p in range(a.shape[0]):
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            out[p, n, 0] = x
-            out[p, n, 1] = y
-            out[p, n, 2] = z
-
-
-@numba.njit(cache=True)
-def _distance_kernel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
-    for p in range(a.shape[0]):
-        total = 0.0
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
-            total += e2 if squared else np.sqrt(e2)
-        out[p] = total
+def _links(robot: Robot, errors: np.ndarray, parallel: bool) -> tuple:
+    """The kernels' (dh, errors, links, fill): link constants computed in the kernel when its trig is numpy's."""
+    if dh_kernels.trig_in_kernel(parallel):
+        return robot.dh, errors, np.empty((errors.shape[0], 6, robot.n_joints)), True
+    return robot.dh, errors, dh_kernels.link_terms(robot.dh, errors), False
+    return out[0] if single else out
 
 
 def walk_positions(robot: Robot, errors, q: np.ndarray, tool=None, beta=None) -> np.ndarray:
@@ -337,18 +326,18 @@ def joint_axes(robot: Robot, frames_: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return frames_[:, sel, :3, 2] * robot.signs[:, None], frames_[:, sel, :3, 3]
 
 
-def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None) -> np.ndarray:
+def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None, frames_: np.ndarray | None = None) -> np.ndarray:
     """(N, 3, 4J) derivative of each target position (mm) with respect to the error vector.
 
     q_or_poses: (N, J) rad, or a PoseSet (whose per-row target shifts then count).
     Column order per joint (da, dalpha, dtheta, dd). Geometric form, standard DH: dtheta_i and
     dd_i act about / along z_{i-1} at o_{i-1}; da_i and dalpha_i along / about x_i at o_i.
     Modified DH: dalpha_i and da_i about / along x_{i-1} at o_{i-1}; dtheta_i and dd_i about /
-    along z_i at o_i.
+    along z_i at o_i. ``frames_``: ``frames(robot, errors, q)`` when the caller has them already.
     """
     tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
     q, shift = (q_or_poses.q, q_or_poses.shift) if isinstance(q_or_poses, PoseSet) else (q_or_poses, None)
-    f = frames(robot, errors, q)
+    f = frames(robot, errors, q) if frames_ is None else frames_
     flange_tool = tool if shift is None else tool + shift  # (3,) or (N, 3)
     target = np.einsum("nij,nj->ni", f[:, -1, :3, :3], np.broadcast_to(flange_tool, (len(f), 3))) + f[:, -1, :3, 3]  # (N, 3)
     z_prev, o_prev = f[:, :-1, :3, 2], f[:, :-1, :3, 3]  # (N, J, 3)
@@ -368,10 +357,9 @@ def jacobian(robot: Robot, errors: np.ndarray, q_or_poses, tool=None) -> np.ndar
     return jac.reshape(f.shape[0], 3, 4 * robot.n_joints)
 
 
-# ---------------------------------------------------------------- parallel variants (both cores)
-# The same per-particle loop bodies as _positions_kernel / _distance_kernel, with the loop over
-# parameter vectors run by numba's prange: each particle's sum over its poses is still one thread's
-# loop in pose order, so every output is bit-identical to the serial kernel's (tests/test_parallel_kernels.py).
+# ---------------------------------------------------------------- parallel kernels (both cores)
+# models/dh_kernels.py: the parameter vectors split into one chunk per thread; bit-identical to
+# the serial kernel (tests/test_parallel_kernels.py).
 
 PARALLEL_MIN_PAIRS = 2000  # (parameter vector, pose) pairs below which a thread hand-off costs more than it saves
 
@@ -388,24 +376,3 @@ def _parallel(n_vectors: int, n_poses: int) -> bool:
     if numba.get_num_threads() != wanted:
         numba.set_num_threads(wanted)
     return True
-
-
-@numba.njit(cache=True, parallel=True)
-def _positions_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, out):
-    for p in numba.prange(a.shape[0]):
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            out[p, n, 0] = x
-            out[p, n, 1] = y
-            out[p, n, 2] = z
-
-
-@numba.njit(cache=True, parallel=True)
-def _distance_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
-    for p in numba.prange(a.shape[0]):
-        total = 0.0
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
-            total += e2 if squared else np.sqrt(e2)
-        out[p] = total
