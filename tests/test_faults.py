@@ -103,8 +103,13 @@ def _finish(children) -> list[tuple[int, str]]:
     return [(c.wait(timeout=CHILD_TIMEOUT_S), c.communicate()[1]) for c in children]
 
 
+# Both children do the same work from the same start, so they write at about the same moment
+# whatever the work costs: a small budget keeps the race and spares the default 40,000 evaluations.
+CONCURRENT_BUDGET = ["--budget", "4000"]
+
+
 def test_two_calibrations_into_one_file_never_corrupt_it(work):
-    args = ["calibrate", "m.csv", "--method", "sa", "--out", "r.json", "--rrd", "c.rrd", "--quiet"]
+    args = ["calibrate", "m.csv", "--method", "sa", *CONCURRENT_BUDGET, "--out", "r.json", "--rrd", "c.rrd", "--quiet"]
     results = _finish([_child(args, work), _child(args, work)])
     codes = sorted(code for code, _ in results)
     assert codes[0] == 0 and codes[1] in (0, 2), results
@@ -118,7 +123,7 @@ def test_two_calibrations_into_one_file_never_corrupt_it(work):
 
 
 def test_two_runs_into_one_folder_leave_one_complete_run(work):
-    args = ["run", "--method", "sa", "--poses", "20", "--validation-poses", "20", "--out", "r", "--quiet"]
+    args = ["run", "--method", "sa", *CONCURRENT_BUDGET, "--poses", "20", "--validation-poses", "20", "--out", "r", "--quiet"]
     results = _finish([_child(args, work), _child(args, work)])
     assert sorted(code for code, _ in results)[0] == 0, results
     for code, err in results:
