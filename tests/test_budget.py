@@ -174,11 +174,22 @@ def test_a_study_carries_its_budget_and_an_old_study_runs_as_it_was_written():
     assert run.budget is None
 
 
+@pytest.mark.slow  # 50,000 single-point evaluations, over ~5 s: `python -m pytest -m slow` (CI runs it)
 def test_sa_spends_a_budget_beyond_scipys_iteration_cap(problem):
     """Issue 17, defect 9: dual_annealing's default maxiter=1000 stopped sa near 48,000 evaluations
     (2 x 24 per annealing iteration) whatever the budget, and the result said the budget was met."""
     budget = 50_000
     res = solve("sa", problem, rng=np.random.default_rng(0), budget=budget)
+    assert res.nfev == budget and res.status.name == "MAX_EVALUATIONS"
+
+
+def test_sa_spends_a_budget_beyond_scipys_iteration_cap_with_two_free_parameters():
+    """The same defect, in the default suite: with 2 free parameters scipy's 1,000 annealing
+    iterations cost 2 x 2 evaluations each, so the old cap stopped at 4,001, below this budget."""
+    small = Problem.from_dataset(load_robot("kr10-paper"), read_dataset(DATA / "table2-n20.csv"), free="dtheta2,dtheta3")
+    assert small.n_free == 2
+    budget = 5_000
+    res = solve("sa", small, rng=np.random.default_rng(0), budget=budget)
     assert res.nfev == budget and res.status.name == "MAX_EVALUATIONS"
 
 
