@@ -45,7 +45,9 @@ def test_auto_picks_a_model_that_contains_a_tilted_parallel_axis():
     assert rows["dh"].p_value < 0.01 and rows[sel.winner].p_value > 0.01  # the misfit column agrees
 
 
-@pytest.mark.parametrize("folds", [5, None], ids=["5-fold", "loo"])
+# leave-one-out refits twelve models 50 times (over ~5 s): in the slow set (`python -m pytest -m slow`,
+# CI runs it); the default suite keeps 5-fold here and `--cv loo` in the command-line test below
+@pytest.mark.parametrize("folds", [5, pytest.param(None, marks=pytest.mark.slow)], ids=["5-fold", "loo"])
 def test_auto_on_a_dh_world_picks_the_best_cross_validated_model(folds):
     data = _data(TABLE2)
     sel = select(ROBOT, data, folds=folds)
