@@ -175,7 +175,6 @@ def _links(robot: Robot, errors: np.ndarray, parallel: bool) -> tuple:
     if dh_kernels.trig_in_kernel(parallel):
         return robot.dh, errors, np.empty((errors.shape[0], 6, robot.n_joints)), True
     return robot.dh, errors, dh_kernels.link_terms(robot.dh, errors), False
-    return out[0] if single else out
 
 
 def walk_positions(robot: Robot, errors, q: np.ndarray, tool=None, beta=None) -> np.ndarray:
