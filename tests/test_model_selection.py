@@ -121,7 +121,10 @@ def test_cli_model_auto_records_the_table_and_fits_the_winner(cli, tmp_path):
     assert {r["model"] for r in sel["table"]} >= {"dh", "dh-hayati", "joint-frames", "dh+compliance"}
     assert "model selection" in res.out and "<- chosen" in res.out
     listing = sorted(p.name for p in tmp_path.iterdir())
-    res = cli("models", "--select", data, "--cv", "loo")
+    small = tmp_path / "s.csv"  # leave-one-out refits every model once per pose: 20 poses, not 40
+    assert cli("simulate", "--out", small, "--poses", 20, "--noise-mm", 0.01).code == 0
+    listing = sorted(p.name for p in tmp_path.iterdir())
+    res = cli("models", "--select", small, "--cv", "loo")
     assert res.code == 0 and "leave-one-out" in res.out and "best: --model" in res.out
     assert sorted(p.name for p in tmp_path.iterdir()) == listing  # --select writes nothing
 

@@ -127,6 +127,7 @@ def test_worker_crash_is_resumed_by_rerunning(reference, tmp_path):
     assert comparable(folder) == comparable(reference)
 
 
+@pytest.mark.slow  # a dask LocalCluster's start-up and shutdown: 10-20 s of the default suite's time
 def test_dask_local_cluster_gives_the_pool_rows(reference, tmp_path):
     import distributed  # noqa: F401  (a test dependency: fail, never skip, when it is missing)
     folder = tmp_path / "dask"

@@ -1,6 +1,6 @@
 """`calsim view --web`: the recording served to a real headless Chromium, and the 3-D view drawn.
 
-Needs Debian's chromium. Without it the browser test is skipped and says why, unless
+In the slow set (`-m slow`; `.ci/run` runs it). Needs Debian's chromium. Without it the browser test is skipped and says why, unless
 CALSIM_REQUIRE_BROWSER=1 (set by `.ci/run`, which installs chromium): then it fails.
 The last screenshot is kept in test-artefacts/view-web.png (or $CALSIM_TEST_ARTEFACTS).
 """
@@ -16,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from calsim.cli.calibrate_cmd import execute_run
 
@@ -53,6 +54,7 @@ def test_blank_page_is_not_coloured():
     assert coloured_fraction(buf.getvalue()) == 0.0
 
 
+@pytest.mark.slow  # headless Chromium renders the viewer on the CPU (SwiftShader): 20-35 s; .ci/run requires it
 def test_web_viewer_shows_the_arm(tmp_path):
     chromium = require_chromium()
     folder = tmp_path / "run"
@@ -78,16 +80,13 @@ def test_web_viewer_shows_the_arm(tmp_path):
             for attempt in range(2):
                 browser.open(url)
                 deadline = time.monotonic() + 90
-                while time.monotonic() < deadline:
+                drawn = 0  # consecutive screenshots with the arm drawn: two, 3 s apart, so the layout has settled
+                while time.monotonic() < deadline and drawn < 2:
                     time.sleep(3)
                     shot = browser.screenshot()
                     fraction = coloured_fraction(shot)
-                    if fraction >= MIN_COLOURED:
-                        time.sleep(3)  # let the layout settle for the kept picture
-                        shot = browser.screenshot()
-                        fraction = coloured_fraction(shot)
-                        break
-                if fraction >= MIN_COLOURED:
+                    drawn = drawn + 1 if fraction >= MIN_COLOURED else 0
+                if drawn == 2:
                     break
         (ARTEFACTS / "view-web.png").write_bytes(shot)
         assert fraction >= MIN_COLOURED, f"3-D view looks blank ({fraction:.4f} coloured); see {ARTEFACTS / 'view-web.png'}"
