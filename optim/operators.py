@@ -7,7 +7,7 @@ docs/paper-to-implementation.md lists every such decision.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -267,3 +267,60 @@ class ArchiveKernelStep:
 
     def candidates(self, state, tau, t, rng, span):
         return self.archive.sample(state.pbest, state.pbest_f, self.tries, rng)
+
+
+@dataclass(frozen=True)
+class ArchivePhase:
+    """A closing phase of ACO_R alone (Socha & Dorigo 2008): the archive is the population.
+
+    Not registered (issue 22 item 5, docs/paper-to-implementation.md): on the dev cases every
+    closing phase tried ended worse than the swarm run to the end, the more so the longer the phase.
+
+    ``Swarm(config, finish=ArchivePhase(...))``: from iteration ``start(iterations)`` on the swarm
+    stops moving. Each iteration draws the iteration's evaluations as ants in ``batches`` groups;
+    after each group the archive (the k best solutions seen, P_g among them) keeps the k best of
+    itself and the ants, so its kernels shrink as it converges, as in ACO_R, instead of with the
+    collapsed swarm.
+    """
+
+    fraction: float = 0.3  # of the iterations, the last ones
+    archive: SolutionArchive = SolutionArchive()
+    batches: int = 4  # archive updates per iteration
+    shrink: float = 1.0  # kernel scale factor after a group that did not improve the archive's best
+    grow: float = 1.0  # ... after a group that did; 1 and 1: plain ACO_R
+
+    def start(self, iterations: int) -> int:
+        """The first iteration of the phase (0-based) out of ``iterations``."""
+        return iterations - int(round(self.fraction * iterations))
+
+    def seed(self, pbest: np.ndarray, pbest_f: np.ndarray, gbest: np.ndarray, gbest_f: float) -> tuple[np.ndarray, np.ndarray]:
+        """The starting archive (k, F), (k,) mm, ranked: the k best of the personal bests (n, F) and P_g (F,)."""
+        x = np.vstack([gbest[None, :], pbest])
+        f = np.concatenate([[gbest_f], pbest_f])
+        order = np.argsort(f, kind="stable")[: self.archive.k]
+        return x[order].copy(), f[order].copy()
+
+    def iterate(self, x, f, scale: float, m: int, fitness, rng, clip):
+        """One iteration of ``m`` ants from the ranked archive ``x`` (k, F), ``f`` (k,) mm.
+
+        Returns the new archive (x, f), the kernel scale (a factor on xi) and the ants' fitness
+        (m,). ``fitness``: (K, F) -> (K,) mm, +inf past the budget (never kept: it ranks last);
+        ``clip``: (K, F) -> (K, F) into the bounds. The scale follows a success rule: times
+        ``grow`` after a group whose best ant beat the archive's best, times ``shrink`` otherwise.
+        """
+        sizes = [len(part) for part in np.array_split(np.arange(m), self.batches) if len(part)]
+        seen = []
+        for size in sizes:
+            archive = replace(self.archive, xi=self.archive.xi * scale)
+            ants = clip(archive.sample(x, f, size, rng))
+            ants_f = fitness(ants)
+            seen.append(ants_f)
+            scale *= self.grow if np.min(ants_f) < f[0] else self.shrink
+            x, f = _keep_best(np.vstack([x, ants]), np.concatenate([f, ants_f]), len(x))
+        return x, f, scale, np.concatenate(seen)
+
+
+def _keep_best(x: np.ndarray, f: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The k best rows of x (n, F) by f (n,), ranked; ties keep the earlier row (the archive's over an ant's)."""
+    keep = np.argsort(f, kind="stable")[:k]
+    return x[keep], f[keep]

@@ -40,7 +40,7 @@ def test_every_operator_of_a_registered_swarm_satisfies_its_slot_protocol(name):
 
 
 def test_each_operator_class_fits_exactly_the_slot_it_is_written_for():
-    """A protocol that every object satisfied would check nothing: each operator fits one slot, SolutionArchive (a helper) none."""
+    """A protocol that every object satisfied would check nothing: each operator fits one slot, SolutionArchive (a helper) and ArchivePhase (a closing phase of Swarm, not a slot) none."""
     fits = {}
     for cls in vars(operators).values():
         if isinstance(cls, type) and cls.__module__ == operators.__name__:
@@ -49,7 +49,7 @@ def test_each_operator_class_fits_exactly_the_slot_it_is_written_for():
         "ConstantInertia": ["inertia"], "LinearInertia": ["inertia"], "PheromoneTrail": ["pheromone"],
         "PheromoneStep": ["refine"], "ArchiveStep": ["refine"], "ArchiveKernelStep": ["refine"],
         "MultiplicativePerturbation": ["perturb"], "ArchiveSampling": ["perturb"], "BreedingCrossover": ["perturb"],
-        "ArchiveKernelSampling": ["perturb"], "SolutionArchive": [],
+        "ArchiveKernelSampling": ["perturb"], "SolutionArchive": [], "ArchivePhase": [],
     }
 
 

@@ -136,3 +136,79 @@ def test_pso_acor_closes_on_the_truth_of_a_dev_case():
     assert res.nfev == 40_000 and res.nit == 323
     assert res.fun < 1e-2  # tuning runs on this case: 8e-4 .. 3.7e-3 mm (the literal pso-aco: about 3 mm)
     assert res.fun == pytest.approx(float(problem.position_errors(res.x).sum()), rel=1e-12)
+
+
+# ---------------------------------------------------------------- ArchivePhase (closing ACO_R phase, not registered)
+
+
+def _sphere_archive(rng, k=20, dims=4):
+    """A k-point archive (k, F), (k,) on the sphere sum x^2, ranked best first."""
+    x = rng.normal(0, 1, (k, dims))
+    f = np.sum(x**2, axis=1)
+    order = np.argsort(f)
+    return x[order], f[order]
+
+
+def _counted_sphere():
+    calls = []
+
+    def fitness(a):
+        calls.append(len(a))
+        return np.sum(a**2, axis=1)
+
+    return fitness, calls
+
+
+def test_archive_phase_starts_at_its_fraction_of_the_iterations():
+    assert op.ArchivePhase(fraction=0.3).start(100) == 70
+    assert op.ArchivePhase(fraction=0.0).start(100) == 100
+    assert op.ArchivePhase(fraction=1.0).start(100) == 0
+
+
+def test_archive_phase_seeds_with_the_k_best_of_the_personal_bests_and_the_global_best():
+    phase = op.ArchivePhase(archive=op.SolutionArchive(k=3))
+    pbest, pbest_f = np.arange(10.0).reshape(5, 2), np.array([5.0, 1.0, 4.0, 2.0, 3.0])
+    x, f = phase.seed(pbest, pbest_f, np.array([-1.0, -1.0]), 0.5)
+    assert f.tolist() == [0.5, 1.0, 2.0]
+    assert x.tolist() == [[-1.0, -1.0], pbest[1].tolist(), pbest[3].tolist()]
+
+
+def test_archive_phase_spends_exactly_m_evaluations_and_its_best_never_gets_worse():
+    rng = np.random.default_rng(4)
+    x, f = _sphere_archive(rng)
+    fitness, calls = _counted_sphere()
+    phase = op.ArchivePhase(batches=4, archive=op.SolutionArchive(k=20))
+    scale = 1.0
+    for _ in range(30):
+        before = f[0]
+        x, f, scale, ants_f = phase.iterate(x, f, scale, 37, fitness, rng, lambda a: a)
+        assert sum(calls) == 37 and len(ants_f) == 37 and len(calls) == 4  # 37 ants in groups 10, 9, 9, 9
+        calls.clear()
+        assert f[0] <= before and len(f) == 20 and np.all(np.diff(f) >= 0)
+        np.testing.assert_allclose(f, np.sum(x**2, axis=1))  # the archive keeps each point with its own fitness
+
+
+def test_archive_phase_kernels_shrink_as_it_converges_on_a_quadratic():
+    rng = np.random.default_rng(5)
+    x, f = _sphere_archive(rng)
+    fitness, _ = _counted_sphere()
+    phase = op.ArchivePhase(batches=2, archive=op.SolutionArchive(k=20))
+    spread0, best0, scale = np.abs(x - x[0]).mean(), f[0], 1.0
+    for _ in range(40):
+        x, f, scale, _ = phase.iterate(x, f, scale, 20, fitness, rng, lambda a: a)
+    spread = np.abs(x - x[0]).mean()
+    assert spread < 1e-3 * spread0 and f[0] < 1e-2 * best0  # 800 ants
+    # ... and faster than it closes on the optimum: the kernels end narrower than the best's distance
+    # to it, what stalled the phase on the dev cases (ten ants per archive update, xi 0.85)
+    assert spread < 0.1 * np.sqrt(f[0])
+
+
+def test_archive_phase_success_rule_scales_the_kernels():
+    rng = np.random.default_rng(6)
+    x, f = _sphere_archive(rng)
+    fitness, _ = _counted_sphere()
+    never = lambda a: np.full(len(a), np.inf)  # noqa: E731 -- no ant ever improves: every group shrinks
+    phase = op.ArchivePhase(batches=4, shrink=0.5, grow=2.0)
+    _, f2, scale, _ = phase.iterate(x, f, 1.0, 8, never, rng, lambda a: a)
+    assert scale == 0.5**4 and f2.tolist() == f.tolist()
+
