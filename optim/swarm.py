@@ -18,7 +18,7 @@ import numpy as np
 from . import swarm_kernels as kernels
 from .budget import DEFAULT_BUDGET, Evaluations, planned_iterations
 from .driver import Row, Steps, drive
-from .operators import ConstantInertia
+from .operators import ArchivePhase, ConstantInertia
 from .problem import Problem
 from .protocols import Callback, InertiaSchedule, Perturbation, PheromoneModel, Refinement
 from .result import Result
@@ -67,6 +67,7 @@ class Swarm:
     """The swarm identifier of ``config``: run by the population driver (optim/driver.py) with ``swarm_steps``."""
 
     config: SwarmConfig
+    finish: ArchivePhase | None = None  # a closing phase of ACO_R alone (pso-acor); None: the swarm to the end
 
     def minimum_budget(self, n_free: int) -> int:
         return self.config.particles
@@ -75,10 +76,11 @@ class Swarm:
         return planned_iterations(budget, self.config.particles, self.config.evaluations_per_iteration(), self.config.iterations)
 
     def run_config(self, budget: int | None, iterations: int) -> dict:
-        return {**self.config.describe(), "iterations": iterations, "budget": budget}
+        extra = {} if self.finish is None else {"finish": repr(self.finish)}
+        return {**self.config.describe(), **extra, "iterations": iterations, "budget": budget}
 
     def steps(self, problem: Problem, evaluate: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
-        return swarm_steps(problem, self.config, evaluate, rng, iterations)
+        return swarm_steps(problem, self.config, evaluate, rng, iterations, finish=self.finish)
 
     def solve(
         self, problem: Problem, *, rng: np.random.Generator, callback: Callback | None = None, method: str = "swarm", budget: int | None = DEFAULT_BUDGET
@@ -93,8 +95,13 @@ def run_swarm(
     return Swarm(config).solve(problem, rng=rng, callback=callback, method=method, budget=budget)
 
 
-def swarm_steps(problem: Problem, config: SwarmConfig, fitness: Evaluations, rng: np.random.Generator, iterations: int) -> Steps:
-    """The swarm's start and its iterations for the driver: a Row per iteration, then (gbest (F,), its fitness mm)."""
+def swarm_steps(
+    problem: Problem, config: SwarmConfig, fitness: Evaluations, rng: np.random.Generator, iterations: int, *, finish: ArchivePhase | None = None
+) -> Steps:
+    """The swarm's start and its iterations for the driver: a Row per iteration, then (gbest (F,), its fitness mm).
+
+    ``finish``: the last iterations are that phase's instead (``_archive_phase``), at the same cost per iteration.
+    """
     lower, upper = problem.free_lower, problem.free_upper
     span = upper - lower
     vmax = config.velocity_clamp * span
@@ -110,7 +117,8 @@ def swarm_steps(problem: Problem, config: SwarmConfig, fitness: Evaluations, rng
     uses_tau = config.pheromone is not None
 
     r = np.empty((2, n, dims))
-    for t in range(iterations):
+    swarm_iterations = iterations if finish is None else finish.start(iterations)
+    for t in range(swarm_iterations):
         w = config.inertia(t, iterations - 1)
         rng.random(out=r)  # r1 then r2: the same draws as two calls of (n, F)
         kernels.move(state.x, state.v, state.pbest, state.gbest, r, w, config.c1, config.c2, vmax, lower, upper)
@@ -136,7 +144,30 @@ def swarm_steps(problem: Problem, config: SwarmConfig, fitness: Evaluations, rng
 
         mean, diversity = kernels.iteration_stats(state.x, state.f, inv_span)  # a partial last iteration leaves +inf in f
         yield Row(state.gbest_f, mean, state.gbest, state.tau if uses_tau else None, diversity)
+    if finish is not None and swarm_iterations < iterations:
+        return (yield from _archive_phase(state, finish, config.evaluations_per_iteration(), fitness, rng, iterations - swarm_iterations, problem))
     return state.gbest, state.gbest_f
+
+
+def _archive_phase(state: SwarmState, finish: ArchivePhase, m: int, fitness: Evaluations, rng, iterations: int, problem: Problem) -> Steps:
+    """``iterations`` iterations of ``m`` ants of ACO_R alone, from the swarm's personal bests and P_g (operators.ArchivePhase).
+
+    A Row per iteration (best: the archive's first, mean: the iteration's evaluated ants), then (x (F,), fitness mm).
+    """
+    lower, upper = problem.free_lower, problem.free_upper
+    inv_span = 1.0 / (upper - lower)
+    x, f = finish.seed(state.pbest, state.pbest_f, state.gbest, state.gbest_f)
+
+    def clip(a: np.ndarray) -> np.ndarray:
+        return kernels.clip_rows(np.ascontiguousarray(a, dtype=float), lower, upper)
+
+    scale = 1.0  # the kernel scale of the success rule: 1, plain ACO_R, until a group moves it
+    for _ in range(iterations):
+        x, f, scale, ants_f = finish.iterate(x, f, scale, m, fitness, rng, clip)
+        finite = ants_f[np.isfinite(ants_f)]
+        _, diversity = kernels.iteration_stats(x, f, inv_span)
+        yield Row(float(f[0]), float(finite.mean()) if len(finite) else float("inf"), x[0].copy(), None, diversity)
+    return x[0].copy(), float(f[0])
 
 
 def _update_bests(state: SwarmState) -> None:

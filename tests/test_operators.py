@@ -212,3 +212,23 @@ def test_archive_phase_success_rule_scales_the_kernels():
     _, f2, scale, _ = phase.iterate(x, f, 1.0, 8, never, rng, lambda a: a)
     assert scale == 0.5**4 and f2.tolist() == f.tolist()
 
+
+def test_a_swarm_with_a_closing_archive_phase_spends_the_budget_exactly():
+    from dataclasses import replace
+    from pathlib import Path
+
+    from calsim.models.dataset import read_dataset
+    from calsim.models.robot import load_robot
+    from calsim.optim.problem import Problem
+    from calsim.optim.registry import PSO_ACOR
+    from calsim.optim.swarm import Swarm
+
+    data = read_dataset(Path(__file__).resolve().parent.parent / "data" / "table2-n20.csv")
+    problem = Problem.from_dataset(load_robot("kr10-paper"), data)
+    config = replace(PSO_ACOR, particles=30)  # 30 + 6 + 40 = 76 a whole iteration
+    swarm = Swarm(config, finish=op.ArchivePhase(fraction=0.5))
+    res = swarm.solve(problem, rng=np.random.default_rng(0), budget=3000)
+    assert res.nfev == 3000 and res.nit == 40  # ceil((3000 - 30) / 76): 20 swarm iterations, 20 archive (the last partial)
+    assert np.all(np.diff(res.history.best) <= 0) and res.fun == res.history.best[-1]
+    assert res.fun == pytest.approx(float(problem.position_errors(res.x).sum()), rel=1e-12)
+    assert "ArchivePhase(fraction=0.5" in res.config["finish"]
