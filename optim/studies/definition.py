@@ -89,7 +89,7 @@ class Study:
 
     def to_json(self) -> dict:
         """The content of study.json (key order as calsim has always written it)."""
-        settings = {"seed": self.seed, "repeats": self.repeats, "validation_poses": self.validation_poses, "margin_deg": self.margin_deg}
+        settings: dict[str, object] = {"seed": self.seed, "repeats": self.repeats, "validation_poses": self.validation_poses, "margin_deg": self.margin_deg}
         if self.budget_written:
             settings["budget"] = self.budget
         return {

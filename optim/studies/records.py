@@ -68,7 +68,8 @@ class RunRow:
 
     def timeless(self) -> RunRow:
         """The row without its wall times: equal for two executions of the same run."""
-        return replace(self, **{k: None for k in TIMINGS})
+        cleared: dict = {k: None for k in TIMINGS}  # the timing fields, all Optional
+        return replace(self, **cleared)
 
     def to_dict(self) -> dict:
         return {**asdict(self), "status": self.status.name}
