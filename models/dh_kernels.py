@@ -146,7 +146,8 @@ def trig_in_kernel(parallel: bool = False) -> bool:
     """The serial (or parallel) kernels' own cos / sin give numpy's bits (checked once per process each).
 
     The probe: 4,096 link angles over [-2 pi, 2 pi] (the DH tables' range and beyond) through the
-    compiled kernel with ``fill=True``; the link constants it wrote must equal ``link_terms``'s.
+    compiled distance and positions kernels with ``fill=True``; the link constants each wrote must
+    equal ``link_terms``'s.
     Two different implementations of cos / sin differ on a good share of such inputs. The parallel
     kernel is probed only when it is about to run (study workers, on one thread, never load it)."""
     if parallel not in _trig_ok:
@@ -155,8 +156,15 @@ def trig_in_kernel(parallel: bool = False) -> bool:
         dh = np.column_stack([rng.uniform(-500, 500, j), rng.uniform(-np.pi, np.pi, j), rng.uniform(-np.pi, np.pi, j), rng.uniform(-500, 500, j)])
         errors = rng.uniform(-np.pi, np.pi, (256, 4 * j))
         want = link_terms(dh, errors)
-        links = np.empty_like(want)
-        args = (dh, errors, links, True, np.ones((j, 1)), np.zeros((j, 1)), np.zeros((3, 1)), np.zeros((1, 3)), np.zeros((3, 1)), False, np.empty(len(errors)))
-        distance_kernel_parallel(*args, 2) if parallel else distance_kernel(*args)
-        _trig_ok[parallel] = bool(np.array_equal(links, want))
+        poses = (np.ones((j, 1)), np.zeros((j, 1)), np.zeros((3, 1)), np.zeros((1, 3)))  # cq, sq, shift, tool: one pose
+        distance_links, position_links = np.empty_like(want), np.empty_like(want)  # each kernel is compiled on its own: probe both
+        distance_args = (dh, errors, distance_links, True, *poses, np.zeros((3, 1)), False, np.empty(len(errors)))
+        position_args = (dh, errors, position_links, True, *poses, np.empty((len(errors), 1, 3)))
+        if parallel:
+            distance_kernel_parallel(*distance_args, 2)
+            positions_kernel_parallel(*position_args, 2)
+        else:
+            distance_kernel(*distance_args)
+            positions_kernel(*position_args)
+        _trig_ok[parallel] = bool(np.array_equal(distance_links, want) and np.array_equal(position_links, want))
     return _trig_ok[parallel]

@@ -49,17 +49,6 @@ def distance_kernel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared
         out[p] = total
 
 
-@numba.njit(cache=True, parallel=True)
-def distance_kernel_parallel(a, ca, sa, ct, st, d, cq, sq, tool, shift, measured, squared, out):
-    for p in numba.prange(a.shape[0]):
-        total = 0.0
-        for n in range(cq.shape[0]):
-            x, y, z = _target(p, n, a, ca, sa, ct, st, d, cq, sq, tool, shift)
-            e2 = (x - measured[n, 0]) ** 2 + (y - measured[n, 1]) ** 2 + (z - measured[n, 2]) ** 2
-            total += e2 if squared else np.sqrt(e2)
-        out[p] = total
-
-
 def link_terms(dh: np.ndarray, errors: np.ndarray):
     """The old wrapper's link constants from a (J, 4) table and a (P, 4J) batch: a, ca, sa, ct, st, d."""
     full = dh[None, :, :] + errors.reshape(errors.shape[0], dh.shape[0], 4)

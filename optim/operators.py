@@ -289,14 +289,23 @@ class ArchivePhase:
     shrink: float = 1.0  # kernel scale factor after a group that did not improve the archive's best
     grow: float = 1.0  # ... after a group that did; 1 and 1: plain ACO_R
 
+    def __post_init__(self):
+        if not 0.0 <= self.fraction <= 1.0:
+            raise ValueError(f"ArchivePhase.fraction must be within [0, 1], got {self.fraction}")
+        if self.batches < 1:
+            raise ValueError(f"ArchivePhase.batches must be at least 1, got {self.batches}")
+        if not (self.shrink > 0 and self.grow > 0):
+            raise ValueError(f"ArchivePhase.shrink and grow must be positive, got {self.shrink}, {self.grow}")
+
     def start(self, iterations: int) -> int:
         """The first iteration of the phase (0-based) out of ``iterations``."""
         return iterations - int(round(self.fraction * iterations))
 
     def seed(self, pbest: np.ndarray, pbest_f: np.ndarray, gbest: np.ndarray, gbest_f: float) -> tuple[np.ndarray, np.ndarray]:
         """The starting archive (k, F), (k,) mm, ranked: the k best of the personal bests (n, F) and P_g (F,)."""
-        x = np.vstack([gbest[None, :], pbest])
-        f = np.concatenate([[gbest_f], pbest_f])
+        others = ~np.all(pbest == gbest, axis=1)  # P_g is usually one of the personal bests: once in the archive
+        x = np.vstack([gbest[None, :], pbest[others]])
+        f = np.concatenate([[gbest_f], pbest_f[others]])
         order = np.argsort(f, kind="stable")[: self.archive.k]
         return x[order].copy(), f[order].copy()
 

@@ -101,7 +101,8 @@ class Problem:
             free_patterns = free
             free = free_mask(model.names, frames.n_extra, fix, free_patterns)
             selection = describe_selection(model.names, free, fix, free_patterns)
-        free = np.ones(n_params, bool) if free is None else np.asarray(free, bool)
+        free = np.ones(n_params, bool) if free is None else np.array(free, bool)  # a copy: the caller's mask may change later
+        free.setflags(write=False)  # Problem caches figures of it (_all_free)
         if lower.shape != (n_params,) or upper.shape != (n_params,) or free.shape != (n_params,):
             raise InputError(f"bounds and free mask must have {n_params} entries")
         if not np.all(lower <= 0) or not np.all(upper >= 0) or not np.all(lower < upper):

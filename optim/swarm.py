@@ -145,11 +145,13 @@ def swarm_steps(
         mean, diversity = kernels.iteration_stats(state.x, state.f, inv_span)  # a partial last iteration leaves +inf in f
         yield Row(state.gbest_f, mean, state.gbest, state.tau if uses_tau else None, diversity)
     if finish is not None and swarm_iterations < iterations:
-        return (yield from _archive_phase(state, finish, config.evaluations_per_iteration(), fitness, rng, iterations - swarm_iterations, problem))
+        return (yield from _archive_phase(state, finish, config.evaluations_per_iteration(), fitness, rng, iterations - swarm_iterations, problem, uses_tau))
     return state.gbest, state.gbest_f
 
 
-def _archive_phase(state: SwarmState, finish: ArchivePhase, m: int, fitness: Evaluations, rng, iterations: int, problem: Problem) -> Steps:
+def _archive_phase(
+    state: SwarmState, finish: ArchivePhase, m: int, fitness: Evaluations, rng, iterations: int, problem: Problem, uses_tau: bool
+) -> Steps:
     """``iterations`` iterations of ``m`` ants of ACO_R alone, from the swarm's personal bests and P_g (operators.ArchivePhase).
 
     A Row per iteration (best: the archive's first, mean: the iteration's evaluated ants), then (x (F,), fitness mm).
@@ -166,7 +168,8 @@ def _archive_phase(state: SwarmState, finish: ArchivePhase, m: int, fitness: Eva
         x, f, scale, ants_f = finish.iterate(x, f, scale, m, fitness, rng, clip)
         finite = ants_f[np.isfinite(ants_f)]
         _, diversity = kernels.iteration_stats(x, f, inv_span)
-        yield Row(float(f[0]), float(finite.mean()) if len(finite) else float("inf"), x[0].copy(), None, diversity)
+        tau = state.tau if uses_tau else None  # the trail stands still in the phase: its last value, so the trace stays whole
+        yield Row(float(f[0]), float(finite.mean()) if len(finite) else float("inf"), x[0].copy(), tau, diversity)
     return x[0].copy(), float(f[0])
 
 

@@ -26,4 +26,6 @@ def test_constraints_pin_every_declared_dependency_exactly():
 def test_ci_installs_with_the_constraints_and_requires_the_browser():
     script = (REPO / ".ci" / "run").read_text()
     assert 'pip install -c constraints.txt ".[test]"' in script
-    assert "CALSIM_REQUIRE_BROWSER=1 python -m pytest" in script
+    runs = [line for line in script.splitlines() if "python -m pytest" in line and not line.lstrip().startswith("#")]
+    assert runs and all(line.startswith("CALSIM_REQUIRE_BROWSER=1 python -m pytest") for line in runs), runs  # the default and the slow set
+    assert any("-m slow" in line for line in runs) and any("-m slow" not in line for line in runs), runs

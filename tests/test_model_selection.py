@@ -120,7 +120,6 @@ def test_cli_model_auto_records_the_table_and_fits_the_winner(cli, tmp_path):
     assert doc["method"] == "lm" and doc["model"] == sel["winner"] and sel["folds"] == 5
     assert {r["model"] for r in sel["table"]} >= {"dh", "dh-hayati", "joint-frames", "dh+compliance"}
     assert "model selection" in res.out and "<- chosen" in res.out
-    listing = sorted(p.name for p in tmp_path.iterdir())
     small = tmp_path / "s.csv"  # leave-one-out refits every model once per pose: 20 poses, not 40
     assert cli("simulate", "--out", small, "--poses", 20, "--noise-mm", 0.01).code == 0
     listing = sorted(p.name for p in tmp_path.iterdir())

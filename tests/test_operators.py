@@ -232,3 +232,31 @@ def test_a_swarm_with_a_closing_archive_phase_spends_the_budget_exactly():
     assert np.all(np.diff(res.history.best) <= 0) and res.fun == res.history.best[-1]
     assert res.fun == pytest.approx(float(problem.position_errors(res.x).sum()), rel=1e-12)
     assert "ArchivePhase(fraction=0.5" in res.config["finish"]
+
+
+def test_archive_phase_refuses_settings_outside_their_range_and_seeds_the_global_best_once():
+    for bad in ({"fraction": -0.1}, {"fraction": 1.5}, {"batches": 0}, {"shrink": 0.0}, {"grow": -1.0}):
+        with pytest.raises(ValueError, match="ArchivePhase"):
+            op.ArchivePhase(**bad)
+    pbest, pbest_f = np.arange(10.0).reshape(5, 2), np.array([5.0, 1.0, 4.0, 2.0, 3.0])
+    x, f = op.ArchivePhase(archive=op.SolutionArchive(k=5)).seed(pbest, pbest_f, pbest[1].copy(), 1.0)  # P_g is personal best 1
+    assert f.tolist() == [1.0, 2.0, 3.0, 4.0, 5.0] and len(np.unique(x, axis=0)) == 5
+
+
+def test_a_closing_phase_keeps_the_pheromone_trace_whole():
+    from dataclasses import replace
+    from pathlib import Path
+
+    from calsim.models.dataset import read_dataset
+    from calsim.models.robot import load_robot
+    from calsim.optim.problem import Problem
+    from calsim.optim.registry import PSO_ACO
+    from calsim.optim.swarm import Swarm
+
+    data = read_dataset(Path(__file__).resolve().parent.parent / "data" / "table2-n20.csv")
+    problem = Problem.from_dataset(load_robot("kr10-paper"), data)
+    res = Swarm(replace(PSO_ACO, particles=30), finish=op.ArchivePhase(fraction=0.5)).solve(problem, rng=np.random.default_rng(0), budget=2000)
+    tau = np.asarray(res.history.pheromone, dtype=float)
+    assert len(tau) == res.nit and np.all(np.isfinite(tau))
+    half = res.nit - op.ArchivePhase(fraction=0.5).start(res.nit)
+    assert np.all(tau[-half:] == tau[-half])  # the trail stands still while the archive runs

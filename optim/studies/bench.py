@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .definition import Study
 from .study import run_study
 from .execution import PoolExecutor, default_workers
 from .results import read_results
@@ -26,7 +27,7 @@ BENCH_GRID = {"noise": [0.01, 0.02], "poses": [20, 50], "methods": ["lm", "pso-a
 BENCH_REPEATS = 5  # 2 x 2 x 2 x 5 = 40 runs
 
 
-def _one(study: dict, workers: int) -> tuple[float, float, dict]:
+def _one(study: Study, workers: int) -> tuple[float, float, dict]:
     with tempfile.TemporaryDirectory(prefix="calsim-bench-study-") as tmp:
         folder = Path(tmp) / "study"
         start = time.perf_counter()
