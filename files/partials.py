@@ -62,7 +62,19 @@ def _alive(pid: int) -> bool:
             command = fh.read()
     except OSError:
         return True
+    if not command:  # a zombie, or a process in the middle of exec (a writer just started): only the zombie is dead
+        return not _zombie(pid)
     return b"python" in command or b"calsim" in command
+
+
+def _zombie(pid: int) -> bool:
+    """Whether /proc says the process has exited and waits for its parent (state Z)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read()
+    except OSError:
+        return True
+    return stat[stat.rfind(b")") + 2:][:1] == b"Z"  # the state follows the command name in parentheses
 
 
 def partial_writers(folder: Path, name: str | None = None) -> list[tuple[Path, int]]:

@@ -148,9 +148,21 @@ def test_a_target_written_by_another_process_meanwhile_is_not_replaced(tmp_path)
     assert target.read_text() == "the other writer's\n" and sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
 
 
+def _wait_for_exec(pid: int, marker: bytes, timeout_s: float = 30.0) -> None:
+    """Wait until the child's /proc command line shows ``marker``: its exec is done (a guard, nothing timed)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        with open(f"/proc/{pid}/cmdline", "rb") as fh:
+            if marker in fh.read():
+                return
+        time.sleep(0.01)
+    raise AssertionError(f"process {pid} did not start its program within {timeout_s} s")
+
+
 def test_a_target_being_written_by_a_live_process_is_refused_and_a_dead_ones_litter_removed(cli, work):
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
+        _wait_for_exec(sleeper.pid, b"time.sleep")  # past the moment of exec, when /proc may show no command line
         partial = work / f".r.json.{sleeper.pid}-0123abcd.partial"
         partial.write_text("half")
         assert_clean_refusal(cli("calibrate", "m.csv", "--out", "r.json", *LM), f"being written by another calsim process (pid {sleeper.pid})")
@@ -164,6 +176,7 @@ def test_a_target_being_written_by_a_live_process_is_refused_and_a_dead_ones_lit
 def test_a_partial_file_whose_pid_was_recycled_by_another_program_is_litter(cli, work):
     other = subprocess.Popen(["sleep", "60"])  # alive, but no calsim writer
     try:
+        _wait_for_exec(other.pid, b"sleep")  # until then /proc shows the forking Python's command line
         partial = work / f".r.json.{other.pid}-0123abcd.partial"
         partial.write_text("half")
         assert cli("calibrate", "m.csv", "--out", "r.json", *LM).code == 0
@@ -592,3 +605,17 @@ def test_standard_output_on_a_full_device_is_one_line(work, argv):
         done = subprocess.run([sys.executable, "-m", "calsim.cli.main", *argv], cwd=work, stdout=full, stderr=subprocess.PIPE, text=True, timeout=CHILD_TIMEOUT_S)
     assert done.returncode == 2, done.stderr
     assert done.stderr.strip().splitlines() == ["calsim: error: cannot write to standard output: No space left on device"]
+
+
+def test_a_writer_that_exited_unreaped_is_dead_and_a_running_one_alive():
+    from calsim.files import partials
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    try:
+        deadline = time.monotonic() + 30
+        while not partials._zombie(child.pid) and time.monotonic() < deadline:  # exited, not yet reaped: a zombie
+            time.sleep(0.01)
+        assert partials._zombie(child.pid) and not partials._alive(child.pid)
+    finally:
+        child.wait()
+    assert partials._alive(os.getpid()) and not partials._zombie(os.getpid())
