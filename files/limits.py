@@ -23,7 +23,7 @@ MAX_SEED = 2**63 - 1
 MAX_POSES = 100_000
 MAX_RUNS = 100_000
 POSES_WHY = (  # measured: `calsim bench --only scaling` (library calibrate, LM, one fresh process per size), 2 shared cores
-    f"identifying {MAX_POSES} poses with lm takes about 10 s and 600 MB (20000 poses: 1.6 s, 350 MB), and swarm methods "
+    f"identifying {MAX_POSES} poses with lm takes about 6 s and 530 MB (20000 poses: 0.9 s, 274 MB), and swarm methods "
     f"evaluate every pose per particle, so {MAX_POSES} poses at 40000 evaluations take minutes; larger requests are refused before any work"
 )
 

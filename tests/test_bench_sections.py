@@ -40,3 +40,19 @@ def test_the_command_imports_no_other_command_module():
     tree = ast.parse(Path(command.__file__).read_text())
     relative = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level}
     assert relative <= {"app", "defaults", "main"}  # main: only to register the command run in-process
+
+
+def test_the_scaling_child_calibrates_the_campaign_its_parent_wrote(tmp_path):
+    # the child reads the CSV (no simulator in its process) and finds what calibrate finds in memory
+    from calsim.models.error_sets import make_error_table
+    from calsim.optim import calibrate
+    from calsim.optim.studies import bench_scaling
+    from calsim.sim.campaign import simulate
+    from calsim.sim.noise import IsotropicNoise
+
+    bench_scaling._write_campaigns(tmp_path, (60,))
+    row = bench_scaling._run(60, tmp_path, reps=1)
+    robot = load_robot("kr10-paper")
+    data = simulate(robot, make_error_table("table2", robot.n_joints), 60, noise=IsotropicNoise(0.01), seed=0)
+    assert row["poses"] == 60 and row["peak_rss_mb"] >= row["rss_before_call_mb"] > 0
+    assert row["fitness_mm"] == calibrate(robot, data, method="lm").result.fun  # the CSV keeps every digit (repr)
