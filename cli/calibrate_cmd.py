@@ -10,6 +10,8 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.files import outputs
+from calsim.models.campaign_arm import check_same_campaign_arm
+from calsim.models.columns import column_warnings
 from calsim.models.dataset import dataset_inputs, dataset_texts, read_dataset
 from calsim.files.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
@@ -18,7 +20,6 @@ from calsim.sim.noise import IsotropicNoise
 
 from . import options
 from .app import app
-from .campaign_check import check_same_campaign_arm
 from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP
 
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
@@ -105,7 +106,7 @@ def calibrate(
         check_same_campaign_arm(arm, dataset, data, held_out, validate)
         held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
     title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
-    notes = options.column_warnings((data, dataset), (validate, held_out))
+    notes = column_warnings((data, dataset), (validate, held_out))
     recorded: dict = {}  # the recording, written with result.json (all or nothing)
     cal = calibrate_and_record(
         arm, dataset, method, seed, validation=held_out, show_progress=not quiet,

@@ -19,7 +19,8 @@ from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
 from .app import app
-from .campaign_check import check_same_campaign_arm
+from calsim.models.campaign_arm import check_same_campaign_arm
+from calsim.models.columns import column_warnings
 from .defaults import DEFAULT_BUDGET, QUIET_HELP
 from .tables import emit
 
@@ -77,7 +78,7 @@ def compare(
         validation = read_dataset(validate, robot=arm, columns=columns) if validate is not None else None  # the same mapping
         if validation is not None:
             check_same_campaign_arm(arm, dataset, data, validation, validate)
-        for note in options.column_warnings((data, dataset), (validate, validation)):
+        for note in column_warnings((data, dataset), (validate, validation)):
             typer.echo(f"calsim: warning: {note}", err=True)
         title = f"calsim compare: {data.name}"
     problem, _, _ = prepare(arm, dataset)  # check the data before any run or recording

@@ -8,6 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.files.exceptions import InputError
+from calsim.models.columns import column_warnings
 from calsim.models.robot import DEFAULT_ROBOT
 
 from . import options
@@ -71,7 +72,7 @@ def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, columns, estima
     blocks = parse_estimate(estimate)
     dataset = options.read_measurements(data, robot, columns)
     arm = options.robot_for_dataset(robot, None, dataset, data)
-    for note in options.column_warnings((data, dataset)):
+    for note in column_warnings((data, dataset)):
         typer.echo(f"calsim: warning: {note}", err=True)
     statement, _ = noise_statement(dataset, noise_mm)
     selection = select_models(arm, dataset, folds=folds, ridge="auto" if ridge is None else choice, seed=seed, noise=statement,

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 import numpy as np
 import typer
 
+from calsim.models.campaign_arm import same_arm
 from calsim.models.columns import Columns
 from calsim.models.dataset import Dataset, read_dataset, read_sidecar, sidecar_path
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, error_set_rng, make_error_table, make_world
@@ -170,26 +171,6 @@ def dataset_robot(robot: str | None, dataset, source) -> str:
     return robot
 
 
-SAME_ARM_MM, SAME_ARM_DEG = 10.0, 5.0  # a calibration corrects a nominal table by far less than this
-
-
-def same_arm(a: Robot, b: Robot) -> bool:
-    """Whether two robot files describe the same arm: equal joint count, convention and signs, and DH
-    lengths / angles within SAME_ARM_MM / SAME_ARM_DEG. So a calibrated robot (``calibrated.toml``)
-    agrees with its nominal, while another arm (kr10r1420 against kr10-paper) does not; masses and
-    joint ranges are not geometry and are not compared.
-    """
-    if a.n_joints != b.n_joints or a.convention != b.convention:
-        return False
-    for ja, jb in zip(a.joints, b.joints):
-        turn = [math.remainder(x - y, 2 * math.pi) for x, y in ((ja.alpha_rad, jb.alpha_rad), (ja.theta_offset_rad, jb.theta_offset_rad))]
-        if ja.sign != jb.sign or max(abs(ja.a_mm - jb.a_mm), abs(ja.d_mm - jb.d_mm)) > SAME_ARM_MM:
-            return False
-        if max(abs(t) for t in turn) > math.radians(SAME_ARM_DEG):
-            return False
-    return True
-
-
 def column_spec(joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm", angle_units: str = "deg", sigma_column: str | None = None) -> Columns:
     """The column options of a command that reads measurement files (models/columns.py)."""
     return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column)
@@ -209,16 +190,6 @@ def read_measurements(path: Path, robot: str | None, columns: Columns, targets: 
     chain = load(dataset_robot(robot, meta, path))
     offsets = None if targets is None else parse_targets(targets, chain, tool_frame)
     return read_dataset(path, robot=chain, columns=columns, targets_mm=offsets)
-
-
-def column_warnings(*files: tuple[Path, Dataset | None]) -> list[str]:
-    """One line per distinct set of ignored columns among the files read, naming the files."""
-    seen: dict[tuple[str, ...], list[str]] = {}
-    for path, data in files:
-        ignored = tuple((data.columns if data is not None else {}).get("ignored", ()))
-        if ignored:
-            seen.setdefault(ignored, []).append(str(path))
-    return [f"{' and '.join(paths)}: ignored column(s) {', '.join(cols)}" for cols, paths in seen.items()]
 
 
 def parse_targets(text: str, robot: Robot, tool_frame: str = "dh") -> np.ndarray:

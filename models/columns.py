@@ -234,3 +234,15 @@ def convert(values: np.ndarray, mapping: ColumnMap) -> tuple[np.ndarray, np.ndar
         unit = 1.0 if name.endswith("_mm") else 1000.0 if name.endswith("_m") else length  # a suffix states the unit
         sigma = values[:, -1] * unit
     return joints, points, sigma
+
+
+def column_warnings(*files: tuple) -> list[str]:
+    """One line per distinct set of ignored columns among the files read, naming the files.
+
+    ``files``: (path, Dataset or None) pairs; a dataset's ``columns["ignored"]`` are its unread columns."""
+    seen: dict[tuple[str, ...], list[str]] = {}
+    for path, data in files:
+        ignored = tuple((data.columns if data is not None else {}).get("ignored", ()))
+        if ignored:
+            seen.setdefault(ignored, []).append(str(path))
+    return [f"{' and '.join(paths)}: ignored column(s) {', '.join(cols)}" for cols, paths in seen.items()]
