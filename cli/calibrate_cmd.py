@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Annotated, Optional
@@ -10,9 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from calsim.files import outputs
-from calsim.models.campaign_arm import check_same_campaign_arm
-from calsim.models.columns import column_warnings
-from calsim.models.dataset import dataset_inputs, dataset_texts, read_dataset
+from calsim.models.dataset import dataset_inputs, dataset_texts
 from calsim.files.exceptions import InputError
 from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM
 from calsim.models.robot import DEFAULT_ROBOT
@@ -73,15 +70,14 @@ def calibrate(
     from calsim.optim.frames import parse_estimate
     from calsim.optim.idmodels import get_model
     from calsim.optim.registry import get_method, robust_variant
-    from calsim.optim.studies.run import choose_model, robot_entries
+    from calsim.optim.studies.calibrate_spec import CalibrateSpec, prepare_calibrate
 
-    from .exports import calibrated_path, calibration_files, check_export_formats
-    from .output import calibrate_and_record, print_summary, write_json
+    from .exports import calibrated_path, check_export_formats
 
     auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust)
     method = robust_variant(method) if robust else get_method(method).name
     evaluations = options.budget(budget)
-    spec = None if auto else get_model(model)
+    named = None if auto else get_model(model)
     blocks = parse_estimate(estimate)
     columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
@@ -91,33 +87,32 @@ def calibrate(
     dataset = options.read_measurements(data, robot, columns, targets, tool_frame)
     arm = options.robot_for_dataset(robot, tool_offset, dataset, data, "dh" if targets is not None else tool_frame)  # --targets took the frame
     outputs.check_outputs(written, options.robot_inputs(arm.source, "robot file"))  # e.g. the sidecar's
-    if spec is not None:
-        check_export_formats(spec.name, export_urdf, export_mjcf)  # before any work; --model auto: once chosen
+    if named is not None:
+        check_export_formats(named.name, export_urdf, export_mjcf)  # before any work; --model auto: once chosen
     joints = _joint_list(compliance_joints)
+    spec = CalibrateSpec(
+        arm, dataset, data, validation=validate, columns=columns, validation_targets_mm=dataset.targets_mm[: dataset.n_targets] if targets else None,
+        method=method, seed=seed, budget=evaluations, model="auto" if auto else named.name, ridge=ridge_choice, folds=folds, estimate=blocks,
+        fix=fix, free=free, bound_mm=bound_mm, bound_rad=bound_rad, noise_mm=noise_mm, payload_kg=payload_kg, mass_scale=mass_scale,
+        compliance_joints=None if joints is None else tuple(joints),
+    )
     show = None if quiet else (lambda selection: typer.echo("\n".join(selection.lines())))
-    spec, ridge_value, chosen = choose_model(
-        arm, dataset, spec, auto, ridge_choice, folds, seed=seed, noise_mm=noise_mm, estimate=blocks,
-        model_options={"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": joints}, fix=fix, free=free, on_selection=show,
-    )
-    check_export_formats(spec.name, export_urdf, export_mjcf)
-    ident_model = spec.build(arm, meta=dataset.meta, payload_kg=payload_kg, mass_scale=mass_scale, compliance_joints=joints)
-    held_out = read_dataset(validate, robot=arm, columns=columns, targets_mm=dataset.targets_mm[: dataset.n_targets] if targets else None) if validate is not None else None  # the same mapping
-    if held_out is not None:
-        check_same_campaign_arm(arm, dataset, data, held_out, validate)
-        held_out = options.held_out_at_its_targets(arm, dataset, held_out, validate, blocks, spec.name)
-    title = f"calsim calibrate {data.name} --method {method}" + (f" --model {spec.name}" if spec.name != DEFAULT_MODEL else "")
-    notes = column_warnings((data, dataset), (validate, held_out))
+    case = prepare_calibrate(spec, on_selection=show, on_model=lambda name: check_export_formats(name, export_urdf, export_mjcf))
+    _write_calibration(case, out, rrd=rrd, quiet=quiet, export_mjcf=export_mjcf, export_urdf=export_urdf)
+
+
+def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export_urdf) -> None:
+    """Identify ``case`` (a CalibrateCase) with the progress bar and the recording, write result.json and the robot files at once, print."""
+    from .exports import calibrated_path, calibration_files
+    from .output import calibrate_and_record, print_summary, write_json
+
+    arm, dataset = case.spec.robot, case.identification
     recorded: dict = {}  # the recording, written with result.json (all or nothing)
-    cal = calibrate_and_record(
-        arm, dataset, method, seed, validation=held_out, show_progress=not quiet,
-        extra={"dataset": str(data), **robot_entries(arm), **chosen}, rrd=rrd, title=title, estimate=blocks,
-        bounds=_model_bounds(ident_model, bound_mm, bound_rad), model=ident_model, budget=evaluations, fix=fix, free=free, notes=notes,
-        noise_mm=noise_mm, ridge=ridge_value, pending=recorded,
-    )
+    cal = calibrate_and_record(arm, dataset, show_progress=not quiet, rrd=rrd, title=case.title, notes=case.notes, pending=recorded, **case.calibrate_options())
     record, files = calibration_files(cal, toml=calibrated_path(out), mjcf=export_mjcf, urdf=export_urdf)
     write_json(out, record, {**files, **recorded})
     if not quiet:
-        print_summary(arm, dataset, record, held_out, title, problem=cal.problem)
+        print_summary(arm, dataset, record, case.validation, case.title, problem=cal.problem)
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
@@ -150,14 +145,6 @@ def _joint_list(text: str | None) -> list[int] | None:
         return [int(v) for v in text.split(",")]
     except ValueError:
         raise InputError(f"--compliance-joints must be comma-separated joint numbers such as 2,3,5, got {text!r}") from None
-
-
-def _model_bounds(model, bound_mm: float | None, bound_rad: float | None):
-    """The model's search box, its lengths / angles set to +-bound_mm / +-bound_rad where given."""
-    for value, flag in ((bound_mm, "--bound-mm"), (bound_rad, "--bound-rad")):
-        if value is not None and not (math.isfinite(value) and value > 0):
-            raise InputError(f"{flag} must be finite and positive, got {value}")
-    return model.default_bounds(bound_mm, bound_rad)
 
 
 @app.command()

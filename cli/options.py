@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Optional
 
@@ -214,35 +214,6 @@ def robot_for_dataset(robot: str | None, tool_offset: str | None, dataset, sourc
     if dataset.n_joints != arm.n_joints:
         raise InputError(f"{source}: has {dataset.n_joints} joint columns, robot {arm.name} has {arm.n_joints} joints")
     return arm
-
-
-def held_out_at_its_targets(arm: Robot, identification, held_out, source, estimate: tuple[str, ...] = (), model: str = "dh"):
-    """The held-out set, scored at the targets it was measured at.
-
-    A several-target set carries its rows' targets already; a one-target set whose sidecar names
-    another ``tool_offset_mm`` (DH frame J) than ``arm``'s gets that offset as every row's target
-    (``tool_offsets_mm`` of one entry, in memory only). Per-row targets work with the ``dh``
-    identification model only (``model``); another model's is an InputError. With ``estimate``
-    holding "tool" the identified correction belongs to the identification's targets: a held-out
-    target not among them is an InputError.
-    """
-    from calsim.optim.idmodels import SEVERAL_TARGETS  # numba: imported when a calibration runs, not for --help
-
-    tool = held_out.meta.get("tool_offset_mm")
-    if held_out.n_targets == 1 and "tool_offsets_mm" not in held_out.meta and tool is not None and not np.array_equal(np.asarray(tool, float), arm.tool):
-        held_out = replace(held_out, meta={**held_out.meta, "tool_offsets_mm": [list(map(float, tool))]})
-    if held_out.targets_mm is not None and model not in SEVERAL_TARGETS:
-        raise InputError(f"{source}: measures other targets than the robot's tool offset; model {model!r} takes the identification's one target, the dh model several")
-    if "tool" in estimate:
-        known = arm.tool[None] if identification.targets_mm is None else np.unique(identification.targets_mm, axis=0)
-        seen = arm.tool[None] if held_out.targets_mm is None else np.unique(held_out.targets_mm, axis=0)
-        foreign = [t for t in seen if not np.any(np.all(np.abs(known - t) <= 1e-9, axis=1))]
-        if foreign:
-            raise InputError(
-                f"{source}: measures target {', '.join(f'{v:g}' for v in foreign[0])} mm, which the identification data do not; "
-                "the tool correction of --estimate tool holds for the identification's targets only: validate at those or drop --estimate tool"
-            )
-    return held_out
 
 
 def _check_error_options(error_seed: int, length_mm: float | None, angle_rad: float | None) -> None:
