@@ -85,9 +85,7 @@ def _tool_batch(tool, robot: Robot, p: int) -> np.ndarray:
 def _tool_rows(tool, robot: Robot, p: int) -> np.ndarray:
     """The kernels' tool argument: (1, 3) when every parameter vector shares it, else (P, 3), mm."""
     tool = robot.tool if tool is None else np.asarray(tool, dtype=float)
-    if tool.ndim == 1:
-        return tool.reshape(1, 3)
-    return np.ascontiguousarray(np.broadcast_to(tool, (p, 3)))
+    return tool.reshape(1, 3) if tool.ndim == 1 else _tool_batch(tool, robot, p)
 
 
 def _as_poses(robot: Robot, q_or_poses) -> PoseSet:

@@ -32,7 +32,7 @@ from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import Calibration, calibrate
 from calsim.optim.idmodels import DEFAULT_MODEL, SEVERAL_TARGETS, ModelBase
 from calsim.optim.registry import DEFAULT_METHOD
-from calsim.optim.studies.run import choose_model, robot_entries
+from calsim.optim.studies.run import choose_model, compliance_options, robot_entries
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,8 +78,7 @@ class CalibrateSpec:
     @property
     def model_options(self) -> dict:
         """The build options of the +compliance models (kg, factor, 1-based joints)."""
-        return {"payload_kg": self.payload_kg, "mass_scale": self.mass_scale,
-                "compliance_joints": None if self.compliance_joints is None else list(self.compliance_joints)}
+        return compliance_options(self.payload_kg, self.mass_scale, self.compliance_joints)
 
 
 @dataclass(frozen=True, eq=False)

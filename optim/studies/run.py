@@ -76,8 +76,7 @@ class RunSpec:
 
     @property
     def model_options(self) -> dict:
-        return {"payload_kg": self.payload_kg, "mass_scale": self.mass_scale,
-                "compliance_joints": None if self.compliance_joints is None else list(self.compliance_joints)}
+        return compliance_options(self.payload_kg, self.mass_scale, self.compliance_joints)
 
 
 @dataclass(frozen=True, eq=False)
@@ -116,6 +115,11 @@ class RunOutcome:
     def record(self) -> CalibrationRecord:
         """The calibration's record (result.json; ``calsim run`` adds ``calibrated_arm`` when it writes)."""
         return self.calibration.record
+
+
+def compliance_options(payload_kg: float | None, mass_scale: float, compliance_joints: tuple[int, ...] | None) -> dict:
+    """The build options of the +compliance models (kg, factor, 1-based joints), as ModelBase.build takes them."""
+    return {"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": None if compliance_joints is None else list(compliance_joints)}
 
 
 def robot_entries(arm: Robot) -> dict:
