@@ -17,8 +17,13 @@ from calsim.sim.noise import IsotropicNoise
 
 from . import options
 from .app import app
-from .defaults import DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP
+from .defaults import CALIBRATE_METHOD, DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP
 
+CalibrateMethodOpt = Annotated[Optional[str], typer.Option(
+    "--method", help=f"Identification method (see `calsim methods`; default {CALIBRATE_METHOD}: least squares, the best held-out result "
+    "for a least-squares model; global methods such as pso-aco run when asked).")]
+RunMethodOpt = Annotated[Optional[str], typer.Option(
+    "--method", help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, the paper's subject; lm with --model auto or --ridge).")]
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
 
 
@@ -29,7 +34,7 @@ def calibrate(
     robot: Annotated[Optional[str], typer.Option(help="Preset name, robot TOML or URDF file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
     tip_link: options.TipLinkOpt = None,
     base_link: options.BaseLinkOpt = None,
-    method: options.MethodOpt = None,
+    method: CalibrateMethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
@@ -74,7 +79,7 @@ def calibrate(
 
     from .exports import calibrated_path, check_export_formats
 
-    auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust)
+    auto, ridge_choice, folds, method = _selection_options(model, ridge, cv, method, robust, default=CALIBRATE_METHOD)
     method = robust_variant(method) if robust else get_method(method).name
     evaluations = options.budget(budget)
     named = None if auto else get_model(model)
@@ -116,10 +121,11 @@ def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
-def _selection_options(model: str, ridge: str | None, cv: str, method: str | None, robust: bool):
+def _selection_options(model: str, ridge: str | None, cv: str, method: str | None, robust: bool, *, default: str = DEFAULT_METHOD):
     """(auto, ridge choice, folds, method) of --model / --ridge / --cv / --method; the least-squares rule checked.
 
-    --model auto and a ridge fit by least squares: the method defaults to lm there and must be lm.
+    ``default``: the command's method when --method is left out (calibrate: lm, run: the paper's
+    pso-aco). --model auto and a ridge fit by least squares: the method defaults to lm there and must be lm.
     """
     from calsim.optim.model_selection import parse_folds, parse_ridge
 
@@ -130,7 +136,7 @@ def _selection_options(model: str, ridge: str | None, cv: str, method: str | Non
     folds = parse_folds(cv)
     least_squares = auto or choice not in (None, 0.0)
     if method is None:
-        method = "lm" if least_squares else DEFAULT_METHOD
+        method = "lm" if least_squares else default
     if least_squares and (method.strip().lower() != "lm" or robust):
         what = "--model auto" if auto else "--ridge"
         raise InputError(f"{what} fits by least squares: use --method lm (or leave --method out), without --robust")
@@ -157,7 +163,7 @@ def run(
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
-    method: options.MethodOpt = None,
+    method: RunMethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,

@@ -9,7 +9,7 @@ calsim.sim.campaign, which would import numba, scipy and MuJoCo before anything 
 
 from calsim.models.error_sets import DEFAULT_ERROR_SEED  # noqa: F401  (the commands import them from here)
 from calsim.optim import DEFAULT_BUDGET, DEFAULT_METHOD, DEFAULT_MODEL  # noqa: F401
-from calsim.optim.defaults import POSE_CRITERIA  # noqa: F401
+from calsim.optim.defaults import CALIBRATE_METHOD, POSE_CRITERIA  # noqa: F401
 from calsim.optim.studies.folder import STUDY_FILE  # noqa: F401
 from calsim.sim import DEFAULT_MARGIN_DEG, DEFAULT_POOL  # noqa: F401
 
