@@ -109,7 +109,7 @@ def calibrate(
 def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export_urdf) -> None:
     """Identify ``case`` (a CalibrateCase) with the progress bar and the recording, write result.json and the robot files at once, print."""
     from .exports import calibrated_path, calibration_files
-    from .output import calibrate_and_record, print_summary, write_json
+    from .output import calibrate_and_record, print_summary, print_verdict, write_json
 
     arm, dataset = case.spec.robot, case.identification
     recorded: dict = {}  # the recording, written with result.json (all or nothing)
@@ -118,6 +118,7 @@ def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export
     write_json(out, record, {**files, **recorded})
     if not quiet:
         print_summary(arm, dataset, record, case.validation, case.title, problem=cal.problem)
+    print_verdict(record)
     typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
@@ -285,7 +286,9 @@ def _check_run_folder(folder: Path) -> None:
 def _write_run(folder: Path, case, *, record: bool, quiet: bool, echo: bool, export_mjcf, export_urdf) -> dict:
     """Identify ``case`` (a RunCase) with the progress bar and the recording, write every file of the run at once, print."""
     from .exports import calibration_files
-    from .output import calibrate_and_record, print_summary, write_json
+    from calsim.optim.studies.run import least_squares_comparison
+
+    from .output import calibrate_and_record, print_summary, print_verdict, write_json
 
     spec, model, ident, held_out = case.spec, case.model, case.identification, case.validation
     arm, noise_text = spec.robot, f"noise: {_describe_noise(spec.noise)}"
@@ -304,6 +307,10 @@ def _write_run(folder: Path, case, *, record: bool, quiet: bool, echo: bool, exp
     if echo:
         if not quiet:
             print_summary(arm, ident, written, held_out, f"calsim run ({noise_text}{named})", problem=cal.problem)
+        print_verdict(written)
+        comparison = least_squares_comparison(case, cal)  # a swarm's answer beside LM's and the noise floor
+        if comparison:
+            say(comparison)
         robot_file = ", calibrated.toml" if files else ""
         say(f"wrote {folder}/result.json{robot_file}, measurements.csv (+ .json), validation.csv (+ .json)" + (", run.rrd" if record else "")
             + "".join(f", {p}" for p in (export_mjcf, export_urdf) if p is not None)

@@ -226,6 +226,8 @@ def print_summary(robot, dataset, record: CalibrationRecord, validation, title, 
         con.print(f"robust: discounted {len(r['discounted'])} of {counted} (0-based rows: {rows}), beyond {r['threshold_mm']:.4g} mm = "
                   f"{record.config['threshold_sigmas']:g} x sigma {r['sigma_mm']:.4g} mm", highlight=False)
     uncertainty = format_summary(record)
+    if uncertainty and record.uncertainty.get("evaluated_at") and problem is not None:
+        uncertainty = label_polish_intervals(uncertainty, record, problem)
     if uncertainty:
         con.print(uncertainty, markup=False, highlight=False, soft_wrap=True)  # intervals print as [lo, hi]: not rich markup
     misfit = format_misfit(record)
@@ -234,3 +236,32 @@ def print_summary(robot, dataset, record: CalibrationRecord, validation, title, 
     if record.validation is not None and record.validation.truth is not None:
         t = record.validation.truth
         con.print(f"validation against the true positions (no measurement noise): mean {t.mean_mm:.4f} mm, max {t.max_mm:.4f} mm", soft_wrap=True)
+
+
+def label_polish_intervals(text: str, record: CalibrationRecord, problem: Problem) -> str:
+    """The uncertainty lines of a method that does not end at a least-squares optimum, labelled as the
+    polish's (optim/covariance_point.py), each quantity with its value at the saved answer beside it.
+
+    ``text``: optim/uncertainty.format_summary's lines; ``problem``: the problem identified on.
+    """
+    from calsim.optim.uncertainty import basis_and_quantities
+
+    x = np.array([record.parameters[n] for n in problem.names], float)  # the saved answer
+    saved = {label: float(c @ x) for label, c in basis_and_quantities(problem)[1]}
+    lines = text.split("\n")
+    lines[0] = (f"{lines[0]}, at the Gauss-Newton polish of {record.method}'s answer (the least-squares optimum near it); "
+                f"'saved' is the value in result.json ({record.method}'s answer)")
+    for k, line in enumerate(lines[1:], 1):  # "  <label padded> <estimate> ..."; labels may hold spaces ("dd2 + dd3")
+        found = [label for label in saved if line.startswith(f"  {label} ")]
+        if found and not line.startswith("  note:"):
+            lines[k] = f"{line}  saved {saved[max(found, key=len)]:.4g}"
+    return "\n".join(lines)
+
+
+def print_verdict(record: CalibrationRecord) -> None:
+    """The calibration's one verdict line (optim/verdict.py), last before the files written, on stderr, even with --quiet."""
+    verdict = record.verdict
+    if not verdict:
+        return
+    ok = verdict["kind"] == "fits-noise"
+    console.print(verdict["line"], style=None if ok else "yellow", markup=False, highlight=False, soft_wrap=True)

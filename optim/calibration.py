@@ -37,6 +37,7 @@ from .report import calibration_record, check_dataset
 from .result import Result
 from .robust import inliers
 from .uncertainty import Uncertainty, parameter_uncertainty
+from .verdict import judge
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,9 +176,12 @@ def _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callb
     if not implausible and polish is not None:  # a swarm cannot leave its box; its least-squares polish can
         implausible = plausibility_warnings(problem, x_cov, record.identified, " at the least-squares optimum near the answer")
     warnings += implausible
-    record, misfit_warning = with_misfit(record, problem, fit, result, uncertainty, statement, noise_note, dataset, validation)
-    warnings += misfit_warning
-    changes: dict = {"warnings": tuple(warnings)}  # as printed by the command line (absent from the file when there are none)
+    record, _ = with_misfit(record, problem, fit, result, uncertainty, statement, noise_note, dataset, validation)
+    verdict = judge(  # the one conclusion (optim/verdict.py); it replaces the misfit test's own warning
+        record.misfit, method=get_method(method).name, least_squares=polish is None, regularised=bool(ridge), n_poses=problem.n_poses, polish=polish,
+        on_bounds=tuple(on_bounds(problem, result, method)), suggestion=suggest_models(problem.model.name), implausible=bool(implausible),
+    )
+    changes: dict = {"warnings": tuple(warnings), "verdict": json_safe(verdict.to_dict())}  # as printed by the command line (absent from the file when there are none)
     if polish is not None:
         changes["uncertainty"] = {**record.uncertainty, "evaluated_at": json_safe(polish)}
         if record.validation is not None:  # what the covariance predicts belongs to the polish, not to the method's answer
@@ -211,15 +215,20 @@ def with_misfit(record, problem, fitted, result, uncertainty, statement, noise_n
     return record, [misfit.warning] if misfit.warning else []
 
 
-def bounds_warning(problem: Problem, result: Result, method: str) -> list[str]:
-    """A bounded search that ends on its walls has probably been cut short by them."""
+def on_bounds(problem: Problem, result: Result, method: str) -> list[str]:
+    """Names of the free parameters a bounded search (swarm, global) left on its box; [] for other methods."""
     if get_method(method).family not in ("swarm", "global"):
         return []
     span = problem.upper - problem.lower
     on_wall = problem.free & ((result.x - problem.lower <= 1e-6 * span) | (problem.upper - result.x <= 1e-6 * span))
-    if not on_wall.any():
+    return [n for n, w in zip(problem.names, on_wall) if w]
+
+
+def bounds_warning(problem: Problem, result: Result, method: str) -> list[str]:
+    """A bounded search that ends on its walls has probably been cut short by them."""
+    names = on_bounds(problem, result, method)
+    if not names:
         return []
-    names = [n for n, w in zip(problem.names, on_wall) if w]
     return [
         f"{len(names)} parameters ended on the search bounds ({', '.join(names)}); the errors may be larger than "
         "the box: widen it with --bound-mm / --bound-rad, or use --method lm"

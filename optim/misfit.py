@@ -269,13 +269,14 @@ def stated_uncertainty(unc: Uncertainty, problem: Problem, noise: NoiseStatement
 
 
 def suggest_models(model_name: str) -> str:
-    """What to try after a flagged fit of ``model_name``: automatic selection, then the richer models."""
-    geometric, _, modifier = model_name.partition("+")
-    richer = {"dh": ["dh-hayati", "joint-frames"], "dh-hayati": ["joint-frames"], "joint-frames": []}.get(geometric, [])
-    options = [*richer, *([] if modifier else [f"{geometric}+compliance", f"{geometric}+gravity"])]
+    """What to try after a flagged fit of ``model_name``: automatic selection, then the models richer than it
+    in the one order of richness (optim/idmodels, ``richer_models``); "" when none is richer."""
+    from .idmodels import richer_models
+
+    options = richer_models(model_name)
     if not options:
-        return ""  # joint-frames with a compliance term: nothing richer to try
-    return f"--model auto (cross-validated choice), or --model {' / '.join(options)}"
+        return ""  # the richest registered model: nothing richer to try
+    return f"--model auto (cross-validated choice), or a richer model: --model {' / '.join(options)}"
 
 
 def held_out_at_stated(problem: Problem, x: np.ndarray, validation: Dataset, unc: Uncertainty) -> dict:
@@ -296,10 +297,10 @@ def format_misfit(record) -> str:
         return ""
     if not m["tested"]:
         return "misfit test: not run (" + "; ".join(m["notes"]) + ")"
-    verdict = "the model does NOT explain the data" if m["p_value"] < m["threshold"] else "the model is consistent with the stated noise"
+    # the figures only: the conclusion is the calibration's one verdict line (optim/verdict.py), printed last
     lines = [
-        f"misfit test: residual {m['sigma_ratio']:.3g}x the stated noise ({m['noise_source']}, sigma {m['stated_sigma_mm']:.3g} mm), "
-        f"p = {m['p_value']:.3g} on {m['dof']} dof: {verdict}"
+        f"misfit test: residual {m['sigma_ratio']:.3g}x the stated noise ({m['noise_source']}, sigma {m['stated_sigma_mm']:.3g} mm) "
+        f"at the least-squares fit, p = {m['p_value']:.3g} on {m['dof']} dof (threshold {m['threshold']:g})"
     ]
     lines += [f"  note: {n}" for n in m["notes"]]
     val = record.validation

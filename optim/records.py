@@ -161,7 +161,7 @@ class Validation(ErrorFigures):
 # result.json keys in file order: (key, kind); kind "opt" fields are written only when set
 _LISTS = ("identified", "not_identified", "searched", "history", "history_mean")
 _OPTIONAL_BEFORE_EXTRA = ("selection", "frames", "history_pheromone", "history_diversity", "history_nfev", "robust", "validation", "parameter_error")
-_OPTIONAL_AFTER_EXTRA = ("misfit", "warnings", "calibrated_arm")
+_OPTIONAL_AFTER_EXTRA = ("misfit", "verdict", "warnings", "calibrated_arm")
 
 
 @dataclass(frozen=True)
@@ -211,6 +211,7 @@ class CalibrationRecord:
     parameter_error: dict | None = None
     extra: dict = field(default_factory=dict)
     misfit: dict | None = None
+    verdict: dict | None = None  # the one conclusion (optim/verdict.py Verdict.to_dict()); absent from files written before it
     warnings: tuple[str, ...] = ()
     calibrated_arm: dict | None = None
     schema_version: int = SCHEMA_VERSION

@@ -45,6 +45,31 @@ _ENTRIES = [
 ]
 SEVERAL_TARGETS = ("dh", "offsets")  # models whose kinematics take a target per row (several targets per pose)
 MODELS: dict[str, ModelEntry] = {e.name: e for e in _ENTRIES}
+# The order of richness, defined once (optim/misfit.py's suggestion reads it): a model is richer than
+# another when its geometric part holds every error the other's can (offsets are dtheta / dd of dh;
+# joint-frames holds any DH error; dh-hayati is dh reparametrised, the same level) and its modifier
+# every joint effect the other's can (+gravity's lumped products contain +compliance's masses x c).
+GEOMETRIC_LEVEL = {"offsets": 0, "dh": 1, "dh-hayati": 1, "joint-frames": 2}
+MODIFIER_LEVEL = {"": 0, COMPLIANCE: 1, GRAVITY: 2}
+
+
+def richer_models(name: str) -> list[str]:
+    """The registered models one step richer than ``name`` (next geometric level, same modifier; same
+    geometric part, next modifier), then the richest of all if not among them; [] for the richest."""
+    geometric, _, modifier = str(name).strip().lower().partition("+")
+    g, m = GEOMETRIC_LEVEL[geometric], MODIFIER_LEVEL[modifier]
+    plus = lambda mod: f"+{mod}" if mod else ""  # noqa: E731
+    g_next = min((v for v in GEOMETRIC_LEVEL.values() if v > g), default=None)
+    m_next = min((v for v in MODIFIER_LEVEL.values() if v > m), default=None)
+    out = [k + plus(modifier) for k, v in GEOMETRIC_LEVEL.items() if v == g_next]
+    out += [geometric + plus(k) for k, v in MODIFIER_LEVEL.items() if v == m_next]
+    top_g = max(GEOMETRIC_LEVEL, key=GEOMETRIC_LEVEL.get)
+    top = top_g + plus(max(MODIFIER_LEVEL, key=MODIFIER_LEVEL.get))
+    if out and top not in out:
+        out.append(top)
+    return out
+
+
 MODIFIERS = {
     COMPLIANCE: "gravity-driven joint compliance, one c (urad per N m) per joint; needs masses in the robot file",
     GRAVITY: "lumped gravity compliance: compliance x link mass-moment products, 4J(J+1)/2, no masses needed (identifiable basis by QR)",
@@ -91,7 +116,7 @@ def build_model(name: str, robot: Robot, **options) -> IdentificationModel:
 
 __all__ = [
     "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "IdentificationModel", "JointFramesModel",
-    "MODELS", "MODIFIERS",
+    "GEOMETRIC_LEVEL", "MODELS", "MODIFIERS", "MODIFIER_LEVEL", "richer_models",
     "ModelBase", "ModelEntry", "ModelSpec", "OffsetsModel", "SEVERAL_TARGETS", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
     "parallel_links",
 ]

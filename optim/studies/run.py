@@ -185,3 +185,30 @@ def run(spec: RunSpec, callback: Callable[[int, float], None] | None = None) -> 
     """``calsim run`` without files or printing: the same datasets, model and result, bit for bit."""
     case = prepare_run(spec)
     return RunOutcome(case, case.calibrate(callback))
+
+
+def least_squares_comparison(case: RunCase, calibration: Calibration) -> str | None:
+    """The run's closing line when its method does not end at a least-squares optimum (the paper's
+    swarms): its held-out error beside LM's on the same data and the noise floor, mm; None otherwise.
+
+    Held-out figures are the mean error against the true positions when the run has them (its
+    ``validation.truth``), else the measured ones. The floor is what the stated noise leaves a
+    least-squares fit: LM's predicted held-out mean error against the truth at the stated sigma.
+    """
+    from calsim.optim.registry import get_method
+
+    method = get_method(case.spec.method)
+    if method.family in ("local", "memetic") or case.ridge:  # (--robust exists for lm only)
+        return None
+    lm = calibrate(case.spec.robot, case.identification, **{**case.calibrate_options(), "method": "lm"})
+    held_out = lambda v: None if v is None else (v.truth.mean_mm if v.truth is not None else v.mean_mm)  # noqa: E731
+    ours, theirs = held_out(calibration.validation), held_out(lm.validation)
+    if ours is None or theirs is None:
+        return None
+    against = "against the true positions" if calibration.validation.truth is not None else "measured"
+    line = f"{method.name} held-out {ours:.3g} mm; LM on the same data {theirs:.3g} mm"
+    predicted = lm.validation.predicted_at_stated_sigma or lm.validation.predicted
+    floor = None if predicted is None or predicted.truth is None else predicted.truth.mean_mm
+    if floor is not None:
+        line += f", noise floor {floor:.3g} mm"
+    return f"{line} (held-out mean error, {against}; {ours / theirs:.3g}x LM's)" if theirs > 0 else f"{line} (held-out mean error, {against})"
