@@ -87,10 +87,11 @@ def plausibility_warnings(problem: Problem, x: np.ndarray, identified: list[str]
         said = ""
         if named:
             estimated = frames <= set(problem.frames.estimated)
+            likely = {"base": "a base placement the robot file does not give (its base table; or --estimate base)",
+                      "tool": "a wrong tool offset (--tool-offset, the sidecar's tool_offset_mm; or --estimate tool)"}
             said = "; ".join(named) + " (its effect on the points is that frame's): " + (
                 "the estimated frame takes the same directions, so the value is the frame's, not an error of the arm"
-                if estimated else "the frame should carry it, not the arm: check the robot file's base placement and the tool offset "
-                "(--tool-offset), or estimate the frame (--estimate " + ",".join(sorted(frames)) + ")"
+                if estimated else "likely " + " or ".join(likely[f] for f in sorted(frames))
             )
         if rest:
             said += ("; " if said else "") + (f"{', '.join(rest)}: " if named else "") + f"the fit is absorbing something else, likely {CAUSES}"

@@ -71,7 +71,9 @@ def test_misfit_flags_a_gear_error_world_at_fifty_poses():
     assert m["tested"] and m["p_value"] < 0.01 and m["sigma_ratio"] > 1.2
     assert m["dof"] == 3 * 50 - cal.identifiability.rank and m["noise_source"] == "sidecar (isotropic)"
     assert m["warning"] and "does not explain the data" in m["warning"] and "--model" in m["warning"]
-    assert m["warning"] in cal.warnings
+    # the conclusion is the one verdict line (optim/verdict.py), not a second warning beside it
+    assert cal.record.verdict["kind"] == "misfit" and m["warning"] not in cal.warnings
+    assert "does not explain the data" in cal.record.verdict["line"] and "--model" in cal.record.verdict["line"]
 
 
 def test_misfit_stays_quiet_on_a_world_the_model_contains():

@@ -189,26 +189,29 @@ def run(spec: RunSpec, callback: Callable[[int, float], None] | None = None) -> 
 
 def least_squares_comparison(case: RunCase, calibration: Calibration) -> str | None:
     """The run's closing line when its method does not end at a least-squares optimum (the paper's
-    swarms): its held-out error beside LM's on the same data and the noise floor, mm; None otherwise.
+    swarms): its held-out error beside the least-squares minimum's on the same data and the noise
+    floor, mm; None otherwise.
 
-    Held-out figures are the mean error against the true positions when the run has them (its
-    ``validation.truth``), else the measured ones. The floor is what the stated noise leaves a
-    least-squares fit: LM's predicted held-out mean error against the truth at the stated sigma.
+    The least-squares minimum is the Gauss-Newton polish the uncertainty is evaluated at
+    (optim/covariance_point.py: the optimum LM reaches, without loading scipy.optimize).
+    Held-out figures are the mean error against the true positions when the run has them, else
+    the measured ones. The floor is what the stated noise leaves a least-squares fit: the
+    predicted held-out mean error against the truth at the stated sigma.
     """
-    from calsim.optim.registry import get_method
+    from calsim.optim.report import held_out_validation
 
-    method = get_method(case.spec.method)
-    if method.family in ("local", "memetic") or case.ridge:  # (--robust exists for lm only)
+    polish = calibration.record.uncertainty.get("evaluated_at")
+    ours = calibration.validation
+    if polish is None or ours is None:
         return None
-    lm = calibrate(case.spec.robot, case.identification, **{**case.calibrate_options(), "method": "lm"})
-    held_out = lambda v: None if v is None else (v.truth.mean_mm if v.truth is not None else v.mean_mm)  # noqa: E731
-    ours, theirs = held_out(calibration.validation), held_out(lm.validation)
-    if ours is None or theirs is None:
+    theirs = held_out_validation(calibration.problem, calibration.uncertainty.x, case.validation, calibration.uncertainty)
+    figure = lambda v: v.truth.mean_mm if v.truth is not None else v.mean_mm  # noqa: E731
+    a, b = figure(ours), figure(theirs)
+    if a is None or b is None:
         return None
-    against = "against the true positions" if calibration.validation.truth is not None else "measured"
-    line = f"{method.name} held-out {ours:.3g} mm; LM on the same data {theirs:.3g} mm"
-    predicted = lm.validation.predicted_at_stated_sigma or lm.validation.predicted
-    floor = None if predicted is None or predicted.truth is None else predicted.truth.mean_mm
-    if floor is not None:
-        line += f", noise floor {floor:.3g} mm"
-    return f"{line} (held-out mean error, {against}; {ours / theirs:.3g}x LM's)" if theirs > 0 else f"{line} (held-out mean error, {against})"
+    against = "against the true positions" if ours.truth is not None else "measured"
+    line = f"{calibration.result.method} held-out {a:.3g} mm; least squares (LM's minimum) on the same data {b:.3g} mm"
+    predicted = ours.predicted_at_stated_sigma or ours.predicted
+    if predicted is not None and predicted.truth is not None and predicted.truth.mean_mm is not None:
+        line += f", noise floor {predicted.truth.mean_mm:.3g} mm"
+    return line + f" (held-out mean error, {against}" + (f"; {a / b:.3g}x the least-squares one)" if b > 0 else ")")
