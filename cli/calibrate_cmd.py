@@ -19,11 +19,6 @@ from . import options
 from .app import app
 from .defaults import CALIBRATE_METHOD, DEFAULT_BUDGET, DEFAULT_ERROR_SEED, DEFAULT_METHOD, DEFAULT_MODEL, ERROR_SEED_HELP
 
-CalibrateMethodOpt = Annotated[Optional[str], typer.Option(
-    "--method", help=f"Identification method (see `calsim methods`; default {CALIBRATE_METHOD}: least squares, the best held-out result "
-    "for a least-squares model; global methods such as pso-aco run when asked).")]
-RunMethodOpt = Annotated[Optional[str], typer.Option(
-    "--method", help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, the paper's subject; lm with --model auto or --ridge).")]
 RUN_FILES = ("measurements.csv", "measurements.json", "validation.csv", "validation.json", "result.json", "calibrated.toml", "run.rrd")
 
 
@@ -34,7 +29,7 @@ def calibrate(
     robot: Annotated[Optional[str], typer.Option(help="Preset name, robot TOML or URDF file (the nominal model; default: the sidecar's, else kr10-paper).")] = None,
     tip_link: options.TipLinkOpt = None,
     base_link: options.BaseLinkOpt = None,
-    method: CalibrateMethodOpt = None,
+    method: options.CalibrateMethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed of the identifier.")] = 0,
     validate: Annotated[Optional[Path], typer.Option(help="Held-out measurement CSV for validation.")] = None,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm (default: sidecar, then robot).")] = None,
@@ -164,7 +159,7 @@ def run(
     poses: Annotated[int, typer.Option(help="Identification poses.")] = 20,
     validation_poses: Annotated[int, typer.Option(help="Held-out validation poses.")] = 200,
     noise_mm: Annotated[Optional[float], typer.Option(help=options.NOISE_HELP + " 0 is the seed's case.")] = None,
-    method: RunMethodOpt = None,
+    method: options.RunMethodOpt = None,
     seed: Annotated[int, typer.Option(help="Seed: poses and noise use it, validation seed + 1.")] = 0,
     error_seed: Annotated[int, typer.Option(help=ERROR_SEED_HELP)] = DEFAULT_ERROR_SEED,
     error_length_mm: Annotated[Optional[float], typer.Option(help="Random error set: length bound, mm (default 0.25).")] = None,

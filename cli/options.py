@@ -20,7 +20,7 @@ from calsim.models.robot import DEFAULT_ROBOT, Robot, load_robot, preset_names, 
 from calsim.sim.noise import NoiseModel
 from calsim.sim.noise import noise_model as sim_noise_model
 
-from .defaults import DEFAULT_METHOD, QUIET_HELP
+from .defaults import CALIBRATE_METHOD, DEFAULT_METHOD, QUIET_HELP
 
 if TYPE_CHECKING:
     from calsim.sim.outliers import GrossErrors
@@ -302,7 +302,12 @@ RidgeOpt = Annotated[Optional[str], typer.Option(help="Ridge towards the nominal
 CvOpt = Annotated[str, typer.Option("--cv", help="Cross-validation of --model auto / --ridge auto: a number of folds (>= 2) or loo (leave-one-out).")]
 
 # options `calibrate` and `run` share (declared once; cli/calibrate_cmd.py)
-MethodOpt = Annotated[Optional[str], typer.Option(help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, lm with --model auto or --ridge).")]
+# the two commands' defaults differ on purpose (issue 26): calibrate fits the user's data by least squares, run studies the paper's swarm
+CalibrateMethodOpt = Annotated[Optional[str], typer.Option(
+    "--method", help=f"Identification method (see `calsim methods`; default {CALIBRATE_METHOD}: least squares, the best held-out result "
+    "for a least-squares model; global methods such as pso-aco run when asked).")]
+RunMethodOpt = Annotated[Optional[str], typer.Option(
+    "--method", help=f"Identification method (see `calsim methods`; default {DEFAULT_METHOD}, the paper's subject; lm with --model auto or --ridge).")]
 BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global method (default 40000 = the seed's 200 x 200), or 'paper': its configured iterations whatever they cost.")]
 MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (full precision; compliance as joint stiffness).")]
 RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]

@@ -36,7 +36,7 @@ def test_a_run_spec_is_frozen_and_checked_before_any_work():
         prepare_run(spec)
 
 
-SHARED = ("tip_link", "base_link", "method", "export_mjcf", "export_urdf", "robust", "tool_frame", "budget", "model", "payload_kg",
+SHARED = ("tip_link", "base_link", "export_mjcf", "export_urdf", "robust", "tool_frame", "budget", "model", "payload_kg",
           "mass_scale", "compliance_joints", "fix", "free", "ridge", "cv", "quiet")
 
 
@@ -46,3 +46,6 @@ def test_calibrate_and_run_declare_their_common_options_once():
     for name in SHARED:
         a, b = calibrate_cmd.calibrate.__annotations__[name], calibrate_cmd.run.__annotations__[name]
         assert a == b and a.startswith("options."), (name, a, b)  # one declaration in cli/options.py
+    # --method: declared in cli/options.py too, once per command, since their defaults differ (calibrate lm, run pso-aco)
+    assert calibrate_cmd.calibrate.__annotations__["method"] == "options.CalibrateMethodOpt"
+    assert calibrate_cmd.run.__annotations__["method"] == "options.RunMethodOpt"
