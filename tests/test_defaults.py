@@ -1,4 +1,4 @@
-"""One meaning for an omitted --noise-mm and one default method, on every command."""
+"""One meaning for an omitted --noise-mm on every command, and one default method for run and studies (calibrate: lm, tests/test_verdict.py)."""
 
 import json
 
@@ -18,7 +18,7 @@ def test_measuring_commands_default_to_the_tracker_model_and_noise_mm_zero_is_no
     assert res.code == 2 and "--noise-mm" in res.err and not (tmp_path / "x.csv").exists()
 
 
-def test_run_calibrate_and_studies_share_the_default_method_and_noise(cli, tmp_path):
+def test_run_and_studies_share_the_default_method_and_noise(cli, tmp_path):
     assert cli("run", "--poses", 12, "--validation-poses", 5, "--no-record", "--quiet", "--out", tmp_path / "r").code == 0
     doc = json.loads((tmp_path / "r" / "result.json").read_text())
     assert doc["method"] == DEFAULT_METHOD and doc["noise"]["model"] == "tracker"
