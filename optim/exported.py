@@ -16,6 +16,21 @@ singular directions of the scaled Jacobian at the current point:
 At the fixed point the residual is zero and z lies in the row space (no null-space component).
 Only the free parameters (``Problem.free``, ``--fix`` / ``--free``) take part: the fixed ones stay
 at nominal, and the minimum norm is over the free ones.
+
+Estimated base / tool frames (optim/frames.py) are registration, not arm: they are left out of the
+norm. Every direction they can explain is theirs (base yaw, not dtheta1; base z, not dd1; the tool
+offset, not the last link's lengths), and the arm's parameters carry only what no frame
+correction can make. Per step, with Q_F an orthonormal basis of the frame columns' span and
+P = I - Q_F Q_F^T, the arm's step is the one above on P J_arm (the arm columns with everything a
+frame can do removed), and the frame blocks take the rest of the residual by least squares. At
+the fixed point the arm's z lies in the row space of P J_arm: the smallest arm correction that,
+with *some* frame placement, predicts the identified points. The frame blocks' own Jacobian is
+exact at every step, so a placement far from nominal (the prior registration is metres and tens
+of degrees away; the correction may take up several mrad from the arm) is followed, not
+linearised once. The answer does not depend on where the tracker stood: moving every measurement
+by one rigid motion G turns the frame columns' span and the arm columns by G's rotation alike, so
+P J_arm keeps its singular values and right vectors, and the arm's fixed point is the same.
+
 The predictions on the identification poses are kept to ~1e-12 mm (checked, tests); on other
 poses they change only at second order in the removed null-space part (e.g. dd2 <-> dd3 once the
 axes are not exactly parallel), which ``MinimumNorm.held_out_shift_mm`` lets a caller measure.
@@ -46,35 +61,64 @@ class MinimumNorm:
 
 
 def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
-    """x (P,) moved to the minimum scaled norm with the same predictions on ``problem``'s poses.
+    """x (P,) moved to the minimum scaled norm of the arm's parameters with the same predictions on ``problem``'s poses.
 
-    ``rank``: directions kept; default the rank of the scaled Jacobian at the current point
-    (RANK_RTOL, as the identifiability report): at an identified x an exact dependency of the
-    nominal geometry (dd2 = dd3) may have become a weak but real one the fit relies on.
-    Only ``problem.free`` parameters move: the ``--fix``'ed ones keep their value (nominal, 0)."""
+    ``rank``: directions kept, frame blocks included; default the rank of the scaled Jacobian at the
+    current point (RANK_RTOL, as the identifiability report): at an identified x an exact dependency
+    of the nominal geometry (dd2 = dd3) may have become a weak but real one the fit relies on.
+    Only ``problem.free`` parameters move: the ``--fix``'ed ones keep their value (nominal, 0).
+    Estimated frame blocks are not in the norm: they explain all they can (module docstring)."""
     x0 = np.asarray(x, float).reshape(-1)
     target = problem.predict(x0).reshape(-1)
     x = x0.copy()
+    frame = np.arange(x.size) >= problem.model.n_params  # the base / tool blocks follow the model's parameters
     it = 0
     for it in range(1, MAX_ITER + 1):
         jac = problem.jacobian(x)
         scale, observed = _column_scales(jac, problem.length_mask)
-        obs = np.flatnonzero(observed & problem.free)  # a --fix'ed parameter never moves (it stays at nominal)
-        x[~observed & problem.free] = 0.0  # no effect on the data at all: nominal
-        if obs.size == 0:
+        obs = np.flatnonzero(observed & problem.free & ~frame)  # a --fix'ed parameter never moves (it stays at nominal)
+        frm = np.flatnonzero(observed & problem.free & frame)
+        x[~observed & problem.free & ~frame] = 0.0  # no effect on the data at all: nominal
+        if obs.size + frm.size == 0:
             break
-        js = jac[:, obs] / scale[obs]
-        u, s, vt = np.linalg.svd(js, full_matrices=False)
-        keep = int(np.sum(s > RANK_RTOL * s[0])) if rank is None else rank
-        u, s, v = u[:, :keep], s[:keep], vt[:keep].T
-        z = x[obs] * scale[obs]
         r = target - problem.predict(x).reshape(-1)
-        z_new = v @ (v.T @ z) + v @ ((u.T @ r) / s)
+        step = _arm_and_frame_step(jac[:, obs] / scale[obs], jac[:, frm] / scale[frm], x[obs] * scale[obs], r, rank)
+        z_new, dzf = step
+        dz = z_new - x[obs] * scale[obs]
         x[obs] = z_new / scale[obs]
-        if np.max(np.abs(z_new - z)) < STEP_TOL * max(1.0, float(np.max(np.abs(z_new), initial=0.0))):
+        x[frm] += dzf / scale[frm]
+        size = max(1.0, float(np.max(np.abs(z_new), initial=0.0)), float(np.max(np.abs(x[frm] * scale[frm]), initial=0.0)))
+        if max(float(np.max(np.abs(dz), initial=0.0)), float(np.max(np.abs(dzf), initial=0.0))) < STEP_TOL * size:
             break
     kept = float(np.max(np.abs(problem.predict(x).reshape(-1) - target), initial=0.0))
     return MinimumNorm(x, kept, it)
+
+
+def _arm_and_frame_step(js_arm, js_frame, z, r, rank):
+    """One step: (the arm's new scaled values (A,), the frame blocks' scaled step (F,)).
+
+    js_arm (3N, A), js_frame (3N, F): scaled Jacobian columns (mm per scaled unit); z (A,) the
+    arm's scaled values; r (3N,) the residual to the identified predictions, mm."""
+    s_all = np.linalg.svd(np.hstack([js_arm, js_frame]), compute_uv=False)
+    floor = RANK_RTOL * s_all[0]
+    q_f = np.zeros((len(r), 0))
+    if js_frame.shape[1]:
+        u_f, s_f, vt_f = np.linalg.svd(js_frame, full_matrices=False)
+        k_f = int(np.sum(s_f > floor))
+        u_f, s_f, v_f = u_f[:, :k_f], s_f[:k_f], vt_f[:k_f].T
+        q_f = u_f
+    # the arm's columns without anything a frame correction can do (P J_arm; exactly J_arm without frames)
+    m = js_arm - q_f @ (q_f.T @ js_arm) if q_f.shape[1] else js_arm
+    z_new = z
+    if js_arm.shape[1]:
+        u, s, vt = np.linalg.svd(m, full_matrices=False)
+        keep = int(np.sum(s > floor)) if rank is None else max(0, min(rank - q_f.shape[1], s.size))
+        u, s, v = u[:, :keep], s[:keep], vt[:keep].T
+        z_new = v @ (v.T @ z) + v @ ((u.T @ r) / s)  # u lies outside the frames' span: u^T r = u^T P r
+    if not q_f.shape[1]:
+        return z_new, np.zeros(js_frame.shape[1])
+    rest = r - js_arm @ (z_new - z)
+    return z_new, v_f @ ((u_f.T @ rest) / s_f)
 
 
 def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") -> CalibratedArm:
