@@ -149,3 +149,28 @@ def test_a_robot_with_a_nominal_base_and_a_slide_keeps_its_arm_under_both_placem
     own_a = (arm_a.positions(q) - reg_a[:3, 3]) @ reg_a[:3, :3]  # the robot base frame: registration removed
     own_b = (arm_b.positions(q) - reg_b[:3, 3]) @ reg_b[:3, :3]
     np.testing.assert_allclose(own_a, own_b, rtol=0, atol=ARM_TOL_MM)
+
+
+PLACEMENTS = {  # (rx, ry, rz) deg, shift mm, whether frame_model takes a data-derived prior for it
+    "under-the-prior-threshold": ((0.0, 0.0, 2.5), (60.0, -40.0, 30.0), False),  # the base correction carries it all
+    "turned-over-4-m-away": ((120.0, -60.0, 170.0), (-2500.0, 3000.0, 800.0), True),
+}
+
+
+@pytest.mark.parametrize("where", list(PLACEMENTS))
+@pytest.mark.parametrize("model", ["dh", "joint-frames"])
+def test_commands_do_not_depend_on_the_placement_near_or_far(model, where):
+    """A placement small enough to need no prior (the nonlinear base block takes 2.5 deg and 78 mm)
+    and one turned over far away give the base placement's commands."""
+    rpy, shift, prior = PLACEMENTS[where]
+    arm, data = _campaign(0.01)
+    turn = rotation(np.radians(rpy))
+    moved = replace(data, points_mm=data.points_mm @ turn.T + np.asarray(shift))
+    program = _program(arm)
+    commands = []
+    for d in (data, moved):
+        cal = calibrate(arm, d, method="lm", model=model, estimate=("base", "tool"))
+        commands.append(compensate_program(exported_arm(cal)[0], program))
+    assert (not np.allclose(cal.problem.frames.prior_rotation, np.eye(3))) == prior
+    assert set(commands[0].status) == set(commands[1].status) == {"ok"}
+    assert np.degrees(np.max(np.abs(commands[0].q_rad - commands[1].q_rad))) < COMMAND_TOL_DEG
