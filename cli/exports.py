@@ -60,7 +60,7 @@ def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = Non
 
     The record gains ``calibrated_arm`` (the exported arm, read back by ``calsim compensate`` and
     ``export-mjcf --from``) unless several targets leave no single tool."""
-    from calsim.models.urdf import arm_urdf
+    from calsim.models.urdf import export_urdf
 
     record = calibration.record
     notes = ()
@@ -79,7 +79,7 @@ def calibration_files(calibration, *, toml: Path | None, mjcf: Path | None = Non
     if mjcf is not None:
         files[Path(mjcf)] = arm_mjcf(arm)
     if urdf is not None:
-        files[Path(urdf)] = arm_urdf(arm)
+        files[Path(urdf)] = export_urdf(arm)
     return record, files
 
 

@@ -1,4 +1,8 @@
-"""URDF text of a calibrated arm (models/calibrated.py) or a nominal DH arm, for ROS users.
+"""URDF of a calibrated arm (models/calibrated.py): the user's own file patched, or generated for a DH robot.
+
+``export_urdf`` is what ``--export-urdf`` writes: for a URDF robot (``--robot FILE.urdf
+--tip-link NAME``) the input file with the calibration applied (models/urdf_patch.py); for a
+DH robot (a preset or robot TOML) the file generated here.
 
 Every joint's link transform is split around its motion, L_i(q) = A_i · M_i(s_i q) · B_i
 (standard DH: A_i = I, B_i = Rz(theta_off) Tz(d) Tx(a) Rx(alpha); modified DH: A_i = Rx(alpha)
@@ -7,17 +11,18 @@ prismatic one, since Rz and Tz commute), so the world's chain B E(b) prod_i [L_i
 tool (B the robot's nominal base, F its flange placement, models/robot.py) is
 
     world --fixed(B E(b) B^-1)--> base_link --joint_1(origin B A_1, axis s_1 z)--> link_1
-          --joint_2(origin B_1 E(p_1) A_2)--> link_2 ... link_J --fixed(B_J E(p_J) F)--> flange
-          --fixed(F^-1 tool offset)--> tool0 (the calibrated target point, flange orientation)
+          --joint_2(origin B_1 E(p_1) A_2)--> link_2 ... link_J --fixed(B_J E(p_J) F)--> tool0
+          --fixed(F^-1 tool offset)--> calsim_tcp (the calibrated measured point, tool0 orientation)
 
-exactly: ``base_link`` is the robot base frame (a URDF chain's base link) as calibrated, the
-estimated base is the fixed joint from ``world`` (the identity for an uncalibrated nominal arm),
-Hayati's beta and joint-frames' placements sit in the joint origins, and ``flange`` is the
-manufacturer's flange (a URDF chain's tip link; DH frame J for a DH file without a flange
-placement). A prismatic joint's origin, axis and limits are in metres (calsim's q in mm / 1000).
-Origins in metres, angles in rad, as ``repr`` of floats; roll / pitch / yaw are those of
-models/transforms.py (URDF's R = Rz(yaw) Ry(pitch) Rx(roll)).
-A compliance is not expressible in URDF: ``urdf_text`` refuses an arm that has one.
+exactly: ``base_link`` is the robot base frame as calibrated, the estimated base is the fixed
+joint from ``world`` (the identity for an uncalibrated nominal arm), Hayati's beta and
+joint-frames' placements sit in the joint origins, and ``tool0`` is the flange as ROS-Industrial
+names it (the manufacturer's flange, ``[tool] flange_rotation``: z out of the flange; DH frame J
+for a DH file without a flange placement). The measured point is its own link, so a tool
+offset never moves ``tool0``. A prismatic joint's origin, axis and limits are in metres
+(calsim's q in mm / 1000). Origins in metres, angles in rad, as ``repr`` of floats; roll / pitch
+/ yaw are URDF's (R = Rz(yaw) Ry(pitch) Rx(roll)), computed by models/urdf_patch.py's ``rpy``.
+A compliance or a lumped gravity sag is not expressible in URDF: both exports refuse them.
 """
 
 from __future__ import annotations
@@ -30,7 +35,8 @@ from .calibrated import CalibratedArm, arm_of_robot
 from calsim.files.escapes import xml_attr
 from calsim.files.exceptions import InputError
 from .robot import Robot
-from .transforms import placement, rotation_angles
+from .transforms import placement
+from .urdf_patch import TCP_JOINT, TCP_LINK, is_urdf_robot, patched_urdf, rpy
 
 MM = 1e-3  # metres per millimetre (URDF lengths are metres)
 # URDF requires effort and velocity limits; a kinematic model knows neither. Placeholders of the
@@ -54,8 +60,8 @@ def _split_link(robot: Robot, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _origin(t: np.ndarray) -> str:
     xyz = t[:3, 3] * MM
-    rpy = rotation_angles(t[:3, :3])
-    return f'<origin xyz="{" ".join(repr(float(v)) for v in xyz)}" rpy="{" ".join(repr(float(v)) for v in rpy)}"/>'
+    angles = rpy(t[:3, :3])
+    return f'<origin xyz="{" ".join(repr(float(v)) for v in xyz)}" rpy="{" ".join(repr(float(v)) for v in angles)}"/>'
 
 
 def _visual(radius: float, rgba: str) -> list[str]:
@@ -83,12 +89,22 @@ def _fixed(name: str, parent: str, child: str, t: np.ndarray) -> list[str]:
     ]
 
 
-def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
-    """The calibrated arm as URDF (module docstring); joint limits are the nominal robot's ranges."""
+def check_expressible(arm: CalibratedArm) -> None:
+    """InputError (one line) for a term URDF cannot hold: a compliance, a lumped gravity sag."""
     if arm.has_compliance:
         raise InputError(f"URDF cannot express the joint compliance of model {arm.model!r}; export it with --export-mjcf (joint stiffness) or calibrated.toml")
     if arm.has_lumped_gravity:
         raise InputError(f"URDF cannot express the lumped gravity sag of model {arm.model!r}; it is in calibrated.toml")
+
+
+def export_urdf(arm: CalibratedArm) -> str:
+    """What ``--export-urdf`` writes: the user's URDF patched (a URDF robot), else ``arm_urdf``."""
+    return patched_urdf(arm) if is_urdf_robot(arm) else arm_urdf(arm)
+
+
+def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
+    """The calibrated arm as a generated URDF (module docstring); joint limits are the nominal robot's ranges."""
+    check_expressible(arm)
     robot = arm.nominal
     dh = robot.dh + arm.dh_errors
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints + 1)]
@@ -120,8 +136,8 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
     tool[:3, 3] = robot.tool  # the target in DH frame J
     if robot.flange_rotation is not None or robot.flange_translation_mm is not None:  # flange = the manufacturer's frame F
         after, tool = after @ robot.flange, np.linalg.inv(robot.flange) @ tool
-    lines += _link("flange") + _fixed("flange_fixed", parent, "flange", after)  # DH frame J · E(p_J) · F
-    lines += _link("tool0") + _fixed("tool0_fixed", "flange", "tool0", tool)  # the calibrated target point
+    lines += _link("tool0") + _fixed("tool0_fixed", parent, "tool0", after)  # the flange: DH frame J · E(p_J) · F
+    lines += _link(TCP_LINK) + _fixed(TCP_JOINT, "tool0", TCP_LINK, tool)  # the calibrated measured point
     lines.append("</robot>")
     return "\n".join(lines) + "\n"
 
@@ -137,4 +153,4 @@ def urdf_text(robot: Robot, error_table=None, *, name: str | None = None) -> str
     return arm_urdf(arm, name=name or robot.name)
 
 
-__all__ = ["EFFORT_N", "EFFORT_NM", "VELOCITY_M_S", "VELOCITY_RAD_S", "arm_urdf", "urdf_text", "xml_attr"]
+__all__ = ["EFFORT_N", "EFFORT_NM", "VELOCITY_M_S", "VELOCITY_RAD_S", "arm_urdf", "check_expressible", "export_urdf", "urdf_text", "xml_attr"]
