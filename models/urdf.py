@@ -132,10 +132,10 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
             "  </joint>",
         ]
         parent, after = child, behind @ placement(arm.placements[i])
-    tool = np.eye(4)
-    tool[:3, 3] = robot.tool  # the target in DH frame J
+    tool = np.eye(4)  # the measured point, oriented as tool0
+    tool[:3, 3] = robot.tool  # in DH frame J
     if robot.flange_rotation is not None or robot.flange_translation_mm is not None:  # flange = the manufacturer's frame F
-        after, tool = after @ robot.flange, np.linalg.inv(robot.flange) @ tool
+        after, tool[:3, 3] = after @ robot.flange, np.linalg.solve(robot.flange, np.append(robot.tool, 1.0))[:3]
     lines += _link("tool0") + _fixed("tool0_fixed", parent, "tool0", after)  # the flange: DH frame J · E(p_J) · F
     lines += _link(TCP_LINK) + _fixed(TCP_JOINT, "tool0", TCP_LINK, tool)  # the calibrated measured point
     lines.append("</robot>")
