@@ -27,6 +27,7 @@ from calsim.sim.campaign import simulate
 from calsim.sim.noise import IsotropicNoise
 
 TIAGO = "data/real/tiago-mocap/tiago_48_schunk.urdf"
+KR10 = Path(__file__).parent / "data" / "kr10r1420.urdf"
 UR10 = Path("/work/shared/data/ipa-ur10-lasertracker/nominal/ur10_robot.urdf")
 MODELS = ["dh", "dh-hayati", "joint-frames", "offsets"]  # every URDF-expressible model
 ESTIMATES = [(), ("base", "tool")]
@@ -40,7 +41,7 @@ KR10_EXTRAS = """
     <parent link="link_3"/><child link="camera_link"/><origin xyz="0.1 0.05 0.2" rpy="0.1 0.2 0.3"/>
   </joint>
   <transmission name="a1_trans"><type>transmission_interface/SimpleTransmission</type>
-    <joint name="joint_1"><hardwareInterface>hardware_interface/PositionJointInterface</hardwareInterface></joint>
+    <joint name="joint_a1"><hardwareInterface>hardware_interface/PositionJointInterface</hardwareInterface></joint>
   </transmission>
   <gazebo reference="link_2"><material>Gazebo/Orange</material></gazebo>
 """
@@ -48,8 +49,8 @@ KR10_EXTRAS = """
 
 @pytest.fixture(scope="module")
 def kr10_file(tmp_path_factory):
-    """A KR10 R1420 URDF (the DH preset exported, models/urdf.py) with a user's extras added; tip tool0."""
-    text = urdf_text(load_robot("kr10r1420"))
+    """ROS-Industrial's KR10 R1420 URDF (tests/data) with a user's extras added; tip tool0."""
+    text = KR10.read_text()
     path = tmp_path_factory.mktemp("kr10") / "kr10.urdf"
     path.write_text(text.replace("</robot>", KR10_EXTRAS + "</robot>"))
     return path
@@ -132,7 +133,7 @@ def test_patched_urdf_keeps_the_users_file_and_its_fk_is_the_calibration(name, m
     added = {("link", TCP_LINK), ("joint", "calsim_tcp_joint")}
     if exported.registration.any():
         added |= {("link", MEASUREMENT_LINK), ("joint", "calsim_measurement_joint")}
-    old_names = {k for k in old if k[0] in ("link", "joint")} - added  # the KR10 file is itself an export: its calsim_tcp is replaced
+    old_names = {k for k in old if k[0] in ("link", "joint")}
     assert {k for k in new if k[0] in ("link", "joint")} == old_names | added  # every name kept, nothing renamed
     assert new_root.get("name") == old_root.get("name")
     changed = {j.name for j in load_robot_chain(robot).joints}
@@ -237,36 +238,17 @@ def test_rpy_gives_back_the_rotation_at_and_near_pitch_90_degrees():
             assert np.abs(placement([0, 0, 0, *rpy(r)])[:3, :3] - r).max() < 1e-15
 
 
-# ROS-Industrial's KR10 R1420 (kuka_kr10_support): joint origins (m) and axes, link_6 -> flange identity,
-# flange -> tool0 rpy (0, 90 deg, 0): tool0 has z out of the flange.
-ROSI_KR10 = ((0, 0, 0.450, (0, 0, -1)), (0.150, 0, 0, (0, 1, 0)), (0.610, 0, 0, (0, 1, 0)),
-             (0, 0, 0.02, (-1, 0, 0)), (0.660, 0, 0, (0, 1, 0)), (0.080, 0, 0, (-1, 0, 0)))
-
-
-def _rosi_tool0(q):
-    """(4, 4) ROS-Industrial's tool0 in base_link, m, at axis angles q (6,) rad (Rodrigues per joint)."""
-    t = np.eye(4)
-    for (x, y, z, axis), angle in zip(ROSI_KR10, q):
-        step = np.eye(4)
-        step[:3, 3] = (x, y, z)
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]], float)
-        turn = np.eye(4)
-        turn[:3, :3] = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
-        t = t @ step @ turn
-    tool0 = np.eye(4)
-    tool0[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]  # Ry(90 deg)
-    return t @ tool0
-
-
 def test_dh_preset_export_has_tool0_at_the_ros_industrial_flange_and_the_tcp_as_its_own_link():
     robot = load_robot("kr10r1420").with_tool((10.0, -20.0, 150.0), frame="flange")
     data = simulate(make_world("realistic", robot, seed=0), n_poses=30, noise=IsotropicNoise(0.01), seed=1)
     exported = exported_arm(calibrate(robot, data, method="lm", model="dh"))[0]
     assert export_urdf(exported) == arm_urdf(exported)  # a DH robot: the generated file
     nominal = yourdfpy.URDF.load(io.StringIO(urdf_text(robot)), build_scene_graph=True, load_meshes=False)
+    rosi = yourdfpy.URDF.load(str(KR10), build_scene_graph=True, load_meshes=False)  # ROS-Industrial's own file
     for q in _held_out(robot, 6):
         nominal.update_cfg(q)
-        np.testing.assert_allclose(nominal.get_transform("tool0", "base_link"), _rosi_tool0(q), rtol=0, atol=1e-12)
+        rosi.update_cfg(q)  # the preset's joint variables are KUKA's axis angles, as the URDF's
+        np.testing.assert_allclose(nominal.get_transform("tool0", "base_link"), rosi.get_transform("tool0", "base_link"), rtol=0, atol=1e-12)
         tcp = nominal.get_transform(TCP_LINK, "tool0")
         np.testing.assert_allclose(tcp[:3, 3] * 1000.0, [10.0, -20.0, 150.0], rtol=0, atol=1e-9)  # the offset, in tool0
         np.testing.assert_array_equal(tcp[:3, :3], np.eye(3))
