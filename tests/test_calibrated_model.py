@@ -61,7 +61,7 @@ def _urdf_rpy(rpy):
     return _axis_rotation((0, 0, 1), y) @ _axis_rotation((0, 1, 0), p) @ _axis_rotation((1, 0, 0), r)
 
 
-def _urdf_point(text, q, link="tool0"):
+def _urdf_point(text, q, link="calsim_tcp"):
     """Base-frame origin of ``link`` (mm): a minimal URDF reader walking parent -> child joints."""
     root = ET.fromstring(text)
     by_child = {j.find("child").get("link"): j for j in root.findall("joint")}

@@ -97,12 +97,12 @@ def _held_out(arm, n=15):
 
 
 def _urdf_points(text, q, robot):
-    """yourdfpy's tool0 in the world link, mm; a prismatic joint's URDF variable is metres."""
+    """yourdfpy's calsim_tcp (the measured point) in the world link, mm; a prismatic joint's URDF variable is metres."""
     urdf = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=True, load_meshes=False)
     out = []
     for row in qpos(robot, q):
         urdf.update_cfg(row)
-        out.append(urdf.get_transform("tool0", "world")[:3, 3] * 1000.0)
+        out.append(urdf.get_transform("calsim_tcp", "world")[:3, 3] * 1000.0)
     return np.array(out)
 
 
@@ -229,7 +229,7 @@ def test_urdf_has_world_tool0_nominal_limits_and_nonzero_drive_limits():
     arm, data = _data()
     cal = calibrate(arm, data, method="lm", estimate=("base", "tool"))
     urdf = yourdfpy.URDF.load(io.StringIO(arm_urdf(exported_arm(cal)[0])), build_scene_graph=True, load_meshes=False)
-    assert urdf.base_link == "world" and "tool0" in urdf.link_map and urdf.robot.name == "kr10-paper-calibrated"
+    assert urdf.base_link == "world" and {"tool0", "calsim_tcp"} <= set(urdf.link_map) and "flange" not in urdf.link_map and urdf.robot.name == "kr10-paper-calibrated"
     joints = [urdf.joint_map[name] for name in urdf.actuated_joint_names]
     np.testing.assert_array_equal([[j.limit.lower, j.limit.upper] for j in joints], arm.limits)
     assert all(j.limit.velocity > 0 and j.limit.effort > 0 for j in joints)
@@ -239,7 +239,7 @@ def test_urdf_has_world_tool0_nominal_limits_and_nonzero_drive_limits():
 
 
 def test_urdf_of_a_urdf_robot_keeps_its_base_link_tip_link_and_slide():
-    """The nominal TIAGo exported: flange in base_link is the original file's tip link (yourdfpy on both files)."""
+    """The nominal TIAGo exported: tool0 (the flange) in base_link is the original file's tip link (yourdfpy on both files)."""
     robot = load_robot(TIAGO, tip_link="wrist_ft_tool_link")
     exported = yourdfpy.URDF.load(io.StringIO(urdf_text(robot)), build_scene_graph=True, load_meshes=False)
     original = yourdfpy.URDF.load(TIAGO, load_meshes=False, load_collision_meshes=False, build_collision_scene_graph=False)
@@ -251,14 +251,14 @@ def test_urdf_of_a_urdf_robot_keeps_its_base_link_tip_link_and_slide():
         cfg = dict(zip(robot.joint_names, row))
         exported.update_cfg(cfg)
         original.update_cfg(cfg)
-        got, want = exported.get_transform("flange", "base_link"), original.get_transform("wrist_ft_tool_link", original.base_link)
+        got, want = exported.get_transform("tool0", "base_link"), original.get_transform("wrist_ft_tool_link", original.base_link)
         assert np.abs(got[:3, 3] - want[:3, 3]).max() * 1000.0 < 1e-9
         assert np.abs(got[:3, :3] - want[:3, :3]).max() < 1e-10  # rpy of nine origins in text: measured 5e-12
 
 
 @pytest.mark.parametrize("robot", ["tiago", "slider"])
 def test_calibrated_flange_and_slide_of_a_robot_with_a_base(robot):
-    """Base and tool estimated: URDF flange = the arm's flange frame (DH frame J · E(p_J) · F); MJCF slides in metres."""
+    """Base and tool estimated: URDF tool0 = the arm's flange frame (DH frame J · E(p_J) · F); MJCF slides in metres."""
     arm, data = _data(robot=robot)
     exported, _ = exported_arm(calibrate(arm, data, method="lm", model="dh-hayati", estimate=("base", "tool")))
     q = _held_out(arm, 6)
@@ -266,7 +266,7 @@ def test_calibrated_flange_and_slide_of_a_robot_with_a_base(robot):
     urdf = yourdfpy.URDF.load(io.StringIO(arm_urdf(exported)), build_scene_graph=True, load_meshes=False)
     for k, row in enumerate(qpos(arm, q)):
         urdf.update_cfg(row)
-        got = urdf.get_transform("flange", "world")
+        got = urdf.get_transform("tool0", "world")
         assert np.abs(got[:3, 3] * 1000.0 - flange[k, :3, 3]).max() < 1e-9
         assert np.abs(got[:3, :3] - flange[k, :3, :3]).max() < 1e-10
     model = mujoco.MjModel.from_xml_string(arm_xml(exported))

@@ -175,4 +175,4 @@ def test_urdf_export_of_a_urdf_robot_reproduces_its_kinematics():
     points = kinematics.positions(robot, table.reshape(-1), q)
     for k, row in enumerate(q):
         exported.update_cfg({j.name or f"joint_{i + 1}": (v / 1000.0 if robot.prismatic[i] else v) for i, (j, v) in enumerate(zip(robot.joints, row))})
-        assert np.abs(exported.get_transform("tool0", "base_link")[:3, 3] * 1000.0 - points[k]).max() < 1e-9
+        assert np.abs(exported.get_transform("calsim_tcp", "base_link")[:3, 3] * 1000.0 - points[k]).max() < 1e-9
