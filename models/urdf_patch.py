@@ -81,7 +81,7 @@ def _set_origin(element: ET.Element, t: np.ndarray) -> None:
         origin.tail = element.text
         element.insert(0, origin)
     origin.set("xyz", " ".join(repr(float(v)) for v in t[:3, 3] * MM))
-    origin.set("rpy", " ".join(repr(float(v)) for v in rpy(t[:3, :3])))
+    origin.set("rpy", " ".join(repr(float(v) + 0.0) for v in rpy(t[:3, :3])))  # + 0.0: no "-0.0"
 
 
 def _split(robot, row: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -214,7 +214,14 @@ def patched_urdf(arm: CalibratedArm) -> str:
     comment = ET.Comment(note.replace("--", "- -"))
     comment.tail = root.text
     root.insert(0, comment)
-    return prolog + ET.tostring(root, encoding="unicode") + epilog
+    return prolog + _unspaced(ET.tostring(root, encoding="unicode")) + epilog
+
+
+def _unspaced(xml: str) -> str:
+    """ElementTree's ``<tag />`` written ``<tag/>`` as URDF files (and xacro) write them, so a diff
+    against the input shows the origins only; comments are left as they are."""
+    parts = re.split(r"(<!--.*?-->)", xml, flags=re.S)
+    return "".join(part if part.startswith("<!--") else part.replace(" />", "/>") for part in parts)
 
 
 __all__ = ["MEASUREMENT_JOINT", "MEASUREMENT_LINK", "TCP_JOINT", "TCP_LINK", "is_urdf_robot", "patched_origins", "patched_urdf", "rpy"]
