@@ -5,7 +5,9 @@ ElementTree for "everything else unchanged", and ROS-Industrial's KR10 R1420 cha
 hand for the DH preset's ``tool0``.
 """
 
+import csv
 import io
+import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -191,6 +193,8 @@ def test_tiago_export_keeps_every_name_and_its_tip_link_is_the_calibrated_flange
         got = new.get_transform("wrist_ft_tool_link", MEASUREMENT_LINK)
         assert np.abs(got[:3, 3] * 1000.0 - flange[k, :3, 3]).max() < 1e-9
         assert np.abs(got[:3, :3] - flange[k, :3, :3]).max() < 1e-12
+    want = cal.predict(robot.q_to_file(q))
+    np.testing.assert_allclose(_mujoco_points(text, robot, q, MEASUREMENT_LINK), want, rtol=0, atol=1e-9)
 
 
 def test_a_patched_file_patched_again_replaces_calsims_own_links(tmp_path):
@@ -252,3 +256,24 @@ def test_dh_preset_export_has_tool0_at_the_ros_industrial_flange_and_the_tcp_as_
         tcp = nominal.get_transform(TCP_LINK, "tool0")
         np.testing.assert_allclose(tcp[:3, 3] * 1000.0, [10.0, -20.0, 150.0], rtol=0, atol=1e-9)  # the offset, in tool0
         np.testing.assert_array_equal(tcp[:3, :3], np.eye(3))
+
+
+@pytest.mark.slow
+def test_calibrate_export_urdf_on_the_tiago_campaign_writes_the_users_file(cli, tmp_path):
+    """The issue's command: every name of the input kept; the file's FK on the validation session is calsim's held-out figure."""
+    folder = Path(TIAGO).parent
+    out, urdf = tmp_path / "result.json", tmp_path / "tiago-calibrated.urdf"
+    res = cli("calibrate", folder / "qualisys_2021-11-30_static_postures.csv", "--robot", TIAGO, "--tip-link", "wrist_ft_tool_link",
+              "--point-columns", "x1,y1,z1", "--units", "m", "--angle-units", "rad", "--estimate", "base,tool", "--model", "offsets",
+              "--method", "lm", "--validate", folder / "qualisys_2021-11-26_static_postures.csv", "--out", out, "--export-urdf", urdf, "--quiet")
+    assert res.code == 0, res.err
+    _, old = _elements(Path(TIAGO).read_text())
+    _, new = _elements(urdf.read_text())
+    assert set(old) <= set(new) and {("link", TCP_LINK), ("link", MEASUREMENT_LINK)} <= set(new)
+    rows = list(csv.DictReader((folder / "qualisys_2021-11-26_static_postures.csv").open()))
+    robot = load_robot(TIAGO, tip_link="wrist_ft_tool_link")
+    q = robot.q_from_file([[float(r[n]) * (1000.0 if p else 180.0 / np.pi) for n, p in zip(robot.joint_names, robot.prismatic)] for r in rows])
+    points = _yourdfpy_points(urdf.read_text(), robot, q, MEASUREMENT_LINK)
+    measured = np.array([[float(r[k]) * 1000.0 for k in ("x1", "y1", "z1")] for r in rows])
+    mean = float(np.mean(np.linalg.norm(points - measured, axis=1)))
+    assert mean == pytest.approx(json.loads(out.read_text())["validation"]["mean_mm"], abs=1e-9)
