@@ -50,6 +50,7 @@ from .urdf_chain import _read_joint, chain_robot, read_chain
 MM = 1e-3  # metres per millimetre
 TCP_LINK, TCP_JOINT = "calsim_tcp", "calsim_tcp_joint"
 MEASUREMENT_LINK, MEASUREMENT_JOINT = "calsim_measurement", "calsim_measurement_joint"
+SAME_MM, SAME_ROTATION = 1e-12, 1e-14  # below these a recomputed origin is the file's own (rounding: ~1e-14 mm, 3e-16)
 _PROLOG_ITEM = re.compile(r"\s*(<\?.*?\?>|<!--.*?-->|<!DOCTYPE[^>]*>)", re.S)
 
 
@@ -118,6 +119,11 @@ def patched_origins(arm: CalibratedArm, chain, after=None) -> tuple[dict[str, np
         return out, tip[:3] @ tool
     out[after.name] = tip @ np.linalg.inv(chain.tip) @ after.origin  # the rest of the fixed joints kept
     return out, tool[:3]
+
+
+def _same(new: np.ndarray, old: np.ndarray) -> bool:
+    """True when a recomputed origin (4, 4) mm is the file's own to rounding (an uncalibrated joint keeps its text)."""
+    return bool(np.abs(new[:3, 3] - old[:3, 3]).max() < SAME_MM and np.abs(new[:3, :3] - old[:3, :3]).max() < SAME_ROTATION)
 
 
 def _parse(text: str, source: str) -> tuple[ET.Element, str, str, dict[str, str]]:
@@ -195,9 +201,12 @@ def patched_urdf(arm: CalibratedArm) -> str:
     last = max(k for k, e in enumerate(path_joints) if e.get("name") in moving)
     after = next((_read_joint(e, source) for e in path_joints[last + 1:] if e.get("type") == "fixed"), None)
     origins, tcp = patched_origins(arm, chain, after)
+    changed = []
     for element in path_joints:
-        if element.get("name") in origins:
-            _set_origin(element, origins[element.get("name")])
+        name = element.get("name")
+        if name in origins and not _same(origins[name], _read_joint(element, source).origin):
+            _set_origin(element, origins[name])
+            changed.append(name)
     _drop_own(root, TCP_LINK, TCP_JOINT, robot.links, source)
     _drop_own(root, MEASUREMENT_LINK, MEASUREMENT_JOINT, robot.links, source)
     tcp_t = np.eye(4)
@@ -209,7 +218,7 @@ def patched_urdf(arm: CalibratedArm) -> str:
     for prefix, uri in namespaces.items():  # declarations ElementTree would drop when no element uses them
         if prefix and not any(k == f"xmlns:{prefix}" for k in root.attrib):
             root.set(f"xmlns:{prefix}", uri)
-    note = (f" calibrated by calsim ({arm.model}): origins of the joints {', '.join(origins)} changed; "
+    note = (f" calibrated by calsim ({arm.model}): origins of the joints {', '.join(changed) or '(none)'} changed; "
             f"added {TCP_LINK}" + (f" and {MEASUREMENT_LINK}" if arm.registration.any() else "") + " ")
     comment = ET.Comment(note.replace("--", "- -"))
     comment.tail = root.text

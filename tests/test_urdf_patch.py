@@ -277,3 +277,19 @@ def test_calibrate_export_urdf_on_the_tiago_campaign_writes_the_users_file(cli, 
     measured = np.array([[float(r[k]) * 1000.0 for k in ("x1", "y1", "z1")] for r in rows])
     mean = float(np.mean(np.linalg.norm(points - measured, axis=1)))
     assert mean == pytest.approx(json.loads(out.read_text())["validation"]["mean_mm"], abs=1e-9)
+
+
+@pytest.mark.parametrize("path, tip", [(TIAGO, "wrist_ft_tool_link"), (str(KR10), "tool0")], ids=["tiago", "kr10"])
+def test_an_uncalibrated_arm_gives_back_the_input_and_its_tcp(path, tip):
+    """Zero corrections: every element of the input exactly as it was (origins too); only calsim_tcp added."""
+    from calsim.models.calibrated import CalibratedArm
+
+    robot = load_robot(path, tip_link=tip).with_tool((1.0, 2.0, 3.0), frame="flange")
+    text = export_urdf(CalibratedArm(robot, np.zeros((robot.n_joints, 4))))
+    _, old = _elements(Path(path).read_text())
+    _, new = _elements(text)
+    assert set(new) - set(old) == {("link", TCP_LINK), ("joint", "calsim_tcp_joint")}
+    assert all(_xml(old[k]) == _xml(new[k]) for k in old)
+    urdf = yourdfpy.URDF.load(io.BytesIO(text.encode()), build_scene_graph=True, load_meshes=False,
+                              load_collision_meshes=False, build_collision_scene_graph=False)
+    np.testing.assert_allclose(urdf.get_transform(TCP_LINK, tip)[:3, 3] * 1000.0, [1.0, 2.0, 3.0], rtol=0, atol=1e-12)
