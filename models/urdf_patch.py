@@ -27,7 +27,8 @@ slide). Hence, with Phi_i the fixed joints on the chain before joint i (kept):
     tip          = C_J B_J E(p_J) F                     (the first fixed joint after joint J)
 
 R the registration (arm.registration; identity when the base was not estimated), F the flange
-(the tip link in DH frame J). dh, dh-hayati, joint-frames and offsets models are all exact this
+(the tip link in DH frame J). An origin that comes out equal to the file's own to rounding
+(1e-12 mm, 1e-14) keeps its text, so an uncalibrated arm gives back the input. dh, dh-hayati, joint-frames and offsets models are all exact this
 way; a compliance or a lumped gravity sag is refused (models/urdf.py). Lengths in the file are
 metres, angles rad, floats written with ``repr``.
 """
