@@ -170,7 +170,7 @@ def _append(root: ET.Element, link: str, joint: str, parent: str, t: np.ndarray,
     last = root[-1] if len(root) else None
     if last is not None:
         last.tail = indent
-    elements = [ET.Comment(comment), ET.Element("link", name=link), ET.Element("joint", name=joint, type="fixed")]
+    elements = [_comment(comment), ET.Element("link", name=link), ET.Element("joint", name=joint, type="fixed")]
     body = elements[2]
     for tag, value in (("parent", parent), ("child", link)):
         ET.SubElement(body, tag, link=value).tail = "\n    "
@@ -221,10 +221,17 @@ def patched_urdf(arm: CalibratedArm) -> str:
             root.set(f"xmlns:{prefix}", uri)
     note = (f" calibrated by calsim ({arm.model}): origins of the joints {', '.join(changed) or '(none)'} changed; "
             f"added {TCP_LINK}" + (f" and {MEASUREMENT_LINK}" if arm.registration.any() else "") + " ")
-    comment = ET.Comment(note.replace("--", "- -"))
+    comment = _comment(note)
     comment.tail = root.text
     root.insert(0, comment)
     return prolog + _unspaced(ET.tostring(root, encoding="unicode")) + epilog
+
+
+def _comment(text: str) -> ET.Element:
+    """An XML comment of ``text`` (which may hold the user's link names): no "--" inside, none at the end."""
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return ET.Comment(text if not text.endswith("-") else text + " ")
 
 
 def _unspaced(xml: str) -> str:
