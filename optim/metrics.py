@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from calsim.files.exceptions import InputError
 from calsim.models import kinematics
 from calsim.models.dataset import Dataset
 from calsim.models.robot import Robot
@@ -35,8 +36,32 @@ def residual_vectors(robot: Robot, x_full: np.ndarray, dataset: Dataset) -> np.n
     return dataset.points_mm - kinematics.positions(robot, x_full, _poses(robot, dataset))
 
 
+def recorded_truth(dataset: Dataset) -> np.ndarray | None:
+    """(N, 3) the sidecar's ``true_points_mm``: where an arm with joint effects really put its targets, mm.
+
+    A simulation with compliance, backlash, gear error or encoder steps records them
+    (sim/campaign.py), since the rigid true world alone does not say where such an arm is.
+    None when the sidecar has none; InputError when they do not fit the dataset.
+    """
+    points = dataset.meta.get("true_points_mm")
+    if points is None:
+        return None
+    try:
+        array = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        array = np.empty(0)
+    if array.shape != (dataset.n, 3) or not np.all(np.isfinite(array)):
+        raise InputError(f"sidecar true_points_mm must be {dataset.n} rows of 3 finite numbers (mm), one per measured point")
+    return array
+
+
 def true_positions(robot: Robot, dataset: Dataset) -> np.ndarray | None:
-    """(N, 3) true target positions of simulated data, robot base frame, mm (sidecar truth), else None."""
+    """(N, 3) true target positions of simulated data, robot base frame, mm (sidecar truth), else None.
+
+    With joint effects these are the recorded ``true_points_mm``, what the arm really did."""
+    recorded = recorded_truth(dataset)
+    if recorded is not None:
+        return recorded
     table = dataset.true_error_table
     if table is not None:
         return kinematics.positions(robot, table.reshape(-1), dataset.q)
@@ -53,7 +78,10 @@ def truth_errors(robot: Robot, x_full: np.ndarray, dataset: Dataset) -> np.ndarr
     """
     table = dataset.true_error_table
     poses = _poses(robot, dataset)
-    if table is not None:
+    recorded = recorded_truth(dataset)
+    if recorded is not None:  # joint effects: the recorded noise-free positions, not the rigid world
+        truth = recorded
+    elif table is not None:
         truth = kinematics.positions(robot, table.reshape(-1), poses)
     elif dataset.meta.get("true_world") is not None:  # a world no error table holds (docs/world.md)
         flange = dataset.true_world(robot).frames(dataset.q)[:, -1]

@@ -129,7 +129,7 @@ class Validation(ErrorFigures):
     """Held-out figures: the calibrated model against the held-out measurements, mm.
 
     ``n``: held-out measured points; ``truth``: the same against the true positions (simulated
-    data, no measurement noise); ``predicted``: what the uncertainty predicts beside them
+    data, no measurement noise; with joint effects, where the arm really was: sim/campaign.py); ``predicted``: what the uncertainty predicts beside them
     (sigma-hat); ``predicted_at_stated_sigma``: the same with the stated noise sigma, when one is stated.
     """
 

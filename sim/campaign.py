@@ -52,6 +52,8 @@ def simulate(
     ``outliers``: gross errors added to a fraction of the measurements (sim/outliers.py).
     ``targets_mm``: (K, 3) offsets in DH frame J of K >= 2 targets measured at every pose (instead
     of the robot's tool offset); the dataset then has one row per (pose, target), pose-major.
+    With active effects the sidecar also holds ``true_points_mm`` (N, 3): the noise-free target
+    positions of the arm with its effects, robot base frame, mm (the truth of optim/metrics.py).
     """
     world = as_world(actual, error_table)
     robot = world.robot
@@ -70,6 +72,9 @@ def simulate(
     else:
         targets_mm = _check_targets(targets_mm)
         recorded_deg, points = np.repeat(recorded_deg, len(targets_mm), axis=0), _measure_targets(tracker, targets_mm, link_rad, noise_rng)
+    truth = None
+    if effects is not None and effects.active:  # where the arm really is, noise-free: the rigid world alone misses the effects
+        truth = true_points(world, link_rad, targets_mm)
     hit = None
     if outliers is not None and outliers.fraction > 0:
         points, hit = outliers.apply(points, outlier_rng(seed))
@@ -82,11 +87,24 @@ def simulate(
         **({"true_error_table": world.dh_errors.tolist()} if world.is_dh_only else {}),
         "true_world": world.describe(),
         **({"joint_effects": effects.describe()} if effects is not None and effects.active else {}),
+        **({"true_points_mm": truth.tolist()} if truth is not None else {}),
         **({"outliers": outliers.describe(hit)} if hit is not None else {}),
         **(extra_meta or {}),
         **({"joint_units": list(robot.joint_units)} if robot.has_prismatic else {}),
     }
     return Dataset(recorded_deg, points, meta)
+
+
+def true_points(world: World, link_rad: np.ndarray, targets_mm: np.ndarray | None = None) -> np.ndarray:
+    """(N, 3) noise-free target positions in the robot base frame, mm, at link-side angles (M, J) rad.
+
+    ``targets_mm``: None for the robot's tool (N = M), else (K, 3) offsets in DH frame J
+    (N = M K rows, pose-major, as ``simulate`` orders them).
+    """
+    flange = world.frames(link_rad)[:, -1]
+    targets = world.robot.tool[None] if targets_mm is None else np.asarray(targets_mm, float)
+    points = np.einsum("mij,kj->mki", flange[:, :3, :3], targets) + flange[:, None, :3, 3]
+    return points.reshape(-1, 3)
 
 
 def _check_targets(targets_mm) -> np.ndarray:
