@@ -35,14 +35,20 @@ def models_cmd(
     estimate: Annotated[Optional[str], typer.Option(help="--select: frame blocks fitted with every model, e.g. base,tool (never regularised).")] = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
+    payload_kg: options.PayloadOpt = None,
+    mass_scale: options.MassScaleOpt = 1.0,
+    compliance_joints: options.ComplianceJointsOpt = None,
 ) -> None:
     """List the identification models (combine a geometric one with +compliance); --select DATA ranks them on data."""
     from calsim.optim.idmodels import MODELS, MODIFIERS, get_model
 
     if select is not None:
         columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
-        _select_models(select, options.robot_choice(robot, tip_link, base_link), ridge, cv, noise_mm, seed, columns, estimate, fix, free)
+        effects = {"payload_kg": payload_kg, "mass_scale": mass_scale, "compliance_joints": compliance_joints}
+        _select_models(select, options.robot_choice(robot, tip_link, base_link), ridge, cv, noise_mm, seed, columns, estimate, fix, free, effects)
         return
+    if payload_kg is not None or mass_scale != 1.0 or compliance_joints is not None:
+        raise InputError("--payload-kg, --mass-scale and --compliance-joints configure the +compliance models of --select DATA; give --select")
     arm = options.robot_with_tool(robot or DEFAULT_ROBOT, None)
     for entry in MODELS.values():
         try:
@@ -55,13 +61,24 @@ def models_cmd(
         typer.echo(f"{'+' + name:16s} {'+' + str(extra):>4s}  {summary}")
 
 
-def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, columns, estimate, fix, free) -> None:
-    """``calsim models --select DATA``: the --model auto table, nothing fitted beyond it, nothing written."""
+def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, columns, estimate, fix, free, effects: dict) -> None:
+    """``calsim models --select DATA``: the --model auto table, nothing fitted beyond it, nothing written.
+
+    ``ridge``: the --ridge text, applied as ``calibrate --model auto`` applies it (None: auto);
+    ``effects``: --payload-kg / --mass-scale / --compliance-joints, as ``calibrate`` builds the
+    +compliance models with them (optim/studies/run.py ``compliance_options``).
+    """
     if noise_mm is not None:
         from calsim.optim.misfit import check_stated_sigma
 
         check_stated_sigma(noise_mm)
-    options.check_ranges({"seed": seed})
+    options.check_ranges({"seed": seed, "payload_kg": effects["payload_kg"], "mass_scale": effects["mass_scale"]})
+    from calsim.optim.studies.run import compliance_options
+
+    from .calibrate_cmd import _joint_list
+
+    joints = _joint_list(effects["compliance_joints"])
+    model_options = compliance_options(effects["payload_kg"], effects["mass_scale"], None if joints is None else tuple(joints))
     from calsim.optim.misfit import noise_statement
     from calsim.optim.model_selection import parse_folds, parse_ridge, select as select_models
 
@@ -76,7 +93,7 @@ def _select_models(data: Path, robot, ridge, cv, noise_mm, seed, columns, estima
         typer.echo(f"calsim: warning: {note}", err=True)
     statement, _ = noise_statement(dataset, noise_mm)
     selection = select_models(arm, dataset, folds=folds, ridge="auto" if ridge is None else choice, seed=seed, noise=statement,
-                              estimate=blocks, fix=fix, free=free)
+                              estimate=blocks, fix=fix, free=free, model_options=model_options)
     typer.echo("\n".join(selection.lines()))
     typer.echo(f"best: --model {selection.winner}" + (f" --ridge {selection.ridge:g}" if selection.ridge else "") + f" (cross-validation {selection.wall_s:.2f} s)")
 
