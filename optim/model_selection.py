@@ -3,8 +3,12 @@
 ``select(robot, dataset)`` ranks identification models (every registered geometric model that
 applies to the robot and, where the robot file has masses, its ``+compliance`` variant) by their
 cross-validated held-out RMS position error, each at the ridge strength that cross-validates
-best, and names the winner. Nothing from a validation file is used: the folds split the
-identification poses (docs/identification.md, "Model selection").
+best, and names the winner: the simplest model (fewest identifiable parameters) whose score is
+within one standard error of the lowest score (the standard error over the poses,
+``rms_standard_error``). A richer model wins only when it beats the simpler ones by more than
+the noise of the score itself; on small campaigns the lowest score alone over-fits
+(docs/models.md, "Choosing a model"). Nothing from a validation file is used: the folds split
+the identification poses (docs/identification.md, "Model selection").
 
 Ridge towards the nominal model, in scaled parameter units. With the basis columns J_j of the
 Jacobian (the identifiable parameters, optim/local.py) and s_j = |J_j| / sqrt(n_rows) (the RMS
@@ -48,6 +52,8 @@ from .ridge import RANK_RTOL, RidgeLeastSquares, basis_scale, ridge_basis  # noq
 
 RIDGE_GRID = (0.0, *(float(v) for v in 10.0 ** np.arange(-9.0, 0.25, 0.5)))  # lambda candidates of --ridge auto
 DEFAULT_FOLDS = 5
+RULE = ("the simplest model (fewest identifiable parameters) whose cross-validated RMS position error on the identification "
+        "poses (linearised fold fits) is within one standard error of the lowest")
 
 
 def parse_ridge(text) -> float | str | None:
@@ -155,11 +161,18 @@ def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, rid
 
     pose_rows: (n,) pose index of each measured point (row of 3 coordinates); fold: (n_poses,).
     """
+    squared, determined = pose_squared_errors(lin, pose_rows, fold, ridges)
+    return np.sqrt(squared.sum(axis=1) / len(pose_rows)), determined  # RMS over measured points (pose x target), as error_stats' rms_mm
+
+
+def pose_squared_errors(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, ridges) -> tuple[np.ndarray, np.ndarray]:
+    """(R, n_poses) held-out squared position error of each pose (its rows summed), mm^2, and (R,) the flags of ``cross_validate``."""
     ridges = np.asarray(ridges, float)
-    n_points = len(pose_rows)
-    row_fold = np.repeat(fold[pose_rows], 3)
+    n_poses = len(fold)
+    row_pose = np.repeat(pose_rows, 3)
+    row_fold = fold[row_pose]
     b_all = lin.residual - lin.scaled @ lin.z_hat  # r + A (w - z_hat) = b + A w
-    squared = np.zeros(len(ridges))
+    squared = np.zeros((len(ridges), n_poses))
     determined = np.ones(len(ridges), bool)
     for f in np.unique(fold):
         test = row_fold == f
@@ -169,9 +182,26 @@ def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, rid
         if n_train <= lin.scaled.shape[1]:
             determined &= ridges > 0
         err = b_all[test][None, :] + w @ lin.scaled[test].T  # (R, rows)
-        squared += np.sum(err**2, axis=1)
-    n_poses_counted = n_points  # RMS over measured points (pose x target), as error_stats' rms_mm
-    return np.sqrt(squared / n_poses_counted), determined
+        for r in range(len(ridges)):
+            squared[r] += np.bincount(row_pose[test], weights=err[r] ** 2, minlength=n_poses)
+    return squared, determined
+
+
+def rms_standard_error(pose_squared: np.ndarray, n_points: int) -> float:
+    """Standard error, mm, of the CV RMS sqrt(sum(pose_squared) / n_points) over the poses (n_poses,).
+
+    The poses are the independent units (a pose's targets share its fold): the mean squared error
+    has standard error std(e) / sqrt(P) over the per-pose terms e = P pose_squared / n_points, and
+    the RMS, its square root, sd(MSE) / (2 RMS) to first order.
+    """
+    n_poses = len(pose_squared)
+    if n_poses < 2:
+        return math.inf
+    per_pose = pose_squared * n_poses / n_points
+    mse = float(per_pose.mean())
+    if mse <= 0:
+        return 0.0
+    return float(per_pose.std(ddof=1) / math.sqrt(n_poses) / (2.0 * math.sqrt(mse)))
 
 
 def effective_dof(lin: Linearised, ridge: float) -> float:
@@ -200,11 +230,12 @@ class Row:
     sigma_ratio: float | None
     p_value: float | None
     note: str = ""
+    cv_se_mm: float | None = None  # standard error of cv_rms_mm over the poses (rms_standard_error)
 
     def to_dict(self) -> dict:
         return {
             "model": self.model, "n_params": self.n_params, "identifiable": self.identifiable, "ridge": self.ridge,
-            "edof": self.edof, "cv_rms_mm": self.cv_rms_mm, "fit_rms_mm": self.fit_rms_mm,
+            "edof": self.edof, "cv_rms_mm": self.cv_rms_mm, "cv_se_mm": self.cv_se_mm, "fit_rms_mm": self.fit_rms_mm,
             "misfit_sigma_ratio": self.sigma_ratio, "misfit_p_value": self.p_value, "note": self.note,
         }
 
@@ -217,10 +248,12 @@ class Selection:
     folds: int | None  # None: leave-one-out
     ridge_mode: str  # "auto" (chosen per model), "fixed"
     wall_s: float = 0.0
+    lowest: str | None = None  # the model of the lowest CV score (the winner, or a richer one within one standard error of it)
 
     def to_dict(self) -> dict:
         return {
-            "criterion": "cross-validated RMS position error on the identification poses (linearised fold fits)",
+            "criterion": RULE,
+            "lowest_cv": self.lowest or self.winner,
             "folds": "leave-one-out" if self.folds is None else self.folds,
             "ridge": self.ridge_mode,
             "ridge_units": "lambda: |r|^2 + lambda n_rows |s x|^2, s = RMS displacement (mm) per unit parameter",
@@ -234,14 +267,18 @@ class Selection:
         """The console table."""
         folds = "leave-one-out" if self.folds is None else f"{self.folds}-fold"
         out = [f"model selection ({folds} cross-validation on the identification poses, ridge {self.ridge_mode}):",
-               f"  {'model':28s} {'params':>6s} {'ident.':>6s} {'ridge':>8s} {'edof':>6s} {'CV rms mm':>10s} {'fit rms mm':>10s} {'misfit':>14s}"]
+               f"  {'model':28s} {'params':>6s} {'ident.':>6s} {'ridge':>8s} {'edof':>6s} {'CV rms mm':>10s} {'+- se':>8s} {'fit rms mm':>10s} {'misfit':>14s}"]
         for r in self.rows:
             misfit = "-" if r.sigma_ratio is None else f"{r.sigma_ratio:.3g}x p={r.p_value:.2g}"
             cv = "-" if r.cv_rms_mm is None else f"{r.cv_rms_mm:.5g}"
             ridge = "-" if r.ridge is None else f"{r.ridge:.3g}"
             edof = "-" if r.edof is None else f"{r.edof:.1f}"
-            mark = " <- chosen" if r.model == self.winner else (f" ({r.note})" if r.note else "")
-            out.append(f"  {r.model:28s} {r.n_params:6d} {r.identifiable:6d} {ridge:>8s} {edof:>6s} {cv:>10s} {r.fit_rms_mm:10.5g} {misfit:>14s}{mark}")
+            se = "-" if r.cv_se_mm is None else f"{r.cv_se_mm:.2g}"
+            lowest = r.model == self.lowest and self.lowest != self.winner
+            mark = " <- chosen" if r.model == self.winner else (" (lowest CV)" if lowest else (f" ({r.note})" if r.note else ""))
+            out.append(f"  {r.model:28s} {r.n_params:6d} {r.identifiable:6d} {ridge:>8s} {edof:>6s} {cv:>10s} {se:>8s} {r.fit_rms_mm:10.5g} {misfit:>14s}{mark}")
+        if self.lowest is not None and self.lowest != self.winner:
+            out.append(f"  {self.winner} is the simplest model within one standard error of the lowest CV score ({self.lowest})")
         return out
 
 
@@ -299,8 +336,8 @@ def select(
         basis, penalised = ridge_basis(problem)
         fit = RidgeLeastSquares(0.0).solve(problem)  # plain least squares on the same basis as the folds
         lin = linearise(problem, fit.x, basis, basis_scale(problem, basis), penalised)
-        cv, determined = cross_validate(lin, pose_rows, fold, grid)
-        cv = np.where(determined, cv, np.inf)
+        pose_squared, determined = pose_squared_errors(lin, pose_rows, fold, grid)
+        cv = np.where(determined, np.sqrt(pose_squared.sum(axis=1) / len(pose_rows)), np.inf)
         fit_rms = float(np.sqrt(np.mean(np.sum(problem.residuals(fit.x).reshape(-1, 3) ** 2, axis=1))))
         test = misfit_test(problem, fit.x, basis, noise) if noise is not None else None
         ratio, p = (test.sigma_ratio, test.p_value) if test is not None and test.tested else (None, None)
@@ -309,7 +346,9 @@ def select(
             rows.append(Row(name, problem.n_params, int(basis.sum()), None, None, None, fit_rms, ratio, p, f"needs >= {need} poses unregularised"))
             continue
         best = int(np.argmin(cv))  # the first minimum: the weaker ridge, the simpler model on ties
-        rows.append(Row(name, problem.n_params, int(basis.sum()), float(grid[best]), effective_dof(lin, float(grid[best])), float(cv[best]), fit_rms, ratio, p))
+        se = rms_standard_error(pose_squared[best], len(pose_rows))
+        rows.append(Row(name, problem.n_params, int(basis.sum()), float(grid[best]), effective_dof(lin, float(grid[best])), float(cv[best]), fit_rms, ratio, p,
+                        cv_se_mm=se))
     if len(refused) == len(rows):
         raise refused[0]
     scored = [r for r in rows if r.cv_rms_mm is not None]
@@ -324,5 +363,20 @@ def select(
             f"--model auto with {how} cross-validation needs at least {need} poses (each training fold must identify the "
             f"{smallest.identifiable} parameters of {smallest.model}); the data have {n_poses} (or use --ridge auto)"
         )
-    winner = min(scored, key=lambda r: r.cv_rms_mm)
-    return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start)
+    lowest, winner = one_standard_error_choice(scored)
+    return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start, lowest.model)
+
+
+def one_standard_error_choice(scored: list[Row]) -> tuple[Row, Row]:
+    """(lowest, chosen): the row of the lowest CV score, and the simplest row within one standard error of it.
+
+    Simplest: fewest identifiable parameters (the rank L), then the lower CV score, then the
+    candidate order. A richer model must beat a simpler one by more than the noise of the
+    CV estimate itself to be chosen (the "one-standard-error rule" of cross-validation).
+    """
+    lowest = min(scored, key=lambda r: r.cv_rms_mm)  # the first minimum: the simpler model on exact ties
+    limit = lowest.cv_rms_mm + (lowest.cv_se_mm or 0.0)
+    within = [r for r in scored if r.cv_rms_mm <= limit]
+    order = {id(r): k for k, r in enumerate(scored)}
+    chosen = min(within, key=lambda r: (r.identifiable, r.cv_rms_mm, order[id(r)]))
+    return lowest, chosen

@@ -48,13 +48,15 @@ def test_auto_picks_a_model_that_contains_a_tilted_parallel_axis():
 # leave-one-out refits twelve models 50 times (over ~5 s): in the slow set (`python -m pytest -m slow`,
 # CI runs it); the default suite keeps 5-fold here and `--cv loo` in the command-line test below
 @pytest.mark.parametrize("folds", [5, pytest.param(None, marks=pytest.mark.slow)], ids=["5-fold", "loo"])
-def test_auto_on_a_dh_world_picks_the_best_cross_validated_model(folds):
+def test_auto_on_a_dh_world_picks_the_simplest_model_within_one_standard_error(folds):
     data = _data(TABLE2)
     sel = select(ROBOT, data, folds=folds)
-    scored = [r.cv_rms_mm for r in sel.rows if r.cv_rms_mm is not None]
+    scored = [r for r in sel.rows if r.cv_rms_mm is not None]
     winner = next(r for r in sel.rows if r.model == sel.winner)
-    assert winner.cv_rms_mm == min(scored)
-    assert winner.cv_rms_mm <= next(r.cv_rms_mm for r in sel.rows if r.model == "dh")
+    lowest = min(scored, key=lambda r: r.cv_rms_mm)
+    assert sel.lowest == lowest.model and winner.cv_rms_mm <= lowest.cv_rms_mm + lowest.cv_se_mm  # the one-standard-error rule
+    assert all(r.identifiable >= winner.identifiable for r in scored if r.cv_rms_mm <= lowest.cv_rms_mm + lowest.cv_se_mm)
+    assert winner.cv_rms_mm <= next(r.cv_rms_mm for r in sel.rows if r.model == "dh") + lowest.cv_se_mm
     assert winner.fit_rms_mm < winner.cv_rms_mm < 0.01 * np.sqrt(3) * 1.3  # held out: above the fit, near the noise's 3-D RMS
 
 
