@@ -116,7 +116,11 @@ def calibrated_world_test(
     cal = calibrate(robot, data, method="lm", model=model, validation=validation)
     arm, _ = exported_arm(cal)
     doc = accuracy_test(arm, WorldArm(world, effects, noise_mm), points_mm, cycles=cycles, seed=seed + 2)
-    predicted = cal.validation.predicted.mean_mm
+    predicted = cal.validation.predicted.mean_mm  # against the held-out measurements: the tracker's noise included
+    free = cal.validation.predicted.truth.mean_mm  # against the true positions: what an AP (no tracker in it) compares with
+    ap = doc["sets"]["compensated"]["AP_mean_mm"]
     doc.update(model=model, poses=poses, noise_mm=noise_mm, seed=seed, held_out_mean_mm=cal.validation.mean_mm,
-               predicted_held_out_mm=predicted, compensated_AP_over_predicted=doc["sets"]["compensated"]["AP_mean_mm"] / predicted)
+               predicted_held_out_mm=predicted, compensated_AP_over_predicted=ap / predicted,
+               held_out_truth_mean_mm=cal.validation.truth.mean_mm, predicted_held_out_truth_mm=free,
+               compensated_AP_over_predicted_truth=ap / free)
     return doc, cal
