@@ -36,7 +36,7 @@ from .records import CalibrationRecord, Prediction, Validation, json_safe
 from .report import calibration_record, check_dataset
 from .result import Result
 from .robust import inliers
-from .uncertainty import Uncertainty, parameter_uncertainty
+from .uncertainty import Uncertainty, parameter_uncertainty, widen_under_misfit
 
 
 @dataclass(frozen=True, eq=False)
@@ -208,6 +208,7 @@ def with_misfit(record, problem, fitted, result, uncertainty, statement, noise_n
                 predicted_at_stated_sigma=replace(stated, parameter_sigma=f"stated: {statement.source}"),
             )
             record = replace(record, validation=held_out)
+    record = replace(record, validation=widen_under_misfit(record.validation, record.misfit))  # a flagged fit's ranges: wider
     return record, [misfit.warning] if misfit.warning else []
 
 

@@ -95,7 +95,9 @@ class Prediction(PredictedFigures):
     The figures include the measurement noise ``noise_mm`` (mm per axis, from ``noise_source``);
     ``truth`` is the same without it (against the true positions). ``parameter_sigma``: which
     sigma the covariance is scaled with, when that is worth saying; ``at``: set when the
-    covariance belongs to a least-squares polish, not to the method's answer.
+    covariance belongs to a least-squares polish, not to the method's answer. ``widened_by``: set
+    when the misfit test flagged the fit: the factor sigma-hat / sigma the 5-95 % ranges were
+    widened by about their means (optim/uncertainty.py ``widen_under_misfit``).
     """
 
     noise_mm: float | None = None
@@ -103,12 +105,13 @@ class Prediction(PredictedFigures):
     truth: PredictedFigures | None = None
     parameter_sigma: str | None = None
     at: str | None = None
+    widened_by: float | None = None
 
     def to_json(self) -> dict:
         doc = {**super().to_json(), "noise_mm": self.noise_mm, "noise_source": self.noise_source}
         if self.truth is not None:
             doc["truth"] = self.truth.to_json()
-        for key in ("parameter_sigma", "at"):
+        for key in ("parameter_sigma", "at", "widened_by"):
             if getattr(self, key) is not None:
                 doc[key] = getattr(self, key)
         return doc
@@ -120,7 +123,7 @@ class Prediction(PredictedFigures):
         return cls(
             figures.mean_mm, figures.rms_mm, figures.max_mm, figures.mean_mm_5_95, noise_mm=_number(doc.get("noise_mm")),
             noise_source=doc.get("noise_source", ""), truth=None if truth is None else PredictedFigures.from_json(truth),
-            parameter_sigma=doc.get("parameter_sigma"), at=doc.get("at"),
+            parameter_sigma=doc.get("parameter_sigma"), at=doc.get("at"), widened_by=_number(doc.get("widened_by")),
         )
 
 

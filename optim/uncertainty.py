@@ -213,6 +213,40 @@ def parameter_uncertainty(problem: Problem, x: np.ndarray, *, sigma_mm: float | 
     return Uncertainty(names, basis, x, cov, sigma, sigma_mm is None, dof, n_rows, tuple(quantities), tuple(notes))
 
 
+def widened_range(mean_mm: float | None, range_mm, factor: float):
+    """(lo, hi) = the 5-95 % range ``range_mm`` stretched ``factor`` times about ``mean_mm``, lo >= 0 (an error is a length)."""
+    if mean_mm is None or range_mm is None:
+        return range_mm
+    lo, hi = range_mm
+    return (max(0.0, mean_mm - factor * (mean_mm - lo)), mean_mm + factor * (hi - mean_mm))
+
+
+def widen_under_misfit(validation, misfit: dict | None):
+    """``validation`` (optim/records.py) with its sigma-hat prediction's ranges widened by sigma-hat / sigma when the misfit test flagged the fit.
+
+    A flagged fit's residual is mostly what the model cannot express: it is correlated from
+    pose to pose, so it does not average out over the held-out poses as independent noise does,
+    and the range of the held-out mean drawn from sigma-hat (J^T J)^-1 is too narrow. Each half
+    of the range, about the predicted mean, is stretched by the misfit's sigma-hat / sigma (> 1);
+    ``widened_by`` records the factor. The stated-sigma prediction is left as it is: the test has
+    rejected that sigma, so its range does not hold (docs/identification.md). Unflagged fits,
+    or a record without a validation, come back unchanged.
+    """
+    from dataclasses import replace
+
+    if validation is None or validation.predicted is None or not misfit or not misfit.get("tested"):
+        return validation
+    ratio, p = misfit.get("sigma_ratio"), misfit.get("p_value")
+    if ratio is None or p is None or not (p < misfit.get("threshold", 0.0)) or not (math.isfinite(ratio) and ratio > 1.0):
+        return validation
+    pred = validation.predicted
+    truth = pred.truth
+    if truth is not None:
+        truth = replace(truth, mean_mm_5_95=widened_range(truth.mean_mm, truth.mean_mm_5_95, ratio))
+    pred = replace(pred, mean_mm_5_95=widened_range(pred.mean_mm, pred.mean_mm_5_95, ratio), truth=truth, widened_by=float(ratio))
+    return replace(validation, predicted=pred)
+
+
 def measurement_sigma(meta: dict | None) -> float | None:
     """The isotropic noise sigma a (simulated) dataset's sidecar states, else None."""
     noise = (meta or {}).get("noise")
