@@ -58,7 +58,8 @@ def test_backlash_and_encoder_steps_are_study_axes(tmp_path, cli):
 
 def test_held_out_truth_is_where_the_arm_really_is():
     """The study scores against noise-free held-out points: for a rigid arm that is exactly
-    optim.metrics.truth_errors; for a sagging arm it also holds the sag truth_errors cannot see."""
+    optim.metrics.truth_errors; for a sagging arm too, now that the simulation records where the
+    sagging arm was (sim/campaign.py ``true_points_mm``), where the DH table alone misses the sag."""
     from calsim.models.error_sets import make_error_table
     from calsim.models.robot import load_robot
     from calsim.optim.metrics import position_errors, truth_errors
@@ -73,8 +74,11 @@ def test_held_out_truth_is_where_the_arm_really_is():
     rigid = simulate(robot, table, 50, noise=IsotropicNoise(0.0), seed=2)
     np.testing.assert_allclose(position_errors(robot, x, rigid), truth_errors(robot, x, rigid), atol=1e-6)
     sagging = simulate(robot, table, 50, noise=IsotropicNoise(0.0), seed=2, effects=JointEffects(compliance=KR10))
-    gap = np.abs(position_errors(robot, table.reshape(-1), sagging) - truth_errors(robot, table.reshape(-1), sagging))
-    assert gap.mean() > 0.1  # mm: the sag, invisible to a truth built from the DH table alone
+    np.testing.assert_allclose(position_errors(robot, x, sagging), truth_errors(robot, x, sagging), atol=1e-6)
+    from calsim.models import kinematics
+
+    rigid_truth = kinematics.positions(robot, table.reshape(-1), sagging.q)  # the DH table alone, at the recorded angles
+    assert np.linalg.norm(sagging.points_mm - rigid_truth, axis=1).mean() > 0.1  # mm: the sag such a truth would miss
 
 
 @pytest.mark.slow  # a statistical check over ~5 s: `python -m pytest -m slow` (CI runs it)
