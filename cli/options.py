@@ -307,7 +307,7 @@ BudgetOpt = Annotated[str, typer.Option(help="Fitness evaluations for a global m
 MjcfOpt = Annotated[Optional[Path], typer.Option("--export-mjcf", help="Also write the calibrated arm as MJCF (full precision; compliance as joint stiffness).")]
 RobustOpt = Annotated[bool, typer.Option("--robust", help="Tolerate gross measurement errors (lm -> lm-robust) and report the poses discounted.")]
 UrdfOpt = Annotated[Optional[Path], typer.Option("--export-urdf", help="Also write the calibrated arm as URDF (world -> base_link ... tool0; no compliance).")]
-ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`), or auto: by cross-validation on the identification data, the simplest model within one standard error of the best score (docs/models.md).")]
+ModelOpt = Annotated[str, typer.Option(help="Identification model <geometric>[+compliance] (see `calsim models`), or auto: the simplest model within one standard error of the best cross-validation score (docs/models.md).")]
 PayloadOpt = Annotated[Optional[float], typer.Option(help="+compliance: payload on the flange, kg (default: the data's joint_effects - the sidecar's, or the simulated world's with run - else 0).")]
 MassScaleOpt = Annotated[float, typer.Option(help="+compliance: factor on the robot file's link masses the model assumes.")]
 ComplianceJointsOpt = Annotated[Optional[str], typer.Option(help="+compliance: joints with a compliance, e.g. '2,3,5' (default all).")]
