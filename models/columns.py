@@ -32,6 +32,7 @@ import numpy as np
 from calsim.files.exceptions import InputError
 
 if TYPE_CHECKING:
+    from .orientation_columns import OrientationColumns
     from .robot import Robot
 
 LENGTH_UNITS = {"mm": 1.0, "m": 1000.0}  # millimetres per unit of a length column (--units)
@@ -49,6 +50,7 @@ class Columns:
     units: str = "mm"  # unit of the points, prismatic joints and an unsuffixed sigma column
     angle_units: str = "deg"  # unit of the revolute joint columns
     sigma: str | None = None  # extra column carried as per-row sigma
+    orientation: OrientationColumns | None = None  # full-pose rows: angle and sigma columns (models/orientation_columns.py)
 
     def __post_init__(self):
         if self.units not in LENGTH_UNITS:

@@ -34,6 +34,7 @@ from calsim.files.exceptions import InputError
 from calsim.files.limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_POSES, check_file_size
 
 if TYPE_CHECKING:
+    from .orientation_columns import FullPose
     from .robot import Robot
     from .world import World
 
@@ -47,6 +48,7 @@ class Dataset:
     meta: dict = field(default_factory=dict)  # sidecar content
     sigma_mm: np.ndarray | None = None  # (N,) per-row measurement sigma from --sigma-column, mm; None: none given
     columns: dict = field(default_factory=dict)  # which file columns and units the values came from (models/columns.py)
+    pose: FullPose | None = None  # full-pose rows: measured orientations and the six sigmas (models/orientation_columns.py)
 
     @property
     def joint_units(self) -> tuple[str, ...]:
@@ -292,11 +294,25 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
         meta = {**meta, "joint_units": units}
     elif meta.get("joint_units") is not None and "mm" in meta["joint_units"]:
         raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} (all degrees)")
+    pose = _full_pose(path, spec, targets, len(points))
     # several targets: one row per (pose, target), pose-major
     return Dataset(
         np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta,
-        sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
+        sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns={**mapping.describe(), **({} if pose is None else spec.orientation.describe())},
+        pose=pose,
     )
+
+
+def _full_pose(path: Path, spec: Columns, targets: int, n_rows: int):
+    """The orientation columns of a full-pose file (--orientation-columns), else None."""
+    if spec.orientation is None:
+        return None
+    if targets != 1:
+        raise InputError(f"{path}: orientation columns describe one probe frame per pose; name one point with --point-columns")
+    from .columns import LENGTH_UNITS
+    from .orientation_columns import read_full_pose
+
+    return read_full_pose(path, spec.orientation, LENGTH_UNITS[spec.units], n_rows, read_number_table)
 
 
 def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:

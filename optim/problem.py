@@ -21,6 +21,7 @@ from calsim.models.error_sets import SEED_ANGLE_RAD, SEED_LENGTH_MM, length_mask
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
+from . import full_pose as fp
 from .frames import FrameModel, frame_model
 from .selection import describe as describe_selection
 from .selection import free_mask
@@ -59,6 +60,7 @@ class Problem:
     frames: FrameModel = field(default_factory=FrameModel)  # extra base / tool parameter blocks
     model: ModelBase | None = None  # identification model (optim/idmodels); None: the dh model of ``robot``
     selection: dict = field(default_factory=dict)  # --fix / --free patterns and the names they fixed (optim/selection.py)
+    full_pose: fp.FullPoseTerms | None = None  # orientation rows: residuals and Jacobian whitened, [3N positions; 3N angles] (optim/full_pose.py)
 
     def __post_init__(self):
         if self.model is None:
@@ -92,14 +94,18 @@ class Problem:
         points = np.asarray(dataset.points_mm, float)
         poses = kinematics.prepare_poses(robot, dataset.q, dataset.targets_mm)  # several targets: a row per (pose, target)
         frames = frame_model(model, tuple(estimate), poses, points) if estimate else FrameModel()
+        terms = _full_pose_terms(model, frames, dataset, poses, "tool" in estimate)
+        extra = 0 if terms is None else terms.n_extra
         lower, upper = model.default_bounds() if bounds is None else (np.asarray(b, float) for b in bounds)
         if lower.size == model.n_params and frames.n_extra:
             lower, upper = frames.bounds(robot.n_joints, lower, upper)
-        n_params = model.n_params + frames.n_extra
+        if extra and lower.size == model.n_params + frames.n_extra:  # the probe's orientation correction
+            lower, upper = np.append(lower, [-fp.TOOL_ROTATION_BOUND_RAD] * 3), np.append(upper, [fp.TOOL_ROTATION_BOUND_RAD] * 3)
+        n_params = model.n_params + frames.n_extra + extra
         selection = {}
         if fix is not None or isinstance(free, str) or (free is not None and np.asarray(free).dtype.kind in "UO"):
             free_patterns = free
-            free = free_mask(model.names, frames.n_extra, fix, free_patterns)
+            free = free_mask(model.names, frames.n_extra + extra, fix, free_patterns)
             selection = describe_selection(model.names, free, fix, free_patterns)
         free = np.ones(n_params, bool) if free is None else np.array(free, bool)  # a copy: the caller's mask may change later
         free.setflags(write=False)  # Problem caches figures of it (_all_free)
@@ -107,7 +113,7 @@ class Problem:
             raise InputError(f"bounds and free mask must have {n_params} entries")
         if not np.all(lower <= 0) or not np.all(upper >= 0) or not np.all(lower < upper):
             raise InputError("search bounds must contain zero (the nominal robot) and have lower < upper")
-        return cls(robot, poses, points, free, lower, upper, frames, model, selection)
+        return cls(robot, poses, points, free, lower, upper, frames, model, selection, terms)
 
     def for_dataset(self, dataset: Dataset) -> Problem:
         """The same model (robot, frame blocks and their prior registration) on other data, e.g. held-out poses."""
@@ -115,11 +121,21 @@ class Problem:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {self.robot.name} has {self.robot.n_joints}")
         check_joint_units(self.robot, dataset)
         poses = kinematics.prepare_poses(self.robot, dataset.q, dataset.targets_mm)
-        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float))
+        terms = self.full_pose
+        if terms is not None:  # the same probe orientation prior on the other rows
+            if dataset.pose is None:
+                raise InputError("the calibration was fitted on full-pose rows; the held-out file needs the same orientation columns")
+            terms = _full_pose_terms(self.model, self.frames, dataset, poses, terms.estimate_tool, terms.tool_rotation)
+        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float), full_pose=terms)
 
     @cached_property
     def n_params(self) -> int:
-        return self.model.n_params + self.frames.n_extra
+        return self.model.n_params + self.frames.n_extra + (0 if self.full_pose is None else self.full_pose.n_extra)
+
+    @property
+    def n_residuals(self) -> int:
+        """Rows of ``residuals``: 3 per measured point, 6 per full-pose row."""
+        return 3 * self.n_poses * (1 if self.full_pose is None else 2)
 
     @cached_property
     def _all_free(self) -> bool:
@@ -136,12 +152,14 @@ class Problem:
 
     @property
     def names(self) -> list[str]:
-        return list(self.model.names) + self.frames.block_names
+        extra = [] if self.full_pose is None or not self.full_pose.n_extra else list(fp.TOOL_ROTATION_NAMES)
+        return list(self.model.names) + self.frames.block_names + extra
 
     @property
     def length_mask(self) -> np.ndarray:
         """(P,) True where the parameter is a length in mm, False otherwise (rad, compliance units)."""
-        return np.concatenate([self.model.length_mask, self.frames.block_length_mask])
+        extra = np.zeros(0 if self.full_pose is None else self.full_pose.n_extra, bool)
+        return np.concatenate([self.model.length_mask, self.frames.block_length_mask, extra])
 
     @property
     def n_poses(self) -> int:
@@ -179,6 +197,8 @@ class Problem:
     def predict(self, x_full: np.ndarray) -> np.ndarray:
         """Predicted measurements, mm: (K, P) -> (K, N, 3), (P,) -> (N, 3)."""
         x_full = np.asarray(x_full, dtype=float)
+        if self.full_pose is not None and self.full_pose.n_extra:
+            x_full = x_full[..., : -self.full_pose.n_extra]  # the probe's orientation does not move its point
         if not self.frames.n_extra:
             return self.model.positions(x_full, self.poses)
         out = self.frames.predict(self.model, x_full, self.poses)
@@ -191,7 +211,12 @@ class Problem:
         return np.linalg.norm(self.predict(self.full(x_free)) - self.measured, axis=-1).sum(axis=-1)
 
     def residuals(self, x_full: np.ndarray) -> np.ndarray:
-        """(3N,) predicted minus measured, mm, for one full error vector."""
+        """(3N,) predicted minus measured, mm, for one full error vector.
+
+        Full-pose rows: (6N,) dimensionless, the whitened positions then the whitened orientations (optim/full_pose.py).
+        """
+        if self.full_pose is not None:
+            return self._full_pose_residuals(np.asarray(x_full, float).reshape(-1))
         return (self.predict(x_full) - self.measured).reshape(-1)
 
     def jacobian(self, x_full: np.ndarray) -> np.ndarray:
@@ -201,14 +226,18 @@ class Problem:
         (4x4 frames of every link) then stay a few MB whatever N, and each row is the same
         per-pose arithmetic. Up to JACOBIAN_CHUNK poses (every shipped case) one call, as before.
         """
+        if self.full_pose is not None:
+            return self._full_pose_jacobian(np.asarray(x_full, float).reshape(-1))
         if self.n_poses <= JACOBIAN_CHUNK:
             return self._jacobian_rows(x_full, self.poses)
         out = np.empty((self.n_poses, 3, self.n_params))
         for start in range(0, self.n_poses, JACOBIAN_CHUNK):
             part = slice(start, start + JACOBIAN_CHUNK)
-            chunk = kinematics.PoseSet(self.poses.q[part], self.poses.cos[part], self.poses.sin[part], self.poses.shift[part])
-            out[part] = self._jacobian_rows(x_full, chunk).reshape(-1, 3, self.n_params)
+            out[part] = self._jacobian_rows(x_full, self._chunk(part)).reshape(-1, 3, self.n_params)
         return out.reshape(-1, self.n_params)
+
+    def _chunk(self, part: slice) -> kinematics.PoseSet:
+        return kinematics.PoseSet(self.poses.q[part], self.poses.cos[part], self.poses.sin[part], self.poses.shift[part])
 
     def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet) -> np.ndarray:
         if not self.frames.n_extra:
@@ -232,10 +261,87 @@ class Problem:
         q = np.asarray(q_rad, float).reshape(-1, self.robot.n_joints)
         if len(q) == 0:
             return np.zeros((0, 3, self.n_params))
+        if self.full_pose is not None:
+            return self._position_jacobian(x, q)
         if not self.frames.n_extra:
             return self.model.jacobian(x, q)
         return self.frames.jacobian(self.model, x, q)
 
     def position_errors(self, x_full: np.ndarray) -> np.ndarray:
         """(N,) |predicted - measured| per pose, mm."""
+        if self.full_pose is not None:
+            return np.linalg.norm(self.predict(x_full) - self.measured, axis=-1)
         return np.linalg.norm(self.residuals(x_full).reshape(-1, 3), axis=1)
+
+    # full-pose rows (optim/full_pose.py): the orientation part of the problem
+
+    def _split_pose(self, x: np.ndarray):
+        """One full vector -> (model part, base correction (6,) or None, tool point (3,), probe turn w (3,) or None)."""
+        n_extra = self.full_pose.n_extra
+        model_x, base, dtool = self.frames.split(x[: x.size - n_extra], self.robot.n_joints, self.n_model)
+        tool = self.robot.tool if dtool is None else self.robot.tool + dtool
+        return model_x, base, tool, (x[x.size - n_extra :] if n_extra else None)
+
+    def _base_rotation(self, base) -> np.ndarray:
+        return self.frames.prior_rotation if base is None else self.frames.prior_rotation @ fp.rotation(base[3:])
+
+    def predicted_rotations(self, x_full: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) predicted probe frames, measurement frame <- probe (full-pose rows only)."""
+        model_x, base, _, w = self._split_pose(np.asarray(x_full, float).reshape(-1))
+        flange = self.model.frames(model_x, self.poses)[:, -1, :3, :3]
+        return fp.predicted_rotations(self.full_pose, flange, self._base_rotation(base), w)
+
+    def rotation_errors(self, x_full: np.ndarray) -> np.ndarray:
+        """(N,) angle of R_pred M^T per row, rad (full-pose rows only)."""
+        return np.linalg.norm(fp.rotation_errors(self.full_pose, self.predicted_rotations(x_full)), axis=-1)
+
+    def _full_pose_residuals(self, x: np.ndarray) -> np.ndarray:
+        terms = self.full_pose
+        pos = (self.predict(x) - self.measured) * terms.position_weight
+        rot = fp.whitened_rotation(terms, fp.rotation_errors(terms, self.predicted_rotations(x)))
+        return np.concatenate([pos.reshape(-1), rot.reshape(-1)])
+
+    def _position_jacobian(self, x: np.ndarray, q) -> np.ndarray:
+        """(N, 3, P) d position (mm) / d parameters; the probe turn's columns are zero."""
+        n_extra = self.full_pose.n_extra
+        head = x[: x.size - n_extra]
+        jac = self.model.jacobian(head, q) if not self.frames.n_extra else self.frames.jacobian(self.model, head, q)
+        return np.concatenate([jac, np.zeros(jac.shape[:2] + (n_extra,))], axis=2)
+
+    def _full_pose_jacobian(self, x: np.ndarray) -> np.ndarray:
+        """(6N, P) d whitened residuals / d parameters, JACOBIAN_CHUNK rows at a time."""
+        terms = self.full_pose
+        model_x, base, tool, w = self._split_pose(x)
+        base_rot = self._base_rotation(base)
+        n, p = self.n_poses, self.n_params
+        pos_rows, rot_rows = np.empty((n, 3, p)), np.empty((n, 3, p))
+        for start in range(0, n, JACOBIAN_CHUNK):
+            part = slice(start, start + JACOBIAN_CHUNK)
+            chunk = self._chunk(part)
+            pos_rows[part] = self._position_jacobian(x, chunk) * terms.position_weight[part, :, None]
+            flange = self.model.frames(model_x, chunk)[:, -1, :3, :3]
+            omega = np.zeros((len(flange), 3, p))
+            omega[:, :, : self.n_model] = base_rot @ fp.model_angular_jacobian(self.model, model_x, chunk, tool, flange)
+            k = self.n_model
+            if base is not None:  # the base turn; its shift and the tool point do not turn the probe
+                omega[:, :, k + 3 : k + 6] = self.frames.prior_rotation @ fp.rotation_rates(base[3:])
+            if w is not None:
+                omega[:, :, p - 3 :] = base_rot @ flange @ fp.rotation_rates(w)
+            tool_rot = fp.predicted_rotations(fp.FullPoseTerms(terms.measured[part], terms.position_weight[part], terms.rotation_weight[part],
+                                                               terms.tool_rotation, terms.estimate_tool), flange, base_rot, w)
+            phi = fp.log_rotation(tool_rot @ np.swapaxes(terms.measured[part], 1, 2))
+            rot_rows[part] = terms.rotation_weight[part] @ fp.inverse_left_jacobian(phi) @ omega
+        return np.concatenate([pos_rows.reshape(-1, p), rot_rows.reshape(-1, p)])
+
+
+def _full_pose_terms(model, frames: FrameModel, dataset: Dataset, poses, estimate_tool: bool, tool_rotation=None):
+    """The full-pose terms of a dataset with orientation columns (None without); the prior T0 from these data unless given."""
+    pose = getattr(dataset, "pose", None)
+    if pose is None:
+        return None
+    if pose.n != dataset.n:
+        raise InputError(f"the dataset has {dataset.n} rows but {pose.n} orientations")
+    if dataset.targets_mm is not None or frames.plate:
+        raise InputError("orientation columns describe one probe frame per pose; several targets per pose take positions only")
+    flange = model.frames(np.zeros(model.n_params), poses)[:, -1, :3, :3]
+    return fp.terms_for(pose, flange, frames.prior_rotation, estimate_tool, tool_rotation)

@@ -39,6 +39,7 @@ def simulate(
     effects: JointEffects | None = None,
     outliers: GrossErrors | None = None,
     targets_mm: np.ndarray | None = None,
+    orientation_noise_deg: float | None = None,
 ) -> Dataset:
     """Measure ``n_poses`` random collision-free poses (or the given ``q_deg``) of the actual arm.
 
@@ -52,6 +53,9 @@ def simulate(
     ``outliers``: gross errors added to a fraction of the measurements (sim/outliers.py).
     ``targets_mm``: (K, 3) offsets in DH frame J of K >= 2 targets measured at every pose (instead
     of the robot's tool offset); the dataset then has one row per (pose, target), pose-major.
+    ``orientation_noise_deg``: opt-in full-pose rows (``Dataset.pose``): the target site's frame
+    read as intrinsic XYZ Euler angles with Gaussian noise of this sigma per angle, from a stream
+    of its own (positions and every other output are unchanged); isotropic position noise only.
     """
     world = as_world(actual, error_table)
     robot = world.robot
@@ -86,7 +90,25 @@ def simulate(
         **(extra_meta or {}),
         **({"joint_units": list(robot.joint_units)} if robot.has_prismatic else {}),
     }
-    return Dataset(recorded_deg, points, meta)
+    pose = None if orientation_noise_deg is None else _full_pose(tracker, noise, link_rad, seed, orientation_noise_deg, targets_mm)
+    return Dataset(recorded_deg, points, meta, pose=pose)
+
+
+def _full_pose(tracker: VirtualTracker, noise: NoiseModel, link_rad: np.ndarray, seed: int, sigma_deg: float, targets_mm):
+    """Measured probe orientations (intrinsic XYZ, noisy) and the six sigmas of each row."""
+    from scipy.spatial.transform import Rotation
+
+    from calsim.models.orientation_columns import FullPose
+
+    sigma_mm = noise.describe().get("sigma_mm")
+    if targets_mm is not None or noise.describe().get("model") != "isotropic" or not sigma_mm or not sigma_deg > 0:
+        raise ValueError("full-pose rows need one target, isotropic position noise above 0 and an orientation sigma above 0")
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(2,)))  # a third stream: the first two stay as they were
+    angles = Rotation.from_matrix(tracker.target_frames(link_rad)).as_euler("XYZ")
+    sigma = np.radians(sigma_deg)
+    angles = angles + sigma * rng.standard_normal(angles.shape)
+    n = len(angles)
+    return FullPose(angles, "XYZ", np.full((n, 3), float(sigma_mm)), np.full((n, 3), sigma))
 
 
 def _check_targets(targets_mm) -> np.ndarray:

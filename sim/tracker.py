@@ -127,6 +127,16 @@ class VirtualTracker:
             out[k] = self.data.site_xpos[self._site]
         return out / MM
 
+    def target_frames(self, q: np.ndarray) -> np.ndarray:
+        """(N, 3, 3) noise-free orientations of the target site, reported through the assumed placement
+        (robot base frame <- site), for q (N, J) rad: what a 6-DoF probe on the flange reads."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.empty((len(q), 3, 3))
+        for k, q_row in enumerate(q):
+            self._set(q_row)
+            out[k] = self.data.site_xmat[self._site].reshape(3, 3)
+        return self.assumed_placement.rotation @ self.placement.rotation.T @ out
+
     def measure(self, q: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """(N, 3) measured target positions in the robot base frame (through the assumed placement), mm,
         noise included."""
