@@ -47,7 +47,7 @@ from calsim.models.dataset import Dataset
 from calsim.files.exceptions import InputError
 
 from .problem import Problem
-from .uncertainty import Uncertainty, measurement_sigma
+from .uncertainty import Uncertainty, measurement_sigma, parameter_uncertainty
 
 P_THRESHOLD = 0.01  # warn below this p-value
 MAX_STATED_MM = 1000.0  # a noise sigma above 1 m describes no measurement
@@ -93,6 +93,12 @@ class NoiseStatement:
     def colour(self, v: np.ndarray) -> np.ndarray:
         """Sigma_k^(1/2) v_k for v (n, 3) or (n, 3, L)."""
         return self._apply(np.asarray(v, float), self.radial_mm, self.transverse_mm)
+
+
+def whitened_statement(problem: Problem) -> NoiseStatement:
+    """Unit noise on the 2N triples of a full-pose problem's whitened residual; ``equivalent_sigma_mm`` 1 (dimensionless)."""
+    ones = np.ones(problem.n_residuals // 3)
+    return NoiseStatement("stated per-row noise of the full-pose rows (the fit's weights)", ones, ones)
 
 
 def check_stated_sigma(value, option: str = "--noise-mm") -> float:
@@ -196,7 +202,7 @@ class Misfit:
 
 def weighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement) -> tuple[np.ndarray, np.ndarray]:
     """(whitened residual at x (3n,), whitened residual after one Gauss-Newton step on the basis (3n,))."""
-    n = problem.n_poses
+    n = problem.n_residuals // 3  # points; full-pose rows: positions then orientations, whitened already (a unit statement)
     rw = noise.whiten(problem.residuals(x).reshape(n, 3)).reshape(-1)
     if not basis.any():
         return rw, rw
@@ -213,9 +219,12 @@ def misfit_test(
 ) -> Misfit:
     """The test on ``problem`` (the inliers, for a robust fit) at the estimate x (P,); basis (P,) bool."""
     x = np.asarray(x, float).reshape(-1)
-    dof = 3 * problem.n_poses - int(basis.sum())
+    dof = problem.n_residuals - int(basis.sum())
     notes = [note] if note else []
-    if noise is not None and len(noise.radial_mm) != problem.n_poses:
+    if problem.full_pose is not None:  # the same weights as the fit: the residual is whitened by the rows' stated noise
+        noise = whitened_statement(problem)
+        notes.append("full-pose rows: positions and orientations whitened by their stated sigmas, dof = 6N - rank; stated_sigma_mm 1 means unit whitened noise")
+    if noise is not None and len(noise.radial_mm) != problem.n_residuals // 3:
         noise = None  # a robust fit's inliers: the statement is re-made for them by the caller
         notes.append("the noise statement does not match the rows fitted")
     if noise is None or noise.noise_free or dof <= 0:
@@ -251,6 +260,8 @@ def stated_uncertainty(unc: Uncertainty, problem: Problem, noise: NoiseStatement
     Cov = A^-1 J^T Sigma J A^-1, A = J^T J on the basis (the sandwich of an unweighted fit under
     the stated Sigma; sigma^2 A^-1 for isotropic sigma, as optim/uncertainty.py), column-scaled.
     """
+    if problem.full_pose is not None:  # weighted fit already: the covariance at the stated noise is (J^T J)^-1 of the whitened J
+        return parameter_uncertainty(problem, unc.x, sigma_mm=1.0)
     if noise.noise_free or len(noise.radial_mm) != problem.n_poses or not unc.basis.any():
         return None
     n = problem.n_poses
@@ -281,7 +292,7 @@ def suggest_models(model_name: str) -> str:
 def held_out_at_stated(problem: Problem, x: np.ndarray, validation: Dataset, unc: Uncertainty) -> dict:
     """The held-out prediction (as result.json's ``validation.predicted``) with the parameter covariance ``unc``."""
     held_out = problem.for_dataset(validation)
-    jac = held_out.jacobian(x).reshape(held_out.n_poses, 3, -1)
+    jac = held_out.position_jacobian(x)
     noise = measurement_sigma(validation.meta)
     out = unc.predict(jac, noise_mm=unc.sigma_mm if noise is None else noise)
     out["noise_source"] = "validation sidecar" if noise is not None else "the stated sigma"

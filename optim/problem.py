@@ -267,6 +267,12 @@ class Problem:
             return self.model.jacobian(x, q)
         return self.frames.jacobian(self.model, x, q)
 
+    def position_jacobian(self, x_full: np.ndarray) -> np.ndarray:
+        """(N, 3, P) d predicted points (mm) / d parameters: ``jacobian`` reshaped, unwhitened for full-pose rows."""
+        if self.full_pose is not None:
+            return self._position_jacobian(np.asarray(x_full, float).reshape(-1), self.poses)
+        return self.jacobian(x_full).reshape(self.n_poses, 3, -1)
+
     def position_errors(self, x_full: np.ndarray) -> np.ndarray:
         """(N,) |predicted - measured| per pose, mm."""
         if self.full_pose is not None:

@@ -130,16 +130,20 @@ class Validation(ErrorFigures):
 
     ``n``: held-out measured points; ``truth``: the same against the true positions (simulated
     data, no measurement noise); ``predicted``: what the uncertainty predicts beside them
-    (sigma-hat); ``predicted_at_stated_sigma``: the same with the stated noise sigma, when one is stated.
+    (sigma-hat); ``predicted_at_stated_sigma``: the same with the stated noise sigma, when one is stated;
+    ``rot_rms_deg``: full-pose rows only, the RMS angle between predicted and measured probe frames, deg.
     """
 
     n: int = 0
     truth: ErrorFigures | None = None
     predicted: Prediction | None = None
     predicted_at_stated_sigma: Prediction | None = None
+    rot_rms_deg: float | None = None
 
     def to_json(self) -> dict:
         doc = {"n": self.n, **super().to_json()}
+        if self.rot_rms_deg is not None:  # beside rms_mm; position-only files keep their keys
+            doc = {**{k: v for k, v in doc.items() if k != "max_mm"}, "rot_rms_deg": self.rot_rms_deg, "max_mm": doc["max_mm"]}
         if self.truth is not None:
             doc["truth"] = self.truth.to_json()
         if self.predicted is not None:
@@ -154,7 +158,7 @@ class Validation(ErrorFigures):
         return cls(
             _number(doc["mean_mm"]), _number(doc["rms_mm"]), _number(doc["max_mm"]), n=int(doc.get("n", 0)),
             truth=part("truth", ErrorFigures), predicted=part("predicted", Prediction),
-            predicted_at_stated_sigma=part("predicted_at_stated_sigma", Prediction),
+            predicted_at_stated_sigma=part("predicted_at_stated_sigma", Prediction), rot_rms_deg=_number(doc.get("rot_rms_deg")),
         )
 
 

@@ -216,7 +216,7 @@ def held_out_validation(problem: Problem, x: np.ndarray, validation: Dataset, un
             stats["truth"] = error_stats(np.linalg.norm(held_out.predict(x) - truth, axis=1))
     else:
         stats = validation_report(problem.robot, x, validation)
-    jac = held_out.jacobian(x).reshape(held_out.n_poses, 3, -1)  # the held-out rows' own targets
+    jac = held_out.position_jacobian(x)  # the held-out rows' own targets
     noise = measurement_sigma(validation.meta)
     assumed = unc.sigma_mm if noise is None else noise
     predicted = prediction(unc, jac, assumed, "validation sidecar" if noise is not None else "sigma estimated on the identification set")
@@ -224,6 +224,7 @@ def held_out_validation(problem: Problem, x: np.ndarray, validation: Dataset, un
     return Validation(
         json_safe(stats["mean_mm"]), json_safe(stats["rms_mm"]), json_safe(stats["max_mm"]), n=int(stats["n"]),
         truth=None if truth is None else ErrorFigures.from_json(json_safe(truth)), predicted=predicted,
+        rot_rms_deg=None if held_out.full_pose is None else json_safe(float(np.degrees(np.sqrt(np.mean(held_out.rotation_errors(x) ** 2))))),
     )
 
 

@@ -183,9 +183,12 @@ def parameter_uncertainty(problem: Problem, x: np.ndarray, *, sigma_mm: float | 
     x = np.asarray(x, dtype=float).reshape(-1)
     basis, quantities = basis_and_quantities(problem)
     names = tuple(n for n, b in zip(problem.names, basis) if b)
-    n_rows, n_basis = 3 * problem.n_poses, int(basis.sum())
+    n_rows, n_basis = problem.n_residuals, int(basis.sum())
     dof = n_rows - n_basis
     notes = []
+    whitened = problem.full_pose is not None  # the residual is divided by the stated noise already (optim/full_pose.py)
+    if whitened and sigma_mm is not None:
+        sigma_mm = 1.0  # the stated noise is in the weights
     if sigma_mm is None:
         if dof > 0:
             sigma = float(np.linalg.norm(problem.residuals(x)) / math.sqrt(dof))
@@ -207,6 +210,10 @@ def parameter_uncertainty(problem: Problem, x: np.ndarray, *, sigma_mm: float | 
             cov = sigma**2 * inv_scaled / np.outer(scale, scale)
         else:
             notes.append("the basis columns are dependent at this estimate: the covariance is undefined")
+    if whitened and math.isfinite(sigma):  # sigma was the ratio to the stated noise; report it as mm per position axis
+        stated = float(np.sqrt(np.mean(1.0 / problem.full_pose.position_weight**2)))
+        notes.append(f"full-pose rows, whitened by the stated noise: sigma_mm is {sigma:.4g} x the rms stated position sigma {stated:.4g} mm")
+        sigma *= stated
     if n_basis == 0:
         notes.append("no parameter is identifiable from these poses")
         cov = np.zeros((0, 0))
