@@ -52,6 +52,11 @@ def calibrate(
     point_columns: options.PointColumnsOpt = None,
     angle_units: options.AngleUnitsOpt = "deg",
     sigma_column: options.SigmaColumnOpt = None,
+    orientation_columns: options.OrientationColumnsOpt = None,
+    orientation_convention: options.OrientationConventionOpt = "XYZ",
+    orientation_units: options.OrientationUnitsOpt = "deg",
+    sigma_columns: options.SigmaColumnsOpt = None,
+    orientation_noise_deg: options.OrientationNoiseOpt = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
     targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
@@ -80,6 +85,13 @@ def calibrate(
     named = None if auto else get_model(model)
     blocks = parse_estimate(estimate)
     columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
+    if orientation_columns is not None or sigma_columns is not None:  # full-pose rows (models/orientation_columns.py)
+        from dataclasses import replace
+
+        from calsim.models.orientation_columns import OrientationColumns
+
+        orientation = OrientationColumns.parse(orientation_columns, orientation_convention, orientation_units, sigma_columns, noise_mm, orientation_noise_deg)
+        columns = replace(columns, orientation=orientation)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:

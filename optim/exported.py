@@ -57,7 +57,7 @@ def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
     x = x0.copy()
     it = 0
     for it in range(1, MAX_ITER + 1):
-        jac = problem.jacobian(x)
+        jac = problem.position_jacobian(x).reshape(-1, problem.n_params)  # the points' (full-pose rows: their unwhitened positions)
         scale, observed = _column_scales(jac, problem.length_mask)
         obs = np.flatnonzero(observed & problem.free)  # a --fix'ed parameter never moves (it stays at nominal)
         x[~observed & problem.free] = 0.0  # no effect on the data at all: nominal

@@ -223,6 +223,7 @@ def misfit_test(
     notes = [note] if note else []
     if problem.full_pose is not None:  # the same weights as the fit: the residual is whitened by the rows' stated noise
         noise = whitened_statement(problem)
+        notes = [n for n in notes if not n.startswith("no measurement noise stated")]  # it is stated: in the rows' weights
         notes.append("full-pose rows: positions and orientations whitened by their stated sigmas, dof = 6N - rank; stated_sigma_mm 1 means unit whitened noise")
     if noise is not None and len(noise.radial_mm) != problem.n_residuals // 3:
         noise = None  # a robust fit's inliers: the statement is re-made for them by the caller
