@@ -92,6 +92,8 @@ def calibrate(
 
         orientation = OrientationColumns.parse(orientation_columns, orientation_convention, orientation_units, sigma_columns, noise_mm, orientation_noise_deg)
         columns = replace(columns, orientation=orientation)
+        if robust or auto or ridge_choice == "auto":  # their folds and discounted rows count points of three coordinates
+            raise InputError("full-pose rows (--orientation-columns) work with a named --model, without --robust or --ridge auto, for now")
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:

@@ -249,6 +249,7 @@ def test_calibrate_full_pose_writes_rot_rms_deg(cli, tracker_files):
     (None, [*ANGLES], "give --sigma-columns"),
     (None, [*ANGLES, *SIGMAS, "--orientation-units", "grad"], "unknown orientation unit"),
     (None, [*SIGMAS], "name the angles with --orientation-columns"),
+    (None, [*ANGLES, *SIGMAS, "--model", "auto"], "work with a named --model"),
 ])
 def test_bad_full_pose_input_is_one_line_and_writes_nothing(cli, tracker_files, change, options, expected):
     from audit_support import assert_clean_refusal
