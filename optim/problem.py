@@ -297,6 +297,11 @@ class Problem:
         flange = self.model.frames(model_x, self.poses)[:, -1, :3, :3]
         return fp.predicted_rotations(self.full_pose, flange, self._base_rotation(base), w)
 
+    def probe_rotation(self, x_full: np.ndarray) -> np.ndarray:
+        """(3, 3) R(w) T0: the probe frame's orientation in DH frame J (full-pose rows only)."""
+        *_, w = self._split_pose(np.asarray(x_full, float).reshape(-1))
+        return self.full_pose.tool_rotation if w is None else fp.rotation(w) @ self.full_pose.tool_rotation
+
     def rotation_errors(self, x_full: np.ndarray) -> np.ndarray:
         """(N,) angle of R_pred M^T per row, rad (full-pose rows only)."""
         return np.linalg.norm(fp.rotation_errors(self.full_pose, self.predicted_rotations(x_full)), axis=-1)
@@ -333,9 +338,8 @@ class Problem:
                 omega[:, :, k + 3 : k + 6] = self.frames.prior_rotation @ fp.rotation_rates(base[3:])
             if w is not None:
                 omega[:, :, p - 3 :] = base_rot @ flange @ fp.rotation_rates(w)
-            tool_rot = fp.predicted_rotations(fp.FullPoseTerms(terms.measured[part], terms.position_weight[part], terms.rotation_weight[part],
-                                                               terms.tool_rotation, terms.estimate_tool), flange, base_rot, w)
-            phi = fp.log_rotation(tool_rot @ np.swapaxes(terms.measured[part], 1, 2))
+            predicted = base_rot @ flange @ self.probe_rotation(x)
+            phi = fp.log_rotation(predicted @ np.swapaxes(terms.measured[part], 1, 2))
             rot_rows[part] = terms.rotation_weight[part] @ fp.inverse_left_jacobian(phi) @ omega
         return np.concatenate([pos_rows.reshape(-1, p), rot_rows.reshape(-1, p)])
 

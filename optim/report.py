@@ -9,6 +9,7 @@ import numpy as np
 
 from calsim.models.dataset import Dataset
 from calsim.files.exceptions import InputError
+from calsim.models.transforms import rotation_angles
 
 from .identifiability import IdentifiabilityReport, analyse, identifiable_error, structural_configurations
 from .metrics import error_stats, true_positions, validation_report
@@ -195,7 +196,7 @@ def calibration_record(
         wall_s=json_safe(result.wall_s),
         calsim_version=calsim_version(),
         selection=json_safe(problem.selection) if problem.selection else None,  # --fix / --free: the patterns and the parameters held at nominal
-        frames=json_safe(problem.frames.describe(problem.model, result.x)) if problem.frames.n_extra else None,
+        frames=json_safe(frames_block(problem, result.x)) if problem.frames.n_extra else None,
         history_pheromone=optional(history.pheromone),
         history_diversity=optional(history.diversity),
         history_nfev=optional(history.nfev),  # cumulative evaluations at each history entry
@@ -204,6 +205,16 @@ def calibration_record(
         parameter_error=json_safe(parameter_error),
         extra=json_safe(dict(extra or {})),
     )
+
+
+def frames_block(problem: Problem, x: np.ndarray) -> dict:
+    """result.json's ``frames``: the estimated blocks, and for full-pose rows the probe's orientation in DH frame J."""
+    out = problem.frames.describe(problem.model, x)
+    if problem.full_pose is not None and "tool" in out:
+        turn = problem.probe_rotation(x)
+        out["tool"] = {**out["tool"], "probe_rotation": turn.tolist(), "probe_rpy_deg": np.degrees(rotation_angles(turn)).tolist(),
+                       "probe_rotation_prior": problem.full_pose.tool_rotation.tolist()}
+    return out
 
 
 def held_out_validation(problem: Problem, x: np.ndarray, validation: Dataset, unc) -> Validation:

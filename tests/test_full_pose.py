@@ -240,6 +240,8 @@ def test_calibrate_full_pose_writes_rot_rms_deg(cli, tracker_files):
     assert doc["validation"]["rot_rms_deg"] < 0.01
     assert doc["columns"]["orientation"] == ["measurement_rx", "measurement_ry", "measurement_rz"]
     assert doc["parameters"].keys() >= {"tool_rx_rad", "tool_ry_rad", "tool_rz_rad"}
+    turn = np.array(doc["frames"]["tool"]["probe_rotation"])
+    np.testing.assert_allclose(turn @ turn.T, np.eye(3), atol=1e-12)
 
 
 @pytest.mark.parametrize("change,options,expected", [
