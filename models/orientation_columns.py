@@ -13,8 +13,12 @@ extrinsic ones (``"xyz"``: R = Rz(c) Ry(b) Rx(a), about fixed axes). Angles a, b
 columns in order. The measured frame maps probe coordinates into the measurement frame.
 
 Noise: with ``--sigma-columns`` six per-row standard deviations (x, y, z in the point unit, then
-the three angles in the angle unit, per Euler angle); otherwise one stated sigma per position
-axis (mm) and one per angle (deg), the same for every row. A sigma must be finite and above 0.
+the three angles in the angle unit, per Euler angle, as a tracker reports them); otherwise one
+stated sigma per position axis (mm) and one per axis of the frame's rotation (deg), the same for
+every row. The stated one is not per Euler angle on purpose: near gimbal lock (the middle angle
+near +-90 deg for XYZ) a fixed per-angle sigma would claim the outer two angles' sum (or
+difference) known far better than the frame itself, and weight those rows up to 1/cos(middle)
+times. A sigma must be finite and above 0.
 """
 
 from __future__ import annotations
@@ -114,7 +118,8 @@ class FullPose:
     angles_rad: np.ndarray  # (N, 3) Euler angles in ``convention``, rad
     convention: str  # scipy Rotation convention string
     sigma_mm: np.ndarray  # (N, 3) position sigma per axis of the measurement frame, mm
-    sigma_rad: np.ndarray  # (N, 3) sigma of each Euler angle, rad
+    sigma_rad: np.ndarray  # (N, 3) sigma of each Euler angle (per_angle) or of each rotation axis, rad
+    per_angle: bool = True  # True: sigma_rad per Euler angle (sigma columns); False: per axis of the measurement frame
 
     @property
     def n(self) -> int:
@@ -128,7 +133,7 @@ class FullPose:
         return Rotation.from_euler(self.convention, self.angles_rad).as_matrix()
 
     def subset(self, keep) -> FullPose:
-        return FullPose(self.angles_rad[keep], self.convention, self.sigma_mm[keep], self.sigma_rad[keep])
+        return FullPose(self.angles_rad[keep], self.convention, self.sigma_mm[keep], self.sigma_rad[keep], self.per_angle)
 
 
 def full_pose(values: np.ndarray, spec: OrientationColumns, length_unit_mm: float, path) -> FullPose:
@@ -137,7 +142,7 @@ def full_pose(values: np.ndarray, spec: OrientationColumns, length_unit_mm: floa
     angles = values[:, :3] * scale
     if spec.sigmas is None:
         n = len(values)
-        return FullPose(angles, spec.convention, np.full((n, 3), spec.noise_mm), np.full((n, 3), math.radians(spec.noise_deg)))
+        return FullPose(angles, spec.convention, np.full((n, 3), spec.noise_mm), np.full((n, 3), math.radians(spec.noise_deg)), per_angle=False)
     sig = values[:, 3:9]
     bad = np.argwhere(~(sig > 0))
     if len(bad):

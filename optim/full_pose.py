@@ -21,7 +21,9 @@ Residuals, both dimensionless (whitened), stacked as [3N positions; 3N orientati
 E_n (3, 3) maps Euler-angle increments at the measured angles to the rotation vector of the
 frame's change (spatial), so E_n^-1 phi_n is the first-order difference of the Euler angles, and
 its division by the per-angle sigma is exactly the whitening of the stated (independent) angle
-noise to first order. The Jacobian of phi is J_l^-1(phi) omega, omega the spatial angular
+noise to first order. That is for per-row sigma columns (per Euler angle, as a tracker reports
+them); a stated orientation noise is per axis of the rotation (models/orientation_columns.py),
+and its whitening is phi_n / sigma_a, E_n not needed. The Jacobian of phi is J_l^-1(phi) omega, omega the spatial angular
 velocity of R_n with respect to each parameter; the model's omega comes from its position
 Jacobian at the tool point and at three points one millimetre along the flange axes (a rigid
 body: dp(t + f_k) - dp(t) = omega x f_k, so omega = 1/2 sum_k f_k x (dp(t + f_k) - dp(t))),
@@ -123,6 +125,8 @@ def weights(pose: FullPose, where: str = "the data") -> tuple[np.ndarray, np.nda
     """(measured frames (N, 3, 3), position weights (N, 3), orientation whitening (N, 3, 3)); gimbal lock is an InputError."""
     if np.any(~(pose.sigma_mm > 0)) or np.any(~(pose.sigma_rad > 0)):
         raise InputError(f"{where}: every sigma of a full-pose row must be above 0")
+    if not pose.per_angle:  # a stated sigma per axis of the frame's rotation: no Euler rates, no gimbal lock
+        return pose.rotations, 1.0 / pose.sigma_mm, np.eye(3) / pose.sigma_rad[:, :, None]
     rates = euler_rates(pose.angles_rad, pose.convention)
     det = np.abs(np.linalg.det(rates))
     if np.any(det < GIMBAL_LIMIT):

@@ -273,3 +273,27 @@ def test_bad_full_pose_input_is_one_line_and_writes_nothing(cli, tracker_files, 
 
 def test_orientation_columns_parse_keeps_position_only_files_position_only():
     assert OrientationColumns.parse(None) is None
+
+
+def test_stated_orientation_noise_is_per_rotation_axis_even_near_gimbal_lock():
+    """A stated sigma whitens the rotation vector itself (|r| = angle / sigma), whatever the Euler angles;
+    per-Euler-angle sigmas at gimbal lock cannot whiten the frame and are refused."""
+    rng = np.random.default_rng(5)
+    q = random_q(rng, 6)
+    flange = dh_flange(ROBOT, q)
+    measured = Rotation.from_euler("XYZ", [[10.0, 89.99, 30.0]] * 6, degrees=True).as_matrix()
+    spec = OrientationColumns.parse("a,b,c", "XYZ", "deg", None, 0.02, 0.01)
+    values = np.column_stack([Rotation.from_matrix(measured).as_euler("XYZ", degrees=True)])
+    from calsim.models.orientation_columns import full_pose
+
+    pose = full_pose(values, spec, 1.0, "m.csv")
+    assert not pose.per_angle
+    data = Dataset(np.degrees(q), np.zeros((6, 3)), {}, pose=pose)
+    problem = Problem.from_dataset(ROBOT, data)
+    tool = problem.full_pose.tool_rotation
+    rot = problem.residuals(np.zeros(problem.n_params))[18:].reshape(6, 3)
+    angle = np.linalg.norm((Rotation.from_matrix(flange @ tool) * Rotation.from_matrix(measured).inv()).as_rotvec(), axis=1)
+    np.testing.assert_allclose(np.linalg.norm(rot, axis=1), angle / math.radians(0.01), rtol=1e-9)
+    locked = FullPose(np.radians([[10.0, 90.0, 30.0]] * 6), "XYZ", np.full((6, 3), 0.02), np.full((6, 3), 1e-4))
+    with pytest.raises(InputError, match="gimbal lock"):
+        Problem.from_dataset(ROBOT, Dataset(np.degrees(q), np.zeros((6, 3)), {}, pose=locked))
