@@ -11,12 +11,17 @@ weighted by stated sigmas (--noise-mm, --orientation-noise-deg), each ``MM:DEG``
 The files are read as calsim reads them; a copy with ',' delimiters and '.' decimals is made in a
 temporary folder first, for a reader without decimal commas.
 
+``--within-a``: instead, the same fit and test within session A (400 random rows, the others
+tested; A has no sigma columns, so the stated variants only).
+
     python docs/scripts/full_pose_study.py /path/to/ipa-ur10-lasertracker 0.26:0.03 0.26:0.01
+    python docs/scripts/full_pose_study.py /path/to/ipa-ur10-lasertracker 0.26:0.03 0.26:0.01 --within-a --splits 3
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -66,6 +71,7 @@ def main() -> None:
     parser.add_argument("stated", nargs="*", help="MM:DEG stated sigmas of a full-pose variant")
     parser.add_argument("--splits", type=int, default=5)
     parser.add_argument("--draws", type=int, default=5)
+    parser.add_argument("--within-a", action="store_true", help="fit and test within session A")
     args = parser.parse_args()
     robot = load_robot(args.data / "nominal" / "ur10_robot.urdf", tip_link="tool0").with_tool(np.array([0.0, 0.0, 100.0]))
     plain = Columns.parse(JOINTS, POINTS, "mm", "rad")
@@ -79,8 +85,11 @@ def main() -> None:
             copies[name] = Path(tmp) / f"{name}.csv"
             copies[name].write_text((args.data / rel).read_text().replace(",", ".").replace(";", ","))
         session_a = read_dataset(copies["A"], robot=robot, columns=plain)
-        read_b = {name: read_dataset(copies["B"], robot=robot, columns=plain if o is None else replace(plain, orientation=o)) for name, o in variants.items()}
-    print(f"{'variant':36s} {'split':>5s} {'B held-out mm':>14s} {'B rot deg':>10s} {'A re-registered mm':>19s}")
+        if args.within_a:
+            variants.pop("full pose, row sigmas")
+        fitted = "A" if args.within_a else "B"
+        read_b = {name: read_dataset(copies[fitted], robot=robot, columns=plain if o is None else replace(plain, orientation=o)) for name, o in variants.items()}
+    print(f"{'variant':36s} {'split':>5s} {fitted + ' held-out mm':>14s} {fitted + ' rot deg':>10s} {'A re-registered mm':>19s}")
     table = {name: [] for name in variants}
     for split in range(args.splits):
         order = np.random.default_rng(split).permutation(read_b["position only"].n)
@@ -88,7 +97,7 @@ def main() -> None:
         for name, data in read_b.items():
             cal = calibrate(robot, rows(data, fit_rows), method="lm", estimate=("base", "tool"), validation=rows(data, test_rows))
             val = cal.record.validation
-            a = float(np.mean([reregistered_rms(robot, session_a, cal.result.x, 100 + 10 * split + d) for d in range(args.draws)]))
+            a = math.nan if args.within_a else float(np.mean([reregistered_rms(robot, session_a, cal.result.x, 100 + 10 * split + d) for d in range(args.draws)]))
             table[name].append((val.rms_mm, a))
             rot = "" if val.rot_rms_deg is None else f"{val.rot_rms_deg:.4f}"
             print(f"{name:36s} {split:5d} {val.rms_mm:14.4f} {rot:>10s} {a:19.4f}", flush=True)
@@ -97,7 +106,7 @@ def main() -> None:
     for name, values in table.items():
         v = np.array(values)
         wins = int(np.sum(v[:, 1] < reference[:, 1]))
-        print(f"{name:36s} B {v[:, 0].mean():.4f} ({v[:, 0].min():.3f}-{v[:, 0].max():.3f})  A {v[:, 1].mean():.4f} ({v[:, 1].min():.3f}-{v[:, 1].max():.3f})  {wins}/{len(v)}")
+        print(f"{name:36s} {fitted} {v[:, 0].mean():.4f} ({v[:, 0].min():.3f}-{v[:, 0].max():.3f})  A {v[:, 1].mean():.4f} ({v[:, 1].min():.3f}-{v[:, 1].max():.3f})  {wins}/{len(v)}")
 
 
 if __name__ == "__main__":
