@@ -6,6 +6,11 @@ docs/design.md order), followed by the frame blocks of ``frames`` when the base 
 frames are estimated too (optim/frames.py). An identifier searches only the free ones (``free``
 mask; ``--fix`` / ``--free`` patterns, optim/selection.py) inside box bounds; ``full`` puts a free-parameter batch back into the P-vector. Every
 objective is vectorised over batches of shape (K, F).
+
+With full-pose rows (a dataset with orientation columns, ``full_pose`` set; optim/full_pose.py)
+``residuals`` / ``jacobian`` are the whitened (6N,) stack [positions; orientations] and, with the
+tool estimated, the probe's turn ``tool_rx_rad, tool_ry_rad, tool_rz_rad`` follows the frame
+blocks; ``fitness``, ``predict``, ``position_errors`` and ``position_jacobian`` stay in mm.
 """
 
 from __future__ import annotations
