@@ -74,7 +74,7 @@ def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
     frame = np.arange(x.size) >= problem.model.n_params  # the base / tool blocks follow the model's parameters
     it = 0
     for it in range(1, MAX_ITER + 1):
-        jac = problem.jacobian(x)
+        jac = problem.position_jacobian(x).reshape(-1, problem.n_params)  # the points' (full-pose rows: their unwhitened positions)
         scale, observed = _column_scales(jac, problem.length_mask)
         obs = np.flatnonzero(observed & problem.free & ~frame)  # a --fix'ed parameter never moves (it stays at nominal)
         frm = np.flatnonzero(observed & problem.free & frame)
