@@ -31,7 +31,7 @@ from calsim.models.robot import Robot
 from calsim.optim.budget import DEFAULT_BUDGET
 from calsim.optim.calibration import Calibration, calibrate
 from calsim.optim.idmodels import DEFAULT_MODEL, SEVERAL_TARGETS, ModelBase
-from calsim.optim.registry import DEFAULT_METHOD
+from calsim.optim.defaults import CALIBRATE_METHOD
 from calsim.optim.studies.run import choose_model, compliance_options, robot_entries
 
 
@@ -59,7 +59,7 @@ class CalibrateSpec:
     validation: Path | None = None
     columns: Columns | None = None
     validation_targets_mm: np.ndarray | None = None
-    method: str = DEFAULT_METHOD
+    method: str = CALIBRATE_METHOD  # calsim calibrate's default (optim/defaults.py), as the command's
     seed: int = 0
     budget: int | None = DEFAULT_BUDGET
     model: str = DEFAULT_MODEL
