@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -44,24 +43,6 @@ def commands_csv(q_deg: np.ndarray, status, joint_units=None) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _arm_of_toml(path: Path, robot: str | None):
-    """The calibrated arm of a calibrated.toml. Its DH rows are the calibrated ones; the nominal model
-    (what the program was written for) is its [calibration] dh_errors away, or ``robot`` when given."""
-    from calsim.models.calibrated import arm_of_robot
-    from calsim.models.robot import load_robot
-
-    arm = arm_of_robot(load_robot(str(path)))
-    if robot is None:
-        if load_robot(str(path)).calibration is None:
-            raise InputError(f"{path}: a plain DH robot file does not say which nominal robot it calibrates; give --robot NOMINAL")
-        return arm
-    nominal = load_robot(robot)
-    if nominal.name != arm.nominal.name.removesuffix("-calibrated") or nominal.n_joints != arm.n_joints:
-        raise InputError(f"{path}: is a calibration of robot {arm.nominal.name.removesuffix('-calibrated')!r}, not {nominal.name!r}")
-    rows = arm.nominal.dh + arm.dh_errors
-    return replace(arm, nominal=nominal.with_tool(arm.nominal.tool), dh_errors=rows - nominal.dh)
-
-
 @app.command()
 def compensate(
     targets: Annotated[Path, typer.Argument(help="CSV of x_mm,y_mm,z_mm targets (optionally q1_deg.. nominal solutions; qi_mm for a prismatic joint), or of q1_deg.. nominal joint targets (a program).")],
@@ -74,17 +55,11 @@ def compensate(
     """Joint commands that reach the targets on the calibrated model (a program: the nominal flange poses)."""
     from calsim.optim.compensation import compensate_program, compensate_targets
 
-    from .exports import arm_for_result, read_result, robot_for_result
+    from calsim.models.calibration_files import read_calibration
 
     robot = options.robot_choice(robot, tip_link, base_link)
     outputs.check_outputs([("--out", out)], [("TARGETS", targets), ("--calibration", calibration)] + options.robot_inputs(robot))
-    if calibration.suffix == ".toml":
-        arm = _arm_of_toml(calibration, robot)
-    else:
-        doc = read_result(calibration)
-        if "calibrated_arm" not in doc:
-            raise InputError(f"{calibration}: has no calibrated_arm (written by calsim calibrate / run of this version); calibrate again")
-        arm = arm_for_result(doc, robot_for_result(doc, robot, calibration), calibration)
+    arm = read_calibration(calibration, robot)  # result.json of any model, or a calibrated.toml
     nominal = arm.nominal
     xyz, q_file = read_targets(targets, arm.n_joints, nominal.joint_units)
     if q_file is not None:

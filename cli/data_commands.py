@@ -157,7 +157,7 @@ def export_mjcf(
     error_length_mm: LengthOpt = None,
     error_angle_rad: AngleOpt = None,
     tool_offset: ToolOpt = None,
-    from_result: Annotated[Optional[Path], typer.Option("--from", help="Export the calibrated arm of this result.json instead of an error set.")] = None,
+    from_result: Annotated[Optional[Path], typer.Option("--from", help="Export the calibrated arm of this result.json (any model) or calibrated.toml instead of an error set.")] = None,
 ) -> None:
     """Write the MuJoCo scene of an arm for viewing (python -m mujoco.viewer --mjcf=FILE).
 
@@ -167,15 +167,17 @@ def export_mjcf(
     """
     options.check_ranges(locals())
     robot = options.robot_choice(robot, tip_link, base_link)
-    from .exports import arm_for_result, arm_mjcf, read_result, robot_for_result, viewing_xml  # MuJoCo: imported when the command runs
+    from calsim.models.calibration_files import read_calibration
+
+    from .exports import arm_mjcf, check_export_formats, viewing_xml  # MuJoCo: imported when the command runs
 
     inputs = options.robot_inputs(robot) + ([("--from", from_result)] if from_result is not None else [])
     outputs.check_outputs([("--out", out)], inputs)
     if from_result is not None:
         if errors is not None:
             raise InputError("give --errors or --from, not both")
-        doc = read_result(from_result)
-        calibrated = arm_for_result(doc, robot_for_result(doc, robot, from_result), from_result)
+        calibrated = read_calibration(from_result, robot)  # result.json of any model, or a calibrated.toml
+        check_export_formats(calibrated.model, None, out)  # a lumped gravity sag has no MJCF form: refused, never dropped
         if tool_offset is not None:
             calibrated = replace(calibrated, nominal=calibrated.nominal.with_tool(options.parse_vector(tool_offset, 3, "--tool-offset")))
         files = {out: arm_mjcf(calibrated)}

@@ -7,13 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from calsim.files import documents
-from calsim.models.calibrated import CalibratedArm, arm_from_description, arm_toml
+from calsim.models.calibrated import CalibratedArm, arm_toml
 from calsim.files.exceptions import InputError
-from calsim.files.limits import MAX_FILE_NUMBER
 from calsim.models.mjcf_view import viewing_spec
 from calsim.models.world import World
-from calsim.models.robot import Robot, load_robot
 from calsim.optim.records import CalibrationRecord, json_safe
 
 
@@ -90,71 +87,3 @@ def arm_mjcf(arm: CalibratedArm) -> str:
 
     tracker = TrackerPlacement()
     return full_precision_xml(viewing_spec(arm.world(), tracker.position_mm, tracker.rotation, spec=arm_spec(arm)))
-
-
-def read_result(path: Path) -> dict:
-    """A result.json to export from, with the fields the exports read checked: types, shapes, and
-    numbers finite and within +-MAX_FILE_NUMBER (a hand-edited 1e299 would be written as it is)."""
-    path = Path(path)
-    doc = documents.read_json_file(path, f"no such result file: {path}")
-    if not isinstance(doc, dict) or "error_table" not in doc:
-        raise InputError(f"{path}: not a calsim result (no error_table)")
-    frames = doc.get("frames", {})
-    tool = frames.get("tool", {}) if isinstance(frames, dict) else None
-    checks = (
-        (_within(doc["error_table"], 2, 4), f"error_table must be rows of 4 numbers within {MAX_FILE_NUMBER:g}"),
-        ("tool_offset_mm" not in doc or _within(doc["tool_offset_mm"], 1, 3), f"tool_offset_mm must be three numbers within {MAX_FILE_NUMBER:g} mm"),
-        (isinstance(frames, dict) and isinstance(tool, dict), "frames and frames.tool must be objects"),
-        (not isinstance(tool, dict) or tool.get("offset_mm") is None or _within(tool["offset_mm"], 1, 3), "frames.tool.offset_mm must be three numbers within 100000 mm"),
-        (isinstance(doc.get("not_identified", []), list) and all(isinstance(n, str) for n in doc.get("not_identified", [])), "not_identified must be a list of names"),
-        (all(isinstance(doc.get(k, ""), str) for k in ("robot", "robot_name")), "robot and robot_name must be strings"),
-    )
-    for ok, what in checks:
-        if not ok:
-            raise InputError(f"{path}: {what}")
-    return doc
-
-
-def _within(value, ndim: int, width: int) -> bool:
-    """A (width,) vector (ndim 1) or (rows, width) table (ndim 2) of finite numbers within +-MAX_FILE_NUMBER."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        return False
-    return array.ndim == ndim and array.shape[-1] == width and bool(np.all(np.abs(array) <= MAX_FILE_NUMBER))
-
-
-def robot_for_result(doc: dict, robot: str | None, where) -> Robot:
-    """The nominal robot a result was identified on; ``robot`` (a preset or file) must be that robot."""
-    recorded = doc.get("robot_name")
-    if robot is None:
-        if "robot" not in doc:
-            raise InputError(f"{where}: names no robot; give --robot")
-        arm = load_robot(doc["robot"])
-    else:
-        arm = load_robot(robot)
-        if recorded is None and "robot" in doc:
-            try:
-                recorded = load_robot(doc["robot"]).name
-            except InputError:
-                recorded = None
-    if recorded is not None and recorded != arm.name:
-        raise InputError(f"{where}: was identified on robot {recorded!r}, not {arm.name!r}")
-    try:
-        table = np.asarray(doc["error_table"], float)
-    except (TypeError, ValueError):
-        raise InputError(f"{where}: error_table is not a table of numbers") from None
-    if table.shape != (arm.n_joints, 4):
-        raise InputError(f"{where}: error_table has shape {table.shape}, robot {arm.name} needs {arm.n_joints} rows of 4")
-    if "tool_offset_mm" in doc:
-        arm = arm.with_tool(doc["tool_offset_mm"])
-    return arm
-
-
-def arm_for_result(doc: dict, nominal: Robot, where) -> CalibratedArm:
-    """The calibrated arm a result exports (its ``calibrated_arm``; a DH error table for older results)."""
-    if "calibrated_arm" in doc:
-        return arm_from_description(nominal, doc["calibrated_arm"], str(where))
-    tool = (doc.get("frames", {}).get("tool") or {}).get("offset_mm")
-    arm = nominal if tool is None else nominal.with_tool(tool)
-    return CalibratedArm(arm, np.asarray(doc["error_table"], float), not_determined=tuple(doc.get("not_identified", ())))
