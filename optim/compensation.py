@@ -37,9 +37,15 @@ from calsim.models.transforms import placement, rotation_angles
 ROT_WEIGHT_MM = 1000.0  # mm per rad in the pose residual
 TOL_MM = 1e-6  # a reached position, mm
 TOL_RAD = 1e-9  # a reached orientation, rad
-MAX_ITER = 100
+MAX_ITER = 100  # damped steps per start
 FD_STEP_RAD = 1e-7
-STATUSES = ("ok", "joint-limit", "unreachable")
+MIN_DAMPING = 1e-7  # the damping never falls below this (times the floored scale): the normal matrix stays invertible
+MAX_DAMPING = 1e10  # above it no step lowers the cost: a stationary point
+STATIONARY_COS = 0.05  # |J^T r| below this times |J| |r|: no joint moves the point towards its target (unreachable)
+SCALE_FLOOR = 1e-6  # a column's scale is at least this fraction of the largest
+SEEDED_STARTS = 8  # position-only targets: seeded starts after the nominal solution and the home pose
+START_SEED = 0  # their generator seed: the same starts for every row and every call (deterministic)
+STATUSES = ("ok", "joint-limit", "unreachable", "not-converged")
 POSE_JOINTS = 6  # an arm with fewer joints cannot hold a position and an orientation: position only
 
 
@@ -88,37 +94,80 @@ def _residual(arm, q, position, rotation):
 
 
 def solve(arm: CalibratedArm, position_mm, seed_rad, rotation=None) -> Commands:
-    """Joint angles (N, J) reaching ``position_mm`` (N, 3) [and flange ``rotation`` (N, 3, 3)] on ``arm``, from ``seed_rad``."""
+    """Joint angles (N, J) reaching ``position_mm`` (N, 3) [and flange ``rotation`` (N, 3, 3)] on ``arm``, from ``seed_rad`` (N, J) or (J,).
+
+    Damped least squares (Levenberg-Marquardt), each row on its own: a row stops when reached, when
+    no step lowers its cost any more (a stationary point: ``unreachable``, or ``joint-limit`` with a
+    joint on its range's end), or after MAX_ITER steps (``not-converged``). The damping is never
+    below MIN_DAMPING of a floored scale, so the normal matrix stays positive definite even where the
+    Jacobian loses rank (a wrist joint that does not move the target point, a stretched arm)."""
     position = np.atleast_2d(np.asarray(position_mm, float))
-    q = np.clip(np.atleast_2d(np.asarray(seed_rad, float)).copy(), *arm.nominal.limits.T)
+    n, j = len(position), arm.n_joints
     lower, upper = arm.nominal.limits.T
-    n, j = q.shape
-    damping = np.full(n, 1e-3)
+    q = np.clip(np.broadcast_to(np.asarray(seed_rad, float), (n, j)).copy(), lower, upper)
+    with_rotation = rotation is not None
+    rotation = None if rotation is None else np.broadcast_to(np.asarray(rotation, float), (n, 3, 3))
     res = _residual(arm, q, position, rotation)
     cost = np.sum(res**2, axis=1)
+    damping = np.full(n, 1e-3)
+    stalled = np.zeros(n, bool)
+    active = ~_reached(res, with_rotation) & np.isfinite(cost)
     for _ in range(MAX_ITER):
-        jac = np.empty((n, res.shape[1], j))
-        for k in range(j):
-            step = np.zeros(j)
-            step[k] = FD_STEP_RAD
-            jac[:, :, k] = -(_residual(arm, q + step, position, rotation) - _residual(arm, q - step, position, rotation)) / (2 * FD_STEP_RAD)  # d reached / d q
-        jtj = np.einsum("nrk,nrl->nkl", jac, jac)
-        grad = np.einsum("nrk,nr->nk", jac, res)
-        scale = np.einsum("nkk->nk", jtj)
-        dq = np.linalg.solve(jtj + damping[:, None, None] * (np.eye(j) * np.maximum(scale, 1e-9)[:, None, :]), grad[..., None])[..., 0]
-        trial = np.clip(q + dq, lower, upper)
-        trial_res = _residual(arm, trial, position, rotation)
-        trial_cost = np.sum(trial_res**2, axis=1)
-        better = trial_cost < cost
-        q[better], res[better], cost[better] = trial[better], trial_res[better], trial_cost[better]
-        damping = np.where(better, damping * 0.3, damping * 10.0)
-        if np.all(_reached(res, rotation is not None)) or np.all(damping > 1e12):
+        rows = np.flatnonzero(active)
+        if not rows.size:
             break
-    reached = _reached(res, rotation is not None)
-    at_limit = np.any((q <= lower + 1e-12) | (q >= upper - 1e-12), axis=1)
-    status = tuple("ok" if ok else ("joint-limit" if lim else "unreachable") for ok, lim in zip(reached, at_limit))
-    orient = np.linalg.norm(res[:, 3:], axis=1) / ROT_WEIGHT_MM if rotation is not None else np.full(n, np.nan)
+        pos, rot = position[rows], None if rotation is None else rotation[rows]
+        dq = _step(arm, q[rows], res[rows], pos, rot, damping[rows])
+        trial = np.clip(q[rows] + dq, lower, upper)
+        trial_res = _residual(arm, trial, pos, rot)
+        trial_cost = np.sum(trial_res**2, axis=1)
+        better = trial_cost < cost[rows]  # False for NaN: a step that left the arm's numbers is refused
+        took = rows[better]
+        q[took], res[took], cost[took] = trial[better], trial_res[better], trial_cost[better]
+        damping[rows] = np.where(better, np.maximum(damping[rows] * 0.3, MIN_DAMPING), damping[rows] * 10.0)
+        stalled[rows] = damping[rows] > MAX_DAMPING
+        active[rows] = ~_reached(res[rows], with_rotation) & ~stalled[rows]
+    reached = _reached(res, with_rotation)
+    at_limit = np.any((q <= lower + 1e-9) | (q >= upper - 1e-9), axis=1)
+    stationary = stalled | ~np.isfinite(cost)
+    late = np.flatnonzero(~reached & ~stationary)
+    if late.size:  # out of steps: stationary too when the residual is (nearly) orthogonal to every direction the arm moves
+        jac = _jacobian(arm, q[late], position[late], None if rotation is None else rotation[late])
+        grad = np.linalg.norm(np.einsum("nrk,nr->nk", jac, res[late]), axis=1)
+        stationary[late] = grad <= STATIONARY_COS * np.linalg.norm(jac, axis=(1, 2)) * np.linalg.norm(res[late], axis=1)
+    status = tuple(
+        "ok" if ok else "joint-limit" if lim else "unreachable" if stop else "not-converged"
+        for ok, lim, stop in zip(reached, at_limit, stationary)
+    )
+    orient = np.linalg.norm(res[:, 3:], axis=1) / ROT_WEIGHT_MM if with_rotation else np.full(n, np.nan)
     return Commands(q, status, np.linalg.norm(res[:, :3], axis=1), orient)
+
+
+def _jacobian(arm, q, position, rotation) -> np.ndarray:
+    """(R, 3 or 6, J) d reached / d q at q (R, J), central differences (the arm may sag: no closed form)."""
+    r, j = q.shape
+    jac = np.empty((r, 3 if rotation is None else 6, j))
+    for k in range(j):
+        step = np.zeros(j)
+        step[k] = FD_STEP_RAD
+        jac[:, :, k] = -(_residual(arm, q + step, position, rotation) - _residual(arm, q - step, position, rotation)) / (2 * FD_STEP_RAD)
+    return jac
+
+
+def _step(arm, q, res, position, rotation, damping) -> np.ndarray:
+    """(R, J) damped Gauss-Newton steps at q (R, J): (JtJ + damping D) dq = Jt res, D the floored column scales."""
+    r, j = q.shape
+    jac = _jacobian(arm, q, position, rotation)
+    jtj = np.einsum("nrk,nrl->nkl", jac, jac)
+    grad = np.einsum("nrk,nr->nk", jac, res)
+    scale = np.einsum("nkk->nk", jtj)
+    floor = SCALE_FLOOR * np.max(scale, axis=1, keepdims=True) + 1e-12  # a column that moves nothing still gets damped
+    normal = jtj + damping[:, None, None] * (np.eye(j) * np.maximum(scale, floor)[:, None, :])
+    finite = np.all(np.isfinite(normal), axis=(1, 2)) & np.all(np.isfinite(grad), axis=1)
+    dq = np.full((r, j), np.nan)  # a row whose Jacobian is not finite gets no step (NaN: refused by the cost test)
+    if finite.any():
+        dq[finite] = np.linalg.solve(normal[finite], grad[finite][..., None])[..., 0]
+    return dq
 
 
 def _reached(res: np.ndarray, with_rotation: bool) -> np.ndarray:
@@ -145,27 +194,71 @@ def home_pose(arm: CalibratedArm) -> np.ndarray:
     return arm.nominal.limits.mean(axis=1)
 
 
+def starts(arm: CalibratedArm) -> np.ndarray:
+    """(1 + SEEDED_STARTS, J) starts of position-only solves: the home pose, then seeded poses inside the ranges
+    (START_SEED: the same for every row and every call)."""
+    lower, upper = arm.nominal.limits.T
+    seeded = np.random.default_rng(START_SEED).uniform(lower, upper, (SEEDED_STARTS, arm.n_joints))
+    return np.vstack([home_pose(arm), seeded])
+
+
 def nominal_solution(calibrated: CalibratedArm, position_mm, seed_rad=None) -> Commands:
     """Position-only solve on the nominal model from ``seed_rad`` (default the home pose), damped least squares."""
     position = np.atleast_2d(np.asarray(position_mm, float))
-    seed = np.broadcast_to(home_pose(calibrated) if seed_rad is None else seed_rad, (len(position), calibrated.n_joints))
-    return solve(nominal_arm(calibrated), position, seed)
+    return solve(nominal_arm(calibrated), position, home_pose(calibrated) if seed_rad is None else seed_rad)
 
 
 def compensate_targets(calibrated: CalibratedArm, position_mm, q_nominal_rad=None) -> tuple[Commands, Commands | None]:
-    """Commands reaching target positions (N, 3) mm on the calibrated arm, the nominal solution's orientation kept.
+    """Commands reaching target positions (N, 3) mm on the calibrated arm, a nominal solution's orientation kept.
 
-    ``q_nominal_rad`` (N, J): the nominal solutions to start from; default solved (``nominal_solution``).
-    Returns (commands, the nominal solve or None). Rows whose nominal solve failed keep its status."""
+    Each row is solved from more than one start until one ends ``ok``:
+    1. a nominal solution: ``q_nominal_rad`` (N, J) when given, else the nominal position-only solve
+       from the home pose, then from each seeded start (``starts``); its flange orientation is held
+       and the pose solved on the calibrated arm from it;
+    2. rows no nominal solution served: the position alone on the calibrated arm, from the given
+       solution, the home pose and the seeded starts (the orientation is then the solver's).
+    A row none reaches keeps the status of its closest attempt (``joint-limit``, ``unreachable``,
+    ``not-converged``); it never fails the others. Deterministic: fixed starts, rows independent.
+    Returns (commands, the first nominal solve, or None when ``q_nominal_rad`` was given)."""
     position = np.atleast_2d(np.asarray(position_mm, float))
+    n, j = len(position), calibrated.n_joints
+    nominal = nominal_arm(calibrated)
+    given = None if q_nominal_rad is None else np.broadcast_to(np.asarray(q_nominal_rad, float), (n, j))
+    q = np.zeros((n, j))
+    status = ["not-converged"] * n
+    pos_err, rot_err = np.full(n, np.inf), np.full(n, np.nan)
+
+    def keep(rows, out: Commands):
+        """Take a solve's rows where they are ok, or closer than the best attempt so far."""
+        for k, row in enumerate(rows):
+            if status[row] != "ok" and (out.status[k] == "ok" or out.position_error_mm[k] < pos_err[row]):
+                q[row], status[row] = out.q_rad[k], out.status[k]
+                pos_err[row], rot_err[row] = out.position_error_mm[k], out.orientation_error_rad[k]
+
+    def pending():
+        return np.array([r for r in range(n) if status[r] != "ok"], dtype=int)
+
     first = None
-    if q_nominal_rad is None:
-        first = nominal_solution(calibrated, position)
-        q_nominal_rad = first.q_rad
-    q_nom = np.atleast_2d(np.asarray(q_nominal_rad, float))
-    _, rotation = flange_poses(nominal_arm(calibrated), q_nom)
-    out = solve(calibrated, position, q_nom, _kept(calibrated, rotation))
-    if first is not None:
-        status = tuple(s if f == "ok" else f for s, f in zip(out.status, first.status))
-        out = Commands(out.q_rad, status, out.position_error_mm, out.orientation_error_rad)
-    return out, first
+    nominal_starts = [given] if given is not None else []
+    nominal_starts += [np.broadcast_to(s, (n, j)) for s in starts(calibrated)]
+    for start in nominal_starts:
+        rows = pending()
+        if not rows.size:
+            break
+        if start is given:
+            q_nom, served = given[rows], np.ones(len(rows), bool)
+        else:
+            solved = solve(nominal, position[rows], start[rows])
+            first = solved if first is None else first  # the home-pose solve: every row
+            q_nom, served = solved.q_rad, np.array([s == "ok" for s in solved.status])
+        if not served.any():
+            continue
+        _, rotation = flange_poses(nominal, q_nom[served])
+        keep(rows[served], solve(calibrated, position[rows[served]], q_nom[served], _kept(calibrated, rotation)))
+    for start in ([given] if given is not None else []) + list(starts(calibrated)):
+        rows = pending()
+        if not rows.size:
+            break
+        seed = start[rows] if start is given else start
+        keep(rows, solve(calibrated, position[rows], seed))
+    return Commands(q, tuple(status), pos_err, rot_err), first
