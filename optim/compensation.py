@@ -6,10 +6,12 @@ Two forms (docs/workflow.md "from measurements to an accurate robot"):
   q_cal with the *same flange pose* on the calibrated model as the nominal model gives at q_nom:
   position of the target point and orientation of the flange (6 equations, 6 unknowns);
 - target positions: p (N, 3) mm -> commands. A position leaves three degrees of freedom of a
-  6-joint arm free; they are fixed by keeping the orientation of the *nominal solution*: given
+  6-joint arm free; they are fixed by keeping the orientation of a *nominal solution*: given
   q_nom (the targets file's q columns, or else a nominal position-only solve from the home pose,
-  damped least squares, which ends near its seed), the flange orientation the nominal model has
-  there is kept and the pose is solved on the calibrated model, seeded from q_nom.
+  then from seeded starts, damped least squares, which ends near its seed), the flange
+  orientation the nominal model has there is kept and the pose is solved on the calibrated
+  model, seeded from q_nom; a row no nominal solution serves is solved for its position alone
+  (``compensate_targets``).
 
 An arm of fewer than six joints (a SCARA, a slide and three axes) cannot hold both a position and
 an orientation in general: both forms then solve the target position only, from the same seed.
@@ -21,7 +23,8 @@ central-difference Jacobians (the calibrated arm may include compliance, whose s
 steps clipped to the joint ranges (rad; mm for a prismatic joint, whose finite-difference step is
 then FD_STEP_RAD mm). Per row a status: ``ok`` (|position| < TOL_MM and the
 orientation within TOL_RAD), ``joint-limit`` (not reached with a joint on its range's end),
-``unreachable`` (not reached otherwise). Everything in rad / mm; the CLI speaks degrees (mm for a
+``unreachable`` (not reached at a stationary point), ``not-converged`` (still descending after
+MAX_ITER steps). A row that is not ok never stops the others. Everything in rad / mm; the CLI speaks degrees (mm for a
 prismatic joint's q, as every joint file, models/pose_files.py).
 """
 

@@ -80,8 +80,8 @@ def test_compensate_takes_the_result_of_every_model_and_reaches_position_targets
     np.testing.assert_allclose(arm.positions(q[ok]), points[ok], rtol=0, atol=1e-5)  # CSV reprs: the commands reach the targets
     lower, upper = arm.nominal.limits.T
     assert np.all(q >= lower - 1e-12) and np.all(q <= upper + 1e-12)
-    # the calibrated.toml beside it is the same arm
-    toml_arm = read_calibration(tmp_path / "calibrated.toml")
+    # the calibrated.toml beside it is the same arm (a plain DH table names no nominal robot: give it)
+    toml_arm = read_calibration(tmp_path / "calibrated.toml", "kr10-paper")
     np.testing.assert_allclose(toml_arm.positions(q), arm.positions(q), rtol=0, atol=1e-9)
 
 
