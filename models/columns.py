@@ -31,6 +31,8 @@ import numpy as np
 
 from calsim.files.exceptions import InputError
 
+from .csv_numbers import shorten
+
 if TYPE_CHECKING:
     from .robot import Robot
 
@@ -38,6 +40,7 @@ LENGTH_UNITS = {"mm": 1.0, "m": 1000.0}  # millimetres per unit of a length colu
 ANGLE_UNITS = {"deg": 1.0, "rad": 180.0 / math.pi}  # degrees per unit of a revolute joint column (--angle-units)
 DELIMITERS = (",", ";", "\t")
 MAX_SHOWN = 12  # columns listed in one message; a wide file's header is abbreviated
+MAX_IGNORED_SHOWN = 40  # ignored columns listed in the one line that names them
 
 
 @dataclass(frozen=True)
@@ -52,9 +55,9 @@ class Columns:
 
     def __post_init__(self):
         if self.units not in LENGTH_UNITS:
-            raise InputError(f"unknown length unit {self.units!r}; choose from {', '.join(LENGTH_UNITS)}")
+            raise InputError(f"unknown length unit {shorten(self.units)!r}; choose from {', '.join(LENGTH_UNITS)}")
         if self.angle_units not in ANGLE_UNITS:
-            raise InputError(f"unknown angle unit {self.angle_units!r}; choose from {', '.join(ANGLE_UNITS)}")
+            raise InputError(f"unknown angle unit {shorten(self.angle_units)!r}; choose from {', '.join(ANGLE_UNITS)}")
 
     @classmethod
     def parse(cls, joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm",
@@ -64,12 +67,12 @@ class Columns:
         if joint_columns is not None:
             joints = tuple(n.strip() for n in joint_columns.split(","))
             if not all(joints):
-                raise InputError(f"--joint-columns must be comma-separated column names, got {joint_columns!r}")
+                raise InputError(f"--joint-columns must be comma-separated column names, got {shorten(joint_columns)!r}")
         points = None
         if point_columns is not None:
             groups = [tuple(n.strip() for n in g.split(",")) for g in point_columns.split(";") if g.strip()]
             if not groups or any(len(g) != 3 or not all(g) for g in groups):
-                raise InputError(f"--point-columns must be 'x,y,z' column names, several targets separated by ';', got {point_columns!r}")
+                raise InputError(f"--point-columns must be 'x,y,z' column names, several targets separated by ';', got {shorten(point_columns)!r}")
             points = tuple(groups)
         sigma = None if sigma_column is None else sigma_column.strip()
         if sigma == "":
@@ -111,8 +114,8 @@ def sniff_delimiter(header_line: str) -> str:
     return DELIMITERS[int(np.argmax(counts))] if max(counts) else ","
 
 
-def table_rows(lines: Iterable[str]) -> Iterator[tuple[int, list[str]]]:
-    """(1-based line number, fields) of each non-blank, non-comment line; the delimiter is the header's."""
+def table_rows(lines: Iterable[str]) -> Iterator[tuple[int, list[str], str]]:
+    """(1-based line number, fields, delimiter) of each non-blank, non-comment line; the delimiter is the header's."""
     reader = None
     for number, text in enumerate(lines, start=1):
         stripped = text.strip()
@@ -120,13 +123,14 @@ def table_rows(lines: Iterable[str]) -> Iterator[tuple[int, list[str]]]:
             continue
         if reader is None:
             reader = sniff_delimiter(text)
-        yield number, next(csv.reader([text.rstrip("\r\n")], delimiter=reader))
+        yield number, next(csv.reader([text.rstrip("\r\n")], delimiter=reader)), reader
 
 
-def _shown(names: Iterable[str]) -> str:
+def _shown(names: Iterable[str], sep: str = ",", limit: int = MAX_SHOWN) -> str:
+    """Column names as a message lists them: at most ``limit``, each shortened (csv_numbers.shorten)."""
     names = list(names)
-    head = ",".join(names[:MAX_SHOWN])
-    return head + (f",... ({len(names)} columns)" if len(names) > MAX_SHOWN else "")
+    head = sep.join(shorten(n) for n in names[:limit])
+    return head + (f"{sep}... ({len(names)} columns)" if len(names) > limit else "")
 
 
 def _default_joint_names(n_joints: int, prismatic) -> list[str]:
@@ -147,9 +151,9 @@ def resolve(header: list[str], columns: Columns, where, robot: Robot | None = No
     def index(name: str, what: str, hint: str) -> int:
         found = lower.get(name.lower(), [])
         if not found:
-            raise InputError(f"{where}: the header is missing {name} (a {what} column); the file's columns are {_shown(header)}{hint}")
+            raise InputError(f"{where}: the header is missing {shorten(name)} (a {what} column); the file's columns are {_shown(header)}{hint}")
         if len(found) > 1:
-            raise InputError(f"{where}: column {name} appears {len(found)} times in the header (columns {', '.join(str(i + 1) for i in found)}); name each column once")
+            raise InputError(f"{where}: column {shorten(name)} appears {len(found)} times in the header (columns {', '.join(str(i + 1) for i in found)}); name each column once")
         return found[0]
 
     joint_names = _joint_names(header, lower, columns, where, robot, n_joints, prismatic)
@@ -164,7 +168,7 @@ def resolve(header: list[str], columns: Columns, where, robot: Robot | None = No
         picks.append(index(columns.sigma, "--sigma-column", ""))
     if len(set(picks)) != len(picks):
         twice = sorted({header[i] for i in picks if picks.count(i) > 1})
-        raise InputError(f"{where}: column {twice[0]} is named twice among the joint / point / sigma columns; each column holds one quantity")
+        raise InputError(f"{where}: column {shorten(twice[0])} is named twice among the joint / point / sigma columns; each column holds one quantity")
     ignored = tuple(h for i, h in enumerate(header) if i not in set(picks))
     mapping = ColumnMap(tuple(header[i] for i in picks[: len(joint_names)]),
                         tuple(tuple(header[i] for i in picks[len(joint_names) + 3 * k: len(joint_names) + 3 * k + 3]) for k in range(len(point_names))),
@@ -199,7 +203,7 @@ def _joint_names(header, lower, columns: Columns, where, robot, n_joints, prisma
     if found and all(f"q{i}_deg" in lower for i in range(1, len(found) + 1)) and len(found) != n_joints:
         raise InputError(f"{where}: has {len(found)} joint columns, the robot has {n_joints} joints")
     named = robot is not None and any(j.name for j in robot.joints)
-    expected = f"{own[0]}..{own[-1]}" + (f" or the robot's joint names {','.join(robot.joint_names)}" if named else "")
+    expected = f"{own[0]}..{own[-1]}" + (f" or the robot's joint names {_shown(robot.joint_names)}" if named else "")
     missing = [n for n in own if n not in lower]
     raise InputError(f"{where}: header has no joint columns {expected} (missing {missing[0]}); the file's columns are {_shown(header)}; "
                      "name the joint columns with --joint-columns a,b,... (and --angle-units rad if they are radians)")
@@ -236,6 +240,37 @@ def convert(values: np.ndarray, mapping: ColumnMap) -> tuple[np.ndarray, np.ndar
     return joints, points, sigma
 
 
+RADIAN_LIKE_MAX = 2 * math.pi + 0.05  # every |q| within this (and a sweep, below) reads as radians written as degrees
+RADIAN_LIKE_SWEEP = 1.0  # ... when some joint sweeps at least this much (about 57 deg as radians; 1 deg as degrees)
+DEGREE_LIKE_MIN = 4 * math.pi  # a radian reading beyond two turns: degrees given --angle-units rad
+MIN_UNIT_ROWS = 20  # rows needed before the radian guess is made (a few poses near home prove nothing)
+
+
+def check_angle_units(values: np.ndarray, mapping: ColumnMap, where) -> None:
+    """Refuse revolute joint columns whose values contradict ``mapping.angle_units`` (issue 26 item 6).
+
+    ``values``: (N, J + ...) the mapped values as read, file units. Read as degrees, columns whose
+    every |q| is within RADIAN_LIKE_MAX while some joint sweeps RADIAN_LIKE_SWEEP or more over
+    MIN_UNIT_ROWS rows are radians: a degree campaign moving each joint by at most 6 deg could not
+    identify an arm anyway. Read as radians, a |q| beyond DEGREE_LIKE_MIN (two turns) is degrees.
+    Refused rather than warned, as a length-unit slip is (optim/report.py check_dataset): the fit of
+    a unit slip ends with exit 0 and a confidently wrong arm (issue 26: f3_x_mm = 8953 mm).
+    """
+    revolute = ~np.asarray(mapping.prismatic, bool)
+    q = values[:, : len(mapping.joints)][:, revolute]
+    if q.size == 0:
+        return
+    largest = float(np.max(np.abs(q)))
+    if mapping.angle_units == "deg" and len(q) >= MIN_UNIT_ROWS and largest <= RADIAN_LIKE_MAX:
+        if float(np.max(np.ptp(q, axis=0))) >= RADIAN_LIKE_SWEEP:
+            raise InputError(f"{where}: joint columns look like radians (max |q| {largest:.2f} over {len(q)} rows); add --angle-units rad")
+    if mapping.angle_units == "rad" and largest > DEGREE_LIKE_MIN:
+        raise InputError(
+            f"{where}: joint columns look like degrees (max |q| {largest:.4g} over {len(q)} rows, beyond two turns in radians); "
+            "drop --angle-units rad (degrees are the default)"
+        )
+
+
 def column_warnings(*files: tuple) -> list[str]:
     """One line per distinct set of ignored columns among the files read, naming the files.
 
@@ -245,4 +280,4 @@ def column_warnings(*files: tuple) -> list[str]:
         ignored = tuple((data.columns if data is not None else {}).get("ignored", ()))
         if ignored:
             seen.setdefault(ignored, []).append(str(path))
-    return [f"{' and '.join(paths)}: ignored column(s) {', '.join(cols)}" for cols, paths in seen.items()]
+    return [f"{' and '.join(paths)}: ignored column(s) {_shown(cols, ', ', MAX_IGNORED_SHOWN)}" for cols, paths in seen.items()]

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,7 +28,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from calsim.files import documents, outputs
-from .columns import Columns, convert, resolve, table_rows
+from .columns import Columns, check_angle_units, convert, resolve, table_rows
+from .csv_numbers import CellReader, shorten
 from calsim.files.exceptions import InputError
 from calsim.files.limits import MAX_CELLS, MAX_CSV_BYTES, MAX_FILE_NUMBER, MAX_POSES, check_file_size
 
@@ -172,11 +172,12 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     """A CSV of finite numbers under one header line: (column names, (rows, columns) values).
 
     ``select(names) -> column indices``: read only those columns (the values come in that order;
-    other columns may hold anything); default all. Lines starting with ``#`` are comments, the
-    delimiter (',', ';' or tab) is the header line's (models/columns.py: table_rows).
-    Bad content (unreadable, empty, ragged, non-numeric, NaN or inf) is an InputError naming the
-    line and column. The file is read row by row and refused as soon as it holds more than
-    ``max_rows`` data rows, so memory stays bounded whatever the file's size.
+    other columns may hold anything, e.g. a time stamp); default all. Lines starting with ``#`` are
+    comments, the delimiter (',', ';' or tab) is the header line's (models/columns.py: table_rows);
+    ';' and tab files may write decimal commas, one decimal mark per file (models/csv_numbers.py).
+    Bad content (unreadable, not UTF-8, empty, ragged, non-numeric, mixed decimal marks, NaN or inf)
+    is an InputError naming the line and column. The file is read row by row and refused as soon as
+    it holds more than ``max_rows`` data rows, so memory stays bounded whatever the file's size.
     """
     path = Path(path)
     if not path.is_file():
@@ -185,24 +186,31 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     rows: list[list[float]] = []
     names: list[str] | None = None
     picks: list[int] = []
+    cells: CellReader | None = None
     line = 0
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:  # -sig: spreadsheet exports start with a BOM
-            for line, row in table_rows(documents.bounded_lines(fh, path)):
+            for line, row, delimiter in table_rows(documents.bounded_lines(fh, path)):
                 if names is None:
                     names = [h.strip() for h in row]
                     picks = list(range(len(names))) if select is None else list(select(names))
                     max_rows = min(max_rows, max(MAX_CELLS // len(names), 1))  # wide rows: fewer of them (bounded memory)
+                    cells = CellReader(delimiter, path)
                     continue
                 if len(rows) >= max_rows:
                     raise InputError(
                         f"{path}: more than {max_rows} data rows; calsim reads at most {max_rows} poses from one file "
                         "so that memory and run time stay bounded"
                     )
-                rows.append(_number_row(row, names, picks, line, path))
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+                rows.append(_number_row(row, names, picks, line, path, cells))
+    except UnicodeDecodeError:
+        raise InputError(_not_utf8(path)) from None
+    except csv.Error as exc:
+        detail = "it holds a NUL character: not a text file" if "NUL" in str(exc) else shorten(" ".join(str(exc).split()))
+        raise InputError(f"{path}: cannot read line {line + 1}: {detail}") from None
+    except OSError as exc:
         where = f" near line {line + 1}" if line else ""
-        raise InputError(f"{path}: cannot read{where} ({' '.join(str(exc).split())})") from None
+        raise InputError(f"{path}: cannot read{where} ({exc.strerror or 'input/output error'})") from None
     if names is None:
         raise InputError(f"{path}: empty file")
     if not rows:
@@ -210,20 +218,24 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     return names, np.array(rows, dtype=float).reshape(len(rows), len(picks))
 
 
-def _number_row(row: list[str], names: list[str], picks: list[int], line: int, path: Path) -> list[float]:
+def _not_utf8(path: Path) -> str:
+    """The message for a file that is not UTF-8 text: the line and the first byte that is not (the file is within MAX_CSV_BYTES)."""
+    data = path.read_bytes()
+    start = 3 if data.startswith(b"\xef\xbb\xbf") else 0
+    try:
+        data[start:].decode("utf-8")
+        return f"{path}: cannot read: not UTF-8 text"
+    except UnicodeDecodeError as exc:
+        at = start + exc.start
+    line = data.count(b"\n", 0, at) + 1
+    return (f"{path}: cannot read line {line}: byte 0x{data[at]:02x} is not UTF-8 text; "
+            "save the file as UTF-8 (a spreadsheet's 'CSV UTF-8')")
+
+
+def _number_row(row: list[str], names: list[str], picks: list[int], line: int, path: Path, cells: CellReader) -> list[float]:
     if len(row) != len(names):
         raise InputError(f"{path}: line {line} has {len(row)} fields, expected {len(names)}")
-    values = []
-    for i in picks:
-        name, cell = names[i], row[i]
-        try:
-            value = float(cell)
-        except ValueError:
-            raise InputError(f"{path}: line {line}, column {name}: not a number ({cell!r})") from None
-        if not math.isfinite(value):
-            raise InputError(f"{path}: line {line}, column {name}: {cell.strip()} is not a finite number")
-        values.append(value)
-    return values
+    return cells.row([row[i] for i in picks], line, [names[i] for i in picks])
 
 
 def read_sidecar(path: Path, n_joints: int | None = None) -> dict:
@@ -265,6 +277,7 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     mapping = resolved[0]
     joints = len(mapping.joints)
     targets = len(mapping.points)
+    check_angle_units(values, mapping, path)
     q, points, sigma = convert(values, mapping)
     if sigma is not None and not np.all(sigma > 0):
         raise InputError(f"{path}: column {mapping.sigma} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
