@@ -93,7 +93,7 @@ class CellReader:
 
     def _not_a_number(self, text: str, line: int, column: str) -> str:
         where = f"{self.path}: line {line}, column {shorten(column)}"
-        if "_" in text and _plain_float(text.replace("_", "")) is not None:
+        if "_" in text and _plain_float(text.replace("_", "").replace(",", ".")) is not None:
             return f"{where}: not a number ({shorten(text)!r}; digits are not grouped with '_' in a CSV)"
         return f"{where}: not a number ({shorten(text)!r})"
 
