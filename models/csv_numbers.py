@@ -59,7 +59,7 @@ class CellReader:
             values = [float(v) for v in (text.replace(",", ".") if comma else text).split("\x00")]
         except ValueError:
             values = [math.nan]
-        if not math.isfinite(math.fsum(values)):
+        if not all(map(math.isfinite, values)):
             return [self.number(cell, line, column) for cell, column in zip(cells, columns)]
         return values
 

@@ -280,7 +280,7 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     check_angle_units(values, mapping, path)
     q, points, sigma = convert(values, mapping)
     if sigma is not None and not np.all(sigma > 0):
-        raise InputError(f"{path}: column {mapping.sigma} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
+        raise InputError(f"{path}: column {shorten(mapping.sigma)} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
     meta = read_sidecar(path)
     if meta:
         check_sidecar(meta, joints, sidecar_path(path))

@@ -14,6 +14,7 @@ import numpy as np
 
 from calsim.files import outputs
 
+from calsim.models.csv_numbers import shorten
 from calsim.models.dataset import read_number_table
 from calsim.files.exceptions import InputError
 
@@ -49,7 +50,7 @@ def read_poses(path: Path, n_joints: int | None = None, joint_units=None) -> np.
     units = tuple(joint_units) if joint_units is not None and len(joint_units) == joints else None
     expected = pose_header(joints, units)
     if joints < 1 or names not in (expected, expected + POSITION_COLUMNS):
-        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm), got {','.join(names)}")
+        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm), got {shorten(','.join(names), 240)}")
     if n_joints is not None and joints != n_joints:
         raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     return values[:, :joints]

@@ -206,7 +206,7 @@ def test_registration_of_session_b_matches_an_independent_fit(tmp_path, cli, rob
 
 @pytest.mark.slow
 def test_full_dh_held_out_on_session_b_matches_an_independent_fit(tmp_path, cli, robot):
-    """Every fourth pose of B fitted (DH errors, base, tool), the rest held out: calsim's held-out RMS within 3 % of scipy's."""
+    """Every fourth pose of B fitted (DH errors, base, tool), the rest held out: calsim's held-out RMS within 1 % of scipy's."""
     import ur10_reference as reference
 
     lines = SESSION_B.read_bytes().split(b"\r\n")
@@ -218,4 +218,4 @@ def test_full_dh_held_out_on_session_b_matches_an_independent_fit(tmp_path, cli,
     geometry, registration = reference.full_dh(a.q, a.points_mm)
     expected = reference.rms(b.q, b.points_mm, geometry, registration)
     result = _calibrate(cli, fit, tmp_path / "dh.json", "--validate", test)
-    assert result["validation"]["rms_mm"] == pytest.approx(expected, rel=0.03)
+    assert result["validation"]["rms_mm"] == pytest.approx(expected, rel=0.01)

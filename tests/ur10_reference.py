@@ -54,18 +54,31 @@ def register(q: np.ndarray, points: np.ndarray, geometry=None) -> tuple[np.ndarr
     return fit.x, float(np.sqrt(np.mean(errors**2)))
 
 
+# Held at nominal in the full fit, each explained by another parameter (so the least squares are well posed):
+# d1 by the base height, theta1 by the base's turn about z, d3 and d4 by d2 (joints 2-4 are parallel),
+# d5, theta5 and the whole last link by the tool point (a point, not a frame, is measured).
+FIXED = {"dd": (0, 2, 3, 4, 5), "dtheta": (0, 4, 5), "da": (5,), "dalpha": (5,)}
+FREE = {name: [j for j in range(6) if j not in FIXED.get(name, ())] for name in ("da", "dd", "dalpha", "dtheta")}
+
+
 def full_dh(q: np.ndarray, points: np.ndarray) -> tuple[dict, np.ndarray]:
-    """All 24 DH errors with base and tool, least squares from the registration: (geometry errors, registration x)."""
+    """The DH errors (but FIXED) with base and tool, least squares from the registration: (geometry errors, registration x)."""
     x_reg, _ = register(q, points)
+    sizes = [len(FREE[n]) for n in FREE]
 
     def unpack(x):
-        return {"da": x[0:6], "dd": x[6:12], "dalpha": x[12:18], "dtheta": x[18:24]}, x[24:]
+        geometry, k = {}, 0
+        for name, size in zip(FREE, sizes):
+            geometry[name] = np.zeros(6)
+            geometry[name][FREE[name]] = x[k: k + size]
+            k += size
+        return geometry, x[k:]
 
     def residual(x):
         geometry, reg = unpack(x)
         return (_predict(reg, q, geometry) - points).ravel()
 
-    fit = least_squares(residual, np.concatenate([np.zeros(24), x_reg]), method="lm", xtol=1e-10, ftol=1e-10)
+    fit = least_squares(residual, np.concatenate([np.zeros(sum(sizes)), x_reg]), method="lm", xtol=1e-12, ftol=1e-12)
     return unpack(fit.x)
 
 
