@@ -186,6 +186,7 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
     rows: list[list[float]] = []
     names: list[str] | None = None
     picks: list[int] = []
+    picked: list[str] = []  # the picked columns' names
     cells: CellReader | None = None
     line = 0
     try:
@@ -196,13 +197,14 @@ def read_number_table(path: Path, what: str = "file", max_rows: int = MAX_ROWS, 
                     picks = list(range(len(names))) if select is None else list(select(names))
                     max_rows = min(max_rows, max(MAX_CELLS // len(names), 1))  # wide rows: fewer of them (bounded memory)
                     cells = CellReader(delimiter, path)
+                    picked = [names[i] for i in picks]
                     continue
                 if len(rows) >= max_rows:
                     raise InputError(
                         f"{path}: more than {max_rows} data rows; calsim reads at most {max_rows} poses from one file "
                         "so that memory and run time stay bounded"
                     )
-                rows.append(_number_row(row, names, picks, line, path, cells))
+                rows.append(_number_row(row, names, picks, picked, line, path, cells))
     except UnicodeDecodeError:
         raise InputError(_not_utf8(path)) from None
     except csv.Error as exc:
@@ -232,10 +234,11 @@ def _not_utf8(path: Path) -> str:
             "save the file as UTF-8 (a spreadsheet's 'CSV UTF-8')")
 
 
-def _number_row(row: list[str], names: list[str], picks: list[int], line: int, path: Path, cells: CellReader) -> list[float]:
+def _number_row(row: list[str], names: list[str], picks: list[int], picked: list[str], line: int, path: Path, cells: CellReader) -> list[float]:
+    """The picked cells of one data row as floats; ``picked``: their column names."""
     if len(row) != len(names):
         raise InputError(f"{path}: line {line} has {len(row)} fields, expected {len(names)}")
-    return cells.row([row[i] for i in picks], line, [names[i] for i in picks])
+    return cells.row([row[i] for i in picks], line, picked)
 
 
 def read_sidecar(path: Path, n_joints: int | None = None) -> dict:
