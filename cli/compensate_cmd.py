@@ -10,6 +10,7 @@ import numpy as np
 import typer
 
 from calsim.files import outputs
+from calsim.models.csv_numbers import shorten
 from calsim.models.dataset import read_number_table
 from calsim.files.exceptions import InputError
 from calsim.models.pose_files import POSITION_COLUMNS, pose_header
@@ -28,10 +29,10 @@ def read_targets(path: Path, n_joints: int, joint_units=None) -> tuple[np.ndarra
     if joints and len(joints) != n_joints:
         raise InputError(f"{path}: has {len(joints)} joint columns, the robot has {n_joints} joints")
     if joints and joints != expected:
-        raise InputError(f"{path}: joint columns must be {','.join(expected)}, got {','.join(joints)}")
+        raise InputError(f"{path}: joint columns must be {','.join(expected)}, got {shorten(','.join(joints), 240)}")
     has_xyz = all(c in names for c in POSITION_COLUMNS)
     if names not in (POSITION_COLUMNS + joints, joints + POSITION_COLUMNS, joints) or not names:
-        raise InputError(f"{path}: header must be x_mm,y_mm,z_mm (optionally with {','.join(expected)}) or {','.join(expected)} (a program), got {','.join(names)}")
+        raise InputError(f"{path}: header must be x_mm,y_mm,z_mm (optionally with {','.join(expected)}) or {','.join(expected)} (a program), got {shorten(','.join(names), 240)}")
     xyz = values[:, [names.index(c) for c in POSITION_COLUMNS]] if has_xyz else None
     q = values[:, [names.index(c) for c in joints]] if joints else None
     return xyz, q

@@ -169,6 +169,18 @@ def test_long_column_name_is_shortened_in_messages(tmp_path, cli):
     assert "not a number" in str(caught.value) and len(str(caught.value)) < 300
 
 
+@pytest.mark.parametrize("reader", ["poses", "targets"])
+def test_long_header_is_shortened_in_pose_and_target_file_messages(tmp_path, reader):
+    from calsim.cli.compensate_cmd import read_targets
+    from calsim.models.pose_files import read_poses
+
+    path = tmp_path / "p.csv"
+    path.write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg," + "w" * 60_000 + "\n" + "1,2,3,4,5,6,7\n")
+    with pytest.raises(InputError, match="got q1_deg") as caught:
+        read_poses(path, 6) if reader == "poses" else read_targets(path, 6)
+    assert len(str(caught.value)) < 600 and str(caught.value).endswith("...")
+
+
 def test_file_not_utf8_named_by_line_and_byte(tmp_path, robot):
     path = _slice(SESSION_B, tmp_path, 30, edit=lambda lines: lines.__setitem__(3, lines[3] + b"\xb0C"))
     with pytest.raises(InputError, match=r"cannot read line 4: byte 0xb0 is not UTF-8 text; save the file as UTF-8") as caught:
