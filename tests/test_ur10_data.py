@@ -188,8 +188,8 @@ def test_file_not_utf8_named_by_line_and_byte(tmp_path, robot):
     assert "codec" not in str(caught.value)
 
 
-def test_reading_session_a_stays_fast(robot):
-    """Session A (11,911 rows) reads at all; its speed against the plain reader is measured in docs/real-data.md, not asserted."""
+def test_session_a_reads_whole(robot):
+    """All 11,911 rows of session A (its reading speed is measured by docs/scripts/ur10_read_speed.py, not asserted)."""
     data = read_dataset(SESSION_A, robot=robot, columns=_columns())
     assert data.n == 11_911 and data.columns["joints"] == list(JOINTS)
 
