@@ -109,7 +109,7 @@ def frame_owners(problem: Problem, x: np.ndarray, columns: list[int]) -> dict[in
     """{parameter index: (what it acts as, "the base height", "the tool length", ...; "base" / "tool")} for those of ``columns``
     whose Jacobian column at x (P,) lies (FRAME_SHARE) in the base-translation or the tool-offset directions."""
     n = problem.n_poses
-    jac = problem.jacobian(x)[:, columns]  # (3N, C), mm per unit
+    jac = problem.position_jacobian(x).reshape(3 * n, -1)[:, columns]  # (3N, C), mm per unit (positions only, also for full-pose rows)
     rot = problem.frames.placement(problem.model, x)[0] if problem.frames.n_extra else np.eye(3)  # measurement <- robot base
     shift = np.tile(np.eye(3), (n, 1))  # every point alike
     found = {}
