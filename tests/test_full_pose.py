@@ -297,3 +297,18 @@ def test_stated_orientation_noise_is_per_rotation_axis_even_near_gimbal_lock():
     locked = FullPose(np.radians([[10.0, 90.0, 30.0]] * 6), "XYZ", np.full((6, 3), 0.02), np.full((6, 3), 1e-4))
     with pytest.raises(InputError, match="gimbal lock"):
         Problem.from_dataset(ROBOT, Dataset(np.degrees(q), np.zeros((6, 3)), {}, pose=locked))
+
+
+def test_frame_owners_reads_the_positions_of_full_pose_rows():
+    """The plausibility test of a large value (optim/plausibility.py) on a full-pose problem: a shift of the
+    probe along the flange z (dd6 with the tool point estimated as well) is the tool length, as on position rows."""
+    from calsim.optim.plausibility import frame_owners
+
+    rng = np.random.default_rng(5)
+    q = random_q(rng, 15)
+    data = full_pose_dataset(q, rng.normal(0, 500, (15, 3)), dh_flange(ROBOT, q), rng=rng)
+    full = Problem.from_dataset(ROBOT, data, estimate=("base",))
+    points_only = Problem.from_dataset(ROBOT, Dataset(data.q_deg, data.points_mm, {}), estimate=("base",))
+    dd6 = full.names.index("dd6")
+    x = np.zeros(full.n_params)
+    assert frame_owners(full, x, [dd6]) == frame_owners(points_only, np.zeros(points_only.n_params), [dd6]) == {dd6: ("the tool length", "tool")}
