@@ -17,7 +17,8 @@ The rules every command follows (README, "Guarantees"):
   target, and is renamed onto the target when complete. A target that did not exist is created
   with ``os.link`` (which refuses to replace a file); a target that exists and was modified after
   this command started (``begin_command``) was written by someone else meanwhile and is not
-  replaced. Both end the command with an InputError naming the file.
+  replaced. Both end the command with an InputError naming the file. A replaced target keeps
+  its permission bits (a 0600 file stays 0600).
 * While a partial file of a live process exists for a target, the target is refused
   ("being written by another calsim process"); partial files of processes that no longer run
   (kill -9) are removed when their target is next checked.
@@ -30,6 +31,7 @@ import errno
 import fcntl
 import os
 import secrets
+import stat
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -250,9 +252,13 @@ def write_files(files: dict, *, derived: bool = False, durable: bool = False) ->
             if not derived and _modified_meanwhile(target):
                 raise InputError(f"{shown} was written by another process while this command ran; it was not replaced")
             tmp = partial_path(target)
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as for any new file
+            mode = _kept_mode(target)
+            # a replaced file keeps its mode (a 0600 file stays private, from the first byte on); a new one gets the umask's
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666 if mode is None else 0o600)
             temps.append(tmp)
             with os.fdopen(fd, "wb") as fh:
+                if mode is not None:
+                    os.fchmod(fh.fileno(), mode)
                 fh.write(data)
                 if durable:
                     fh.flush()
@@ -276,6 +282,15 @@ def write_files(files: dict, *, derived: bool = False, durable: bool = False) ->
                     folder.rmdir()  # only if still empty: another writer's files stay
                 except OSError:
                     pass
+
+
+def _kept_mode(target: Path) -> int | None:
+    """The permission bits of an existing regular target (which its replacement keeps), else None."""
+    try:
+        st = os.stat(target)
+    except OSError:
+        return None
+    return stat.S_IMODE(st.st_mode) if stat.S_ISREG(st.st_mode) else None
 
 
 def _make_parents(folder: Path, created: list[Path]) -> None:

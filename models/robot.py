@@ -32,6 +32,7 @@ from calsim.files.documents import parse_toml, read_bounded_text
 from calsim.files.escapes import toml_string
 from calsim.files.exceptions import InputError
 from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
+from .robot_ranges import MAX_ANGLE_DEG, MAX_JOINTS, MAX_MASS_KG, check_reach, check_robot_ranges  # noqa: F401  (re-exported)
 from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
 
 DEFAULT_ROBOT = "kr10-paper"
@@ -42,8 +43,6 @@ _PRISMATIC_KEYS = ("a_mm", "alpha_deg", "d_mm", "theta_offset_deg", "min_mm", "m
 JOINT_TYPES = ("revolute", "prismatic")
 _TOP_KEYS = ("name", "joint", "tool", "convention", "base", "calibration")
 CONVENTIONS = ("standard", "modified")
-MAX_ANGLE_DEG = 3600.0  # ten turns: beyond this an angle is a typo
-MAX_MASS_KG = 100_000.0  # 100 t: beyond this a link mass is a typo (and overflows the compliance model)
 
 
 @dataclass(frozen=True)
@@ -264,6 +263,8 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
     rows = doc.get("joint")
     if not isinstance(rows, list) or len(rows) < 2 or not all(isinstance(r, dict) for r in rows):
         raise InputError(f"{source}: needs at least two [[joint]] tables")
+    if len(rows) > MAX_JOINTS:
+        raise InputError(f"{source}: {len(rows)} [[joint]] tables; calsim models chains of at most {MAX_JOINTS} moving joints")
     joints = tuple(_parse_joint(row, i + 1, source) for i, row in enumerate(rows))
     with_mass = [j.mass_kg is not None for j in joints]
     if any(with_mass) and not all(with_mass):
@@ -285,6 +286,7 @@ def parse_robot(text: str, source: str = "<string>") -> Robot:
         robot = robot.with_tool(tool, frame)
     except InputError as exc:
         raise InputError(f"{source}: {exc}") from None
+    check_reach(robot, source)
     if "calibration" in doc:  # a calibrated robot's extra terms (models/calibrated.py); imported here: it imports this module
         from .calibrated import parse_block
 

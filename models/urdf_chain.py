@@ -37,8 +37,10 @@ import numpy as np
 
 from calsim.files.documents import read_bounded_text
 from calsim.files.exceptions import InputError
-from .robot import Joint, Robot
+from .robot import MAX_ANGLE_DEG, MAX_JOINTS, MAX_MASS_KG, Joint, Robot, check_reach, check_robot_ranges
+from .robot_frames import MAX_LENGTH_MM
 from .transforms import placement
+from .urdf_checks import check_tree, check_urdf_path, is_above, link_names, names_list, short
 
 MM_PER_M = 1000.0
 MOVING = ("revolute", "continuous", "prismatic")
@@ -47,6 +49,7 @@ CONTINUOUS_RANGE_RAD = (-math.pi, math.pi)  # a continuous joint's sampling rang
 PARALLEL_SIN = 1e-10  # |z_{i-1} x z_i| below this: the axes are parallel (exact URDF axes are, to ~1e-16)
 MEETS_MM = 1e-9  # common-normal length below this: the axes intersect (or coincide)
 SNAP_MM = 1e-12  # lengths below this are rounding residue (and -0.0): written as 0
+MAX_ANGLE_RAD = math.radians(MAX_ANGLE_DEG)  # a robot TOML's angle range (models/robot.py), for rpy and limits
 
 
 @dataclass(frozen=True)
@@ -107,23 +110,27 @@ def _motion(joint: UrdfJoint, q: np.ndarray) -> np.ndarray:
 # ---- reading the file ------------------------------------------------------------------------
 
 
-def _floats(text: str | None, n: int, what: str, source: str, default: tuple[float, ...]) -> np.ndarray:
+def _floats(text: str | None, n: int, what: str, source: str, default: tuple[float, ...], bound: float | None = None, unit: str = "") -> np.ndarray:
+    """(n,) the numbers of an attribute; each within +-``bound`` (in the attribute's own unit) when given."""
     if text is None:
         return np.array(default, dtype=float)
     try:
         values = [float(v) for v in text.split()]
     except ValueError:
-        raise InputError(f"{source}: {what} must be {n} numbers, got {text!r}") from None
+        raise InputError(f"{source}: {what} must be {n} numbers, got {short(text)!r}") from None
     if len(values) != n or not all(math.isfinite(v) for v in values):
-        raise InputError(f"{source}: {what} must be {n} finite numbers, got {text!r}")
+        raise InputError(f"{source}: {what} must be {n} finite numbers, got {short(text)!r}")
+    if bound is not None and any(abs(v) > bound for v in values):
+        raise InputError(f"{source}: {what} {short(text)!r} is beyond {bound:g} {unit}, more than a robot file may hold (models/robot.py)")
     return np.array(values)
+
 
 
 def _origin(element, what: str, source: str) -> np.ndarray:
     """(4, 4) of an element's <origin xyz rpy> (absent: the identity), translation in mm."""
     origin = element.find("origin")
-    xyz = _floats(None if origin is None else origin.get("xyz"), 3, f"{what} origin xyz", source, (0.0, 0.0, 0.0))
-    rpy = _floats(None if origin is None else origin.get("rpy"), 3, f"{what} origin rpy", source, (0.0, 0.0, 0.0))
+    xyz = _floats(None if origin is None else origin.get("xyz"), 3, f"{what} origin xyz", source, (0.0, 0.0, 0.0), MAX_LENGTH_MM / MM_PER_M, "m")
+    rpy = _floats(None if origin is None else origin.get("rpy"), 3, f"{what} origin rpy", source, (0.0, 0.0, 0.0), MAX_ANGLE_RAD, "rad")
     return placement(np.concatenate([xyz * MM_PER_M, rpy]))
 
 
@@ -148,8 +155,9 @@ def _read_joint(element, source: str) -> UrdfJoint:
         else:
             limit = element.find("limit")
             scale = MM_PER_M if kind == "prismatic" else 1.0
-            lower = _floats(None if limit is None else limit.get("lower"), 1, f"{where} limit lower", source, (0.0,))[0] * scale
-            upper = _floats(None if limit is None else limit.get("upper"), 1, f"{where} limit upper", source, (0.0,))[0] * scale
+            bound, unit = (MAX_LENGTH_MM / MM_PER_M, "m") if kind == "prismatic" else (MAX_ANGLE_RAD, "rad")
+            lower = _floats(None if limit is None else limit.get("lower"), 1, f"{where} limit lower", source, (0.0,), bound, unit)[0] * scale
+            upper = _floats(None if limit is None else limit.get("upper"), 1, f"{where} limit upper", source, (0.0,), bound, unit)[0] * scale
     return UrdfJoint(name, kind, parent.get("link"), child.get("link"), _origin(element, where, source), axis, float(lower), float(upper), element.find("mimic") is not None)
 
 
@@ -158,53 +166,54 @@ def _read_inertial(link, source: str) -> tuple[float, np.ndarray] | None:
     if inertial is None:
         return None
     mass = inertial.find("mass")
-    value = _floats(None if mass is None else mass.get("value"), 1, f"link {link.get('name')!r} mass", source, (0.0,))[0]
+    value = _floats(None if mass is None else mass.get("value"), 1, f"link {link.get('name')!r} mass", source, (0.0,), MAX_MASS_KG, "kg")[0]
     if value < 0:
         raise InputError(f"{source}: link {link.get('name')!r} has a negative mass")
     return float(value), _origin(inertial, f"link {link.get('name')!r} inertial", source)[:3, 3]
 
 
-def _names(names, limit: int = 12) -> str:
-    names = list(names)
-    return ", ".join(names[:limit]) + (f", ... ({len(names)} in all)" if len(names) > limit else "")
-
-
 def read_chain(path: str | Path, tip_link: str | None, base_link: str | None = None) -> Chain:
     """The chain from ``base_link`` (default the root) to ``tip_link`` of the URDF file at ``path``."""
     source = str(path)
+    check_urdf_path(path)
     text = read_bounded_text(path, "URDF file")  # size-checked before reading (files/limits.py)
     try:
         root = ET.fromstring(text)
     except (ET.ParseError, RecursionError) as exc:
         raise InputError(f"{source}: not a URDF file (XML: {exc})") from None
     if root.tag != "robot":
-        raise InputError(f"{source}: not a URDF file (the root element is <{root.tag}>, not <robot>)")
-    links = {link.get("name"): link for link in root.findall("link")}
+        raise InputError(f"{source}: not a URDF file (the root element is <{short(root.tag, 40)}>, not <robot>)")
+    links = link_names(root, source)
     joints = [_read_joint(j, source) for j in root.findall("joint")]
-    by_child: dict[str, UrdfJoint] = {}
-    for joint in joints:
-        if joint.child in by_child:
-            raise InputError(f"{source}: link {joint.child!r} is the child of two joints ({by_child[joint.child].name}, {joint.name})")
-        by_child[joint.child] = joint
+    by_child = check_tree(links, joints, source)
     roots = [name for name in links if name not in by_child]
     if not tip_link:
         leaves = [name for name in links if name not in {j.parent for j in joints}]
-        raise InputError(f"{source}: a URDF robot needs --tip-link NAME, the measured link (leaf links: {_names(leaves)})")
+        raise InputError(f"{source}: a URDF robot needs --tip-link NAME, the measured link (leaf links: {names_list(leaves)})")
     for name, what in ((tip_link, "tip"), (base_link, "base")):
         if name is not None and name not in links:
-            raise InputError(f"{source}: no link named {name!r} (--{what}-link); links: {_names(links)}")
+            raise InputError(f"{source}: no link named {short(name, 80)!r} (--{what}-link); links: {names_list(links)}")
+    if tip_link == base_link:
+        raise InputError(f"{source}: --tip-link and --base-link are both {short(tip_link, 80)!r}; the tip must lie below the base")
     if base_link is None:
         if len(roots) != 1:
-            raise InputError(f"{source}: the URDF has {len(roots)} root links ({_names(roots)}); choose one with --base-link")
+            raise InputError(f"{source}: the URDF has {len(roots)} root links ({names_list(roots)}); choose one with --base-link")
         base_link = roots[0]
     path_joints: list[UrdfJoint] = []
     link = tip_link
-    while link != base_link:
+    while link != base_link:  # ends: the joints form a tree (check_tree)
         if link not in by_child:
-            raise InputError(f"{source}: tip link {tip_link!r} is not below base link {base_link!r}")
+            above = is_above(by_child, tip_link, base_link)
+            raise InputError(
+                f"{source}: tip link {short(tip_link, 80)!r} is not below base link {short(base_link, 80)!r}"
+                + ("; it is above it: swap --tip-link and --base-link" if above else "")
+            )
         path_joints.append(by_child[link])
         link = by_child[link].parent
     path_joints.reverse()
+    count = sum(j.kind in MOVING for j in path_joints)
+    if count > MAX_JOINTS:
+        raise InputError(f"{source}: the chain {short(base_link, 40)} -> {short(tip_link, 40)} has {count} moving joints; calsim models at most {MAX_JOINTS}")
     moving, placements, pending = [], [], np.eye(4)
     for joint in path_joints:
         if joint.kind in REFUSED:
@@ -351,15 +360,18 @@ def chain_robot(chain: Chain, source: str = "") -> Robot:
         flange_translation_mm=tuple(float(v) for v in flange[:3, 3]),
         links=(chain.base_link, chain.tip_link),
     )
-    return robot.with_tool((0.0, 0.0, 0.0), frame="flange")  # default target: the tip link's origin
+    robot = robot.with_tool((0.0, 0.0, 0.0), frame="flange")  # default target: the tip link's origin
+    shown = source or chain.robot_name
+    check_robot_ranges(robot, shown)  # each origin is in range; their sum along the chain must be too
+    check_reach(robot, shown)
+    return robot
 
 
 def load_urdf_robot(path: str | Path, *, tip_link: str | None, base_link: str | None = None) -> Robot:
     """``--robot FILE.urdf --tip-link NAME [--base-link NAME]`` as a Robot (InputError on bad input)."""
     from .robot import robot_ref
 
-    if not Path(path).is_file():
-        raise InputError(f"no such URDF file {str(path)!r}")
+    check_urdf_path(path)
     return chain_robot(read_chain(path, tip_link, base_link), source=robot_ref(str(path), tip_link, base_link))
 
 
