@@ -22,6 +22,7 @@ and documents it, ``Robot.calibration`` keeps it. Unknown keys anywhere are an e
 from __future__ import annotations
 
 import math
+import os
 from functools import cached_property
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -33,6 +34,7 @@ from calsim.files.escapes import toml_string
 from calsim.files.exceptions import InputError
 from .robot_frames import MAX_LENGTH_MM, TOOL_FRAMES, _is_number, _parse_base, _parse_flange_rotation, _parse_flange_translation, _tool_frame
 from .robot_ranges import MAX_ANGLE_DEG, MAX_JOINTS, MAX_MASS_KG, check_reach, check_robot_ranges  # noqa: F401  (re-exported)
+from .urdf_checks import check_urdf_path
 from .robot_refs import URDF_SUFFIX, robot_file, robot_ref, split_robot_ref  # noqa: F401  (re-exported)
 
 DEFAULT_ROBOT = "kr10-paper"
@@ -242,6 +244,8 @@ def load_robot(name_or_path: str | Path = DEFAULT_ROBOT, *, tip_link: str | None
         text = (PRESET_DIR / f"{text_name}.toml").read_text()
         return parse_robot(text, source=text_name)
     path = Path(text_name)
+    if os.path.lexists(path):  # a folder, device or FIFO is named as such, never opened (models/urdf_checks.py)
+        check_urdf_path(path, "robot file")
     if not path.is_file():
         raise InputError(
             f"unknown robot {text_name!r}: not a preset ({', '.join(preset_names())}) and no such file"

@@ -32,25 +32,25 @@ def names_list(names, limit: int = 12) -> str:
     return ", ".join(names[:limit]) + (f", ... ({len(names)} in all)" if len(names) > limit else "")
 
 
-def check_urdf_path(path: str | Path) -> None:
+def check_urdf_path(path: str | Path, what: str = "URDF file") -> None:
     """InputError unless ``path`` is a regular file (after symlinks), saying what it is instead.
 
     ``os.stat`` only: nothing is opened, so a FIFO never blocks and a device is never read."""
-    shown = str(path)
+    shown = short(str(path))
     try:
         st = os.stat(path)
     except FileNotFoundError:
         dangling = os.path.islink(path)
-        raise InputError(f"no such URDF file {shown!r}" + (" (a symbolic link to nothing)" if dangling else "")) from None
+        raise InputError(f"no such {what} {shown!r}" + (" (a symbolic link to nothing)" if dangling else "")) from None
     except OSError as exc:
-        raise InputError(f"cannot read the URDF file {shown!r}: {exc.strerror or exc}") from None
+        raise InputError(f"cannot read the {what} {shown!r}: {exc.strerror or exc}") from None
     if stat.S_ISREG(st.st_mode):
         return
     kinds = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a named pipe (FIFO)"), (stat.S_ISCHR, "a character device"),
              (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
-    kind = next((what for test, what in kinds if test(st.st_mode)), "not a regular file")
-    via = f" (a symbolic link to {os.path.realpath(path)})" if os.path.islink(path) else ""
-    raise InputError(f"the URDF file {shown!r}{via} is {kind}, not a file")
+    kind = next((name for test, name in kinds if test(st.st_mode)), "not a regular file")
+    via = f" (a symbolic link to {short(os.path.realpath(path))})" if os.path.islink(path) else ""
+    raise InputError(f"the {what} {shown!r}{via} is {kind}, not a file")
 
 
 def link_names(root, source: str) -> dict:

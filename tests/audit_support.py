@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import stat
 import subprocess
 import sys
 from contextlib import contextmanager
@@ -83,6 +84,8 @@ def snapshot(folder: Path) -> dict:
                 out[rel] = ("link", os.readlink(path))
             elif path.is_dir():
                 out[rel] = ("dir",)
+            elif not path.is_file():  # a FIFO or socket: reading it would block
+                out[rel] = ("special", stat.S_IFMT(path.lstat().st_mode))
             else:
                 out[rel] = ("file", hashlib.sha256(path.read_bytes()).hexdigest())
     return out
