@@ -9,7 +9,6 @@ peak memory is read back, so a regression shows as a failed bound, not a hung su
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 
@@ -134,7 +133,7 @@ def urdfs(work):
     head, _, rows = toml.partition("[[joint]]")
     row = "[[joint]]" + rows.split("[[joint]]")[0]
     (work / "many.toml").write_text(head + row * 65)
-    zero = "".join(f"[[joint]]\na_mm = 0.0\nalpha_deg = 90.0\nd_mm = 0.0\ntheta_offset_deg = 0.0\nmin_deg = -90.0\nmax_deg = 90.0\n\n" for _ in range(6))
+    zero = "".join("[[joint]]\na_mm = 0.0\nalpha_deg = 90.0\nd_mm = 0.0\ntheta_offset_deg = 0.0\nmin_deg = -90.0\nmax_deg = 90.0\n\n" for _ in range(6))
     (work / "zero.toml").write_text('name = "zero"\n\n' + zero)
     (work / "dir.urdf").mkdir()
     (work / "dir.toml").mkdir()
@@ -167,7 +166,6 @@ def test_a_loop_or_a_huge_chain_is_refused_in_bounded_memory(urdfs, name, tip):
                           capture_output=True, text=True, timeout=CHILD_TIMEOUT_S, cwd=urdfs)
     assert done.returncode == 2, done.stderr
     assert int(done.stdout.split()[-1]) < 600_000  # kB: the interpreter with numpy and the parsed file
-    assert resource  # the parent's own module is imported for the same constant names
 
 
 def test_a_comma_and_a_hash_in_names_round_trip_through_the_sidecar(cli, work):
