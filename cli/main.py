@@ -12,6 +12,7 @@ from typer._click.exceptions import NoArgsIsHelpError
 
 from calsim.files import outputs
 from calsim.files.exceptions import InputError
+from calsim.models import threads
 
 from .app import EXIT_INPUT, EXIT_NO_COMMAND, app
 
@@ -52,6 +53,10 @@ def main(argv: list[str] | None = None) -> None:
         os.getcwd()
     except OSError as exc:  # every relative path would fail later, deep in some library
         fail(f"the current folder cannot be used ({exc.strerror}; was it deleted?); cd into an existing folder")
+    try:
+        threads.check_thread_environment()  # before any command imports numba (models/threads.py)
+    except InputError as exc:
+        fail(str(exc))
     _register_commands(sys.argv[1:] if argv is None else argv)
     outputs.begin_command()  # files modified after this belong to other writers (files/outputs.py)
     try:

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
     from .world import World
 
 MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounded (files/limits.py)
+MAX_SIGMA_MM = 1000.0  # a sigma above 1 m describes no measurement: --noise-mm's bound (optim/misfit.py MAX_STATED_MM)
 
 
 @dataclass(frozen=True, eq=False)
@@ -266,8 +267,8 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     joints = len(mapping.joints)
     targets = len(mapping.points)
     q, points, sigma = convert(values, mapping)
-    if sigma is not None and not np.all(sigma > 0):
-        raise InputError(f"{path}: column {mapping.sigma} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
+    if sigma is not None:
+        check_sigmas(sigma, path, mapping.sigma)
     meta = read_sidecar(path)
     if meta:
         check_sidecar(meta, joints, sidecar_path(path))
@@ -297,6 +298,18 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
         np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta,
         sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
     )
+
+
+def check_sigmas(sigma: np.ndarray, path, column: str) -> None:
+    """A --sigma-column's values (N,) mm: positive, and at most MAX_SIGMA_MM like a stated --noise-mm."""
+    if not np.all(sigma > 0):
+        raise InputError(f"{path}: column {column} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
+    if np.max(sigma) > MAX_SIGMA_MM:
+        row = int(np.argmax(sigma)) + 1
+        raise InputError(
+            f"{path}: column {column} (--sigma-column) holds a sigma of {float(np.max(sigma)):g} mm (data row {row}); "
+            f"at most {MAX_SIGMA_MM:g} mm (a noise sigma above 1 m describes no measurement)"
+        )
 
 
 def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:
@@ -330,9 +343,8 @@ def check_sidecar(meta, n_joints: int, where) -> None:
         and _numbers(world.get("placements"), (n_joints, 6))
     ):
         raise InputError(f"{where}: true_world must hold dh_errors ({n_joints} x 4), base (6) and placements ({n_joints} x 6)")
-    tracker = meta.get("tracker")
-    if tracker is not None and not (isinstance(tracker, dict) and _numbers(tracker.get("position_mm"), (3,))):
-        raise InputError(f"{where}: tracker must hold position_mm = three numbers")
+    _check_noise(meta.get("noise"), where)
+    _check_tracker(meta.get("tracker"), where)
     if "robot" in meta and not isinstance(meta["robot"], str):
         raise InputError(f"{where}: robot must be a preset name or a path")
     effects = meta.get("joint_effects")
@@ -343,3 +355,37 @@ def check_sidecar(meta, n_joints: int, where) -> None:
         raise InputError(f"{where}: joint_effects.compliance.payload_kg must be a number from 0 to {MAX_FILE_NUMBER:g} kg")
     if compliance.get("payload_com_mm") is not None and not _numbers(compliance["payload_com_mm"], (3,)):
         raise InputError(f"{where}: joint_effects.compliance.payload_com_mm must be three numbers (mm)")
+
+
+NOISE_FIELDS = {  # sidecar "noise": the model's name -> its numeric fields and their upper bounds (sim/noise.py describe())
+    "isotropic": {"sigma_mm": MAX_SIGMA_MM},
+    "tracker": dict.fromkeys(("transverse_a_um", "transverse_b_um_per_m", "radial_a_um", "radial_b_um_per_m"), 1000.0 * MAX_SIGMA_MM),
+}
+MAX_TRACKER_MM = 100_000.0  # the tracker stands within 100 m of the robot (cli/options.py --tracker-pos)
+
+
+def _check_noise(noise, where) -> None:
+    """The sidecar's ``noise``: absent/null, or an object naming a known model with non-negative numbers in range."""
+    if noise is None:
+        return
+    model = noise.get("model") if isinstance(noise, dict) else None
+    if model not in NOISE_FIELDS:
+        shown = repr(noise)[:80]
+        raise InputError(f"{where}: noise must be an object with model = {' or '.join(map(repr, NOISE_FIELDS))}, got {shown}")
+    for key, bound in NOISE_FIELDS[model].items():
+        value = noise.get(key)
+        if key in noise and not (_numbers(value, ()) and 0 <= float(value) <= bound):
+            raise InputError(f"{where}: noise {key} must be a number from 0 to {bound:g}, got {repr(value)[:40]}")
+    if model == "isotropic" and "sigma_mm" not in noise:
+        raise InputError(f"{where}: an isotropic noise needs sigma_mm")
+
+
+def _check_tracker(tracker, where) -> None:
+    """The sidecar's ``tracker``: absent/null, or position_mm (3) within 100 m and an optional rpy_deg (3)."""
+    if tracker is None:
+        return
+    if not (isinstance(tracker, dict) and _numbers(tracker.get("position_mm"), (3,), MAX_TRACKER_MM)):
+        raise InputError(f"{where}: tracker must hold position_mm = three numbers within {MAX_TRACKER_MM:g} mm")
+    if "rpy_deg" in tracker and not _numbers(tracker["rpy_deg"], (3,), 3600.0):
+        raise InputError(f"{where}: tracker rpy_deg must be three angles within 3600 deg")
+

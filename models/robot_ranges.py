@@ -24,14 +24,21 @@ MAX_JOINTS = 64  # moving joints in one chain: arms have 6-8, humanoid chains un
 MIN_REACH_MM = 1.0  # links, slides and tool offset adding up to less than this: the target never leaves one point
 
 
+def reach_bound_mm(robot: Robot) -> float:
+    """An upper bound on the target's distance from DH frame 0's origin, mm: every a, d, slide travel
+    and the tool offset laid end to end (the arm reaches no farther, whatever its joint values)."""
+    travel = sum(abs(j.a_mm) + abs(j.d_mm) + (max(abs(j.min_rad), abs(j.max_rad)) if j.kind == "prismatic" else 0.0) for j in robot.joints)
+    return float(travel + np.linalg.norm(robot.tool))
+
+
 def check_reach(robot: Robot, source: str) -> None:
     """InputError for a robot whose target cannot move: its a, d, slide travel and tool offset add up
     to under MIN_REACH_MM, so every axis passes through one point (data would later look like a unit slip)."""
-    travel = sum(abs(j.a_mm) + abs(j.d_mm) + (max(abs(j.min_rad), abs(j.max_rad)) if j.kind == "prismatic" else 0.0) for j in robot.joints)
-    if travel + float(np.linalg.norm(robot.tool)) < MIN_REACH_MM:
+    reach = reach_bound_mm(robot)
+    if reach < MIN_REACH_MM:
         raise InputError(
             f"{source}: robot {robot.name!r} has no length: its a_mm, d_mm, slide ranges and tool offset add up to "
-            f"{travel + float(np.linalg.norm(robot.tool)):.3g} mm, so its target never leaves one point; check the robot's lengths"
+            f"{reach:.3g} mm, so its target never leaves one point; check the robot's lengths"
         )
 
 

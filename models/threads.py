@@ -28,7 +28,28 @@ import os
 import sys
 from functools import lru_cache
 
+from calsim.files.exceptions import InputError
+
 THREADS_ENV = "CALSIM_THREADS"
+NUMBA_ENV = "NUMBA_NUM_THREADS"  # numba reads it when first imported, and refuses 0 or less with a traceback
+MAX_THREADS = 1024  # the --workers cap (cli/options.py): more threads than that only wait for cores
+
+
+def check_thread_environment(environ=None) -> None:
+    """InputError unless CALSIM_THREADS and NUMBA_NUM_THREADS, where set, are whole numbers from 1 to
+    MAX_THREADS. Run before numba is imported (the command line does, cli/main.py): numba fails on
+    import for 0 and takes an unparsable value with a warning on stderr."""
+    environ = os.environ if environ is None else environ
+    for name in (THREADS_ENV, NUMBA_ENV):
+        text = environ.get(name)
+        if text is None or text.strip() == "":
+            continue
+        value = text.strip()
+        if not (value.isascii() and value.isdigit() and 1 <= int(value) <= MAX_THREADS):
+            raise InputError(
+                f"{name}={text[:40]!r} in the environment: it must be a whole number of threads from 1 to {MAX_THREADS}; "
+                "unset it to use every core"
+            )
 _kernel_threads: list[int | None] = [None]  # None: not set, read the environment / numba on first use
 
 

@@ -8,7 +8,8 @@ Durability rules. A row is one physical line ending in a newline, written with o
 call, then flushed and fsync'd before the next run is counted as done. Its last column is a
 CRC-32 of the rest of the line. On resume every line is checked: a last line without its newline
 (the process died mid-write), a line whose checksum or field count is wrong (a torn or
-zero-filled block after a crash) or a second copy of a run is dropped, the file is rewritten
+zero-filled block after a crash), a row holding values no run can have (``plausible``: a negative
+count, say, behind a valid checksum) or a second copy of a run is dropped, the file is rewritten
 atomically without it, and those runs are simply run again. Floats are written with ``repr``
 so that reading a row back gives exactly the numbers that were written.
 
@@ -20,13 +21,14 @@ from __future__ import annotations
 import csv
 import fcntl
 import io
+import math
 import os
 import zlib
 from pathlib import Path
 
 from calsim.files import documents, outputs
 from calsim.files.exceptions import InputError
-from calsim.files.limits import MAX_LINE_CHARS, MAX_RESULTS_BYTES, check_file_size
+from calsim.files.limits import MAX_FILE_NUMBER, MAX_LINE_CHARS, MAX_POSES, MAX_RESULTS_BYTES, MAX_SEED, check_file_size
 
 from calsim.optim.studies.records import FIELDS, RunRow, cell, from_cells
 from calsim.optim.studies.definition import Study
@@ -83,7 +85,34 @@ def decode_line(line: str, columns: tuple[str, ...] = COLUMNS_BEFORE_LATER_AXES)
     fields = next(csv.reader([body]), [])
     if len(fields) != len(columns) - 1:
         return None
-    return from_cells(dict(zip(columns[:-1], fields)))
+    row = from_cells(dict(zip(columns[:-1], fields)))
+    return row if row is not None and plausible(row) else None
+
+
+COUNTS = ("nfev", "nit", "repeat")  # integers from 0 (a run's evaluations, iterations, repeat index)
+SEEDS = ("data_seed", "method_seed")
+NON_NEGATIVE = ("fitness_mm", "rms_mm", "val_mean_mm", "val_rms_mm", "val_max_mm", "mismatch_mm", "noise_sigma_mm",
+                "param_rms_position_mm", "param_rms_length_mm", "param_rms_angle_rad", "misfit_sigma_ratio", "identify_wall_s", "wall_s")
+
+
+def plausible(row: RunRow) -> bool:
+    """Whether a decoded row holds values a run can have: counts and seeds from 0 (seeds to 2**63 - 1),
+    poses from 1 to MAX_POSES, errors, sigmas and times not negative, a p-value in [0, 1].
+
+    A row that fails is treated as a corrupt line (dropped and its run redone): its checksum may be
+    valid, but no run wrote it (a hand-edited or forged line, ``nfev = -5``)."""
+    if any(getattr(row, name) is not None and getattr(row, name) < 0 for name in COUNTS):
+        return False
+    if any(getattr(row, name) is not None and not 0 <= getattr(row, name) <= MAX_SEED for name in SEEDS):
+        return False
+    if row.poses is not None and not 1 <= row.poses <= MAX_POSES:
+        return False
+    if isinstance(row.noise, float) and not 0 <= row.noise <= MAX_FILE_NUMBER:
+        return False
+    if any(getattr(row, name) is not None and getattr(row, name) < 0 for name in NON_NEGATIVE):  # NaN compares False: kept
+        return False
+    p = row.misfit_p_value
+    return p is None or math.isnan(p) or 0.0 <= p <= 1.0
 
 
 def _read_lines(path: Path) -> list[str | None]:
