@@ -374,7 +374,8 @@ def _check_noise(noise, where) -> None:
         raise InputError(f"{where}: noise must be an object with model = {' or '.join(map(repr, NOISE_FIELDS))}, got {shown}")
     for key, bound in NOISE_FIELDS[model].items():
         value = noise.get(key)
-        if key in noise and not (_numbers(value, ()) and 0 <= float(value) <= bound):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if key in noise and not (number and 0 <= value <= bound):
             raise InputError(f"{where}: noise {key} must be a number from 0 to {bound:g}, got {repr(value)[:40]}")
     if model == "isotropic" and "sigma_mm" not in noise:
         raise InputError(f"{where}: an isotropic noise needs sigma_mm")

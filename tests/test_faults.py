@@ -619,3 +619,28 @@ def test_a_writer_that_exited_unreaped_is_dead_and_a_running_one_alive():
     finally:
         child.wait()
     assert partials._alive(os.getpid()) and not partials._zombie(os.getpid())
+
+
+# ---------------------------------------------------------------- issue 30 item 4: rows no run can have
+
+
+@pytest.mark.parametrize("change", [{"nfev": -5}, {"nit": -1}, {"poses": 0}, {"data_seed": -1}, {"val_mean_mm": -0.5}, {"misfit_p_value": 1.5}, {"wall_s": -2.0}])
+def test_a_row_with_impossible_values_and_a_valid_checksum_is_a_corrupt_line_redone(cli, finished_study, tmp_path, change):
+    from calsim.optim.studies.results import encode_row, plausible, read_results
+
+    folder = _copy_study(finished_study, tmp_path / "st")
+    path = folder / "results.csv"
+    rows = read_results(folder)
+    assert all(plausible(r) for r in rows)
+    lines = path.read_text().splitlines(keepends=True)
+    forged = dataclasses.replace(rows[0], **change)
+    lines[1] = encode_row(forged)  # a valid checksum: only the values betray it
+    path.write_text("".join(lines))
+    assert len(read_results(folder)) == len(rows) - 1
+    res = cli("study", "--summary", folder, "--quiet")
+    assert res.code == 0, res.err
+    assert f"{len(rows) - 1} of {len(rows)} runs finished" in (folder / "summary.md").read_text()
+    res = cli("study", *STUDY, "--out", folder)
+    assert res.code == 0, res.err
+    assert "dropped 1 torn or corrupt line(s)" in res.err
+    assert _rows_without_timings(folder) == _rows_without_timings(finished_study)
