@@ -145,6 +145,10 @@ def study(
     if dask is not None:
         if workers is not None and dask != "local":
             raise InputError("--workers applies to the local pool and --dask local, not to a remote cluster")
+        if dask != "local":
+            from .dask_probe import probe_scheduler
+
+            probe_scheduler(dask, dask_timeout_s)  # before distributed reads a non-scheduler's bytes as frame lengths
         executor = DaskExecutor(dask, workers=default_workers() if workers is None else workers, timeout_s=dask_timeout_s)
     else:
         executor = PoolExecutor(default_workers() if workers is None else workers)

@@ -8,6 +8,7 @@ is impossible they fail and say so rather than skip.
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 import json
 import os
 import signal
@@ -644,3 +645,76 @@ def test_a_row_with_impossible_values_and_a_valid_checksum_is_a_corrupt_line_red
     assert res.code == 0, res.err
     assert "dropped 1 torn or corrupt line(s)" in res.err
     assert _rows_without_timings(folder) == _rows_without_timings(finished_study)
+
+
+# ---------------------------------------------------------------- issue 30 item 6: an address that is no Dask scheduler
+
+
+@contextmanager
+def _fake_server(reply: bytes | None):
+    """A TCP server on 127.0.0.1 that writes ``reply`` to each connection (None: says nothing) and keeps it open."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held, stop = [], threading.Event()
+
+    def serve():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                continue
+            held.append(conn)
+            if reply:
+                conn.sendall(reply)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    finally:
+        stop.set()
+        thread.join()
+        for conn in held:
+            conn.close()
+        server.close()
+
+
+REMOTE = STUDY[: STUDY.index("--workers")]  # --workers is for local pools only
+
+
+@pytest.mark.parametrize("reply, expected", [
+    (b"SSH-2.0-OpenSSH_9.6\r\n", "is not a Dask scheduler: its first bytes are no Dask handshake"),
+    (b"\xff" * 64, "its first bytes are no Dask handshake"),  # the exabyte frame length
+    (b"\x10\x00\x00\x00\x00\x00\x00\x00" + b"\x00" * 16, "its first bytes are no Dask handshake"),  # a plausible length, no handshake
+    (None, "no Dask handshake within 1 s (--dask-timeout-s)"),  # a server that waits for a request (HTTP)
+], ids=["ssh", "huge-length", "no-handshake", "silent"])
+def test_an_address_that_is_no_dask_scheduler_is_one_line(cli, tmp_path, reply, expected):
+    with _fake_server(reply) as address:
+        res = cli("study", *REMOTE, "--dask", address, "--dask-timeout-s", "1", "--out", tmp_path / "st")
+    assert_clean_refusal(res, expected)
+    assert not (tmp_path / "st").exists()
+
+
+def test_a_closed_port_is_no_scheduler(cli, tmp_path):
+    port = _free_port()
+    assert_clean_refusal(cli("study", *REMOTE, "--dask", f"tcp://127.0.0.1:{port}", "--dask-timeout-s", "1", "--out", tmp_path / "st"), "no Dask scheduler answers at")
+
+
+@pytest.mark.slow
+def test_a_real_scheduler_passes_the_handshake_probe():
+    import logging
+
+    distributed = pytest.importorskip("distributed")
+    from calsim.cli.dask_probe import probe_scheduler
+
+    cluster = distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None,
+                                       silence_logs=logging.ERROR, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    try:
+        probe_scheduler(cluster.scheduler_address, 10.0)  # no InputError
+    finally:
+        cluster.close()
