@@ -55,7 +55,7 @@ def poses(
     options.check_ranges(locals())
     robot = options.robot_choice(robot, tip_link, base_link)
     from calsim.optim.frames import parse_estimate  # numba, scipy, MuJoCo: imported when the command runs
-    from calsim.optim.pose_selection import choose
+    from calsim.optim.pose_selection import check_work, choose
     from calsim.sim.campaign import candidate_pool, simulate
 
     if criterion not in CRITERIA:
@@ -71,6 +71,9 @@ def poses(
     if measure is not None:  # reject bad measurement options before any work
         table = options.error_table(errors, arm, error_seed, None, None)
         noise = options.noise_model(noise_model, noise_mm)
+    size = DEFAULT_POOL if pool_size is None else pool_size
+    if pool is None and select <= size:  # the random pool's size is known: refuse an over-large selection before sampling it
+        check_work(select, size, "candidate")
     if pool is not None:
         pool_deg, source = read_poses(pool, arm.n_joints, arm.joint_units), {"file": str(pool)}
     else:

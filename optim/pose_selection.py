@@ -53,6 +53,9 @@ from .frames import FrameModel
 
 from .identifiability import identifiable_quantities
 
+MAX_PAIRS = 5_000_000  # selected x candidate poses: the greedy start and each exchange pass cost one step per pair
+PAIRS_WHY = ("the greedy start and every exchange pass weigh each selected pose against every candidate, about 10 s "
+             "of one core per million pairs, so larger requests would run for many minutes")
 RIDGE = 1e-6  # per-pose information of a scaled column averages 1, so this is negligible once regular
 MAX_PASSES = 20
 REL_TOL = 1e-9  # a swap must improve the criterion by this fraction
@@ -153,6 +156,7 @@ def select_poses(
     m = jac.shape[0]
     if not 1 <= k <= m:
         raise InputError(f"cannot select {k} poses from a pool of {m}")
+    check_work(k, m)
     g, basis = scaled_blocks(jac, names, length_mask)
     size = g.shape[2]
     basis_names = tuple(names[b] for b in basis)
@@ -186,6 +190,15 @@ def select_poses(
         not_identifiable=others,
         indices_all=final,
     )
+
+
+def check_work(k: int, m: int, what: str = "pool") -> None:
+    """InputError when choosing ``k`` of ``m`` poses exceeds MAX_PAIRS (refused before any Jacobian is built)."""
+    if k * m > MAX_PAIRS:
+        raise InputError(
+            f"selecting {k} of {m} {what} poses is {k * m:.3g} pairs, more than {MAX_PAIRS:.0e} ({PAIRS_WHY}); "
+            f"choose from at most {max(MAX_PAIRS // k, 1)} candidates, or select fewer poses"
+        )
 
 
 def _greedy(g: np.ndarray, k: int) -> list[int]:

@@ -37,6 +37,11 @@ CASES = [
     ([*ACC, "--targets", "far.csv"], "point 2 (10000, 0, 0) mm lies 10000 mm from the arm's base (DH frame 0); kr10-paper reaches at most"),
     ([*ACC, "--targets", "deep.csv"], "unreachable (2 such points)"),
     ([*ACC, "--targets", "many.csv", "--cycles", "1000"], "1000 points x 1000 cycles is more than 200000"),
+    # 6. a pose selection that would run for many minutes: a stated cap, before the pool is sampled
+    (["poses", "--select", "2000", "--from", "100000", "--out", "q.csv"], "selecting 2000 of 100000 candidate poses is 2e+08 pairs, more than 5e+06"),
+    (["poses", "--select", "101", "--from", "50000", "--out", "q.csv"], "choose from at most 49504 candidates"),
+    (["poses", "--select", "2001", "--out", "q.csv"], "cannot select 2001 poses from a pool of 2000"),
+    (["poses", "--select", "100", "--pool", "big-pool.csv", "--out", "q.csv"], "selecting 100 of 50001 pool poses"),
     # 4. silent acceptances
     (["calibrate", "sig.csv", "--sigma-column", "s_mm", "--out", "r.json", *LM], "holds a sigma of 1e+09 mm (data row 20); at most 1000 mm"),
     (["calibrate", "sig-m.csv", "--sigma-column", "s", "--units", "m", "--point-columns", "x,y,z", "--out", "r.json", *LM], "holds a sigma of 2000 mm"),
@@ -83,6 +88,7 @@ def files(work):
     for stem, change in edits.items():
         (work / f"{stem}.csv").write_bytes((work / "m.csv").read_bytes())
         (work / f"{stem}.json").write_text(json.dumps({**side, **change}))
+    (work / "big-pool.csv").write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg\n" + "0,-90,90,0,10,0\n" * 50001)
     (work / "far.csv").write_text("x_mm,y_mm,z_mm\n1000,0,800\n10000,0,0\n")
     (work / "deep.csv").write_text("x_mm,y_mm,z_mm\n0,0,1e5\n0,-1e5,0\n")
     (work / "many.csv").write_text("x_mm,y_mm,z_mm\n" + "1000,0,800\n" * 1000)

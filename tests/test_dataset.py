@@ -8,7 +8,7 @@ from calsim.files.exceptions import InputError
 
 
 def test_csv_and_sidecar_round_trip_exactly(tmp_path, rng):
-    ds = Dataset(rng.uniform(-180, 180, (30, 6)), rng.normal(size=(30, 3)) * 1000 / 3, {"seed": 4, "noise": {"sigma_mm": 0.01}})
+    ds = Dataset(rng.uniform(-180, 180, (30, 6)), rng.normal(size=(30, 3)) * 1000 / 3, {"seed": 4, "noise": {"model": "isotropic", "sigma_mm": 0.01}})
     write_dataset(tmp_path / "m.csv", ds)
     back = read_dataset(tmp_path / "m.csv")
     assert np.array_equal(back.q_deg, ds.q_deg) and np.array_equal(back.points_mm, ds.points_mm)
