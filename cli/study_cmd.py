@@ -12,6 +12,8 @@ DIR/results.csv) are skipped, a torn last row is redone.
 from __future__ import annotations
 
 import sys
+import threading
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Optional
 
@@ -155,10 +157,12 @@ def study(
     say = (lambda text: None) if quiet else (lambda text: console.print(f"calsim study: {text}", soft_wrap=True))
     if executor.warning:
         console.print(f"[yellow]calsim: warning: {executor.warning}[/yellow]", soft_wrap=True)
+    stopped: list[int] = []
     try:
-        outcome = execute_study(definition, out, executor, show_progress=not quiet and sys.stderr.isatty(), say=say)
+        with _signals_as_interrupt(stopped):
+            outcome = execute_study(definition, out, executor, show_progress=not quiet and sys.stderr.isatty(), say=say)
     except KeyboardInterrupt:
-        raise SystemExit(130) from None  # typer would turn it into a return value main() drops
+        raise SystemExit(128 + stopped[0] if stopped else 130) from None  # typer would turn it into a return value main() drops
     except StudyError as exc:
         console.print(f"calsim: {exc}; finished runs are kept in {out / 'results.csv'}: re-run the same command to finish", soft_wrap=True)
         raise SystemExit(1) from None  # not typer.Exit: main() runs typer with standalone_mode=False
@@ -167,6 +171,36 @@ def study(
     if outcome.failed:
         console.print(f"[yellow]calsim: warning: {outcome.failed} run(s) failed; see the error column of {out / 'results.csv'}[/yellow]", soft_wrap=True)
     _summarise(out, definition, quiet, ran=True)
+
+
+STOP_SIGNALS = ("SIGTERM", "SIGHUP")  # ended like Ctrl-C: the pool shut down, its semaphores released, the rows kept
+
+
+@contextmanager
+def _signals_as_interrupt(stopped: list[int]):
+    """Inside the block SIGTERM and SIGHUP raise KeyboardInterrupt (their numbers go to ``stopped``), so a
+    terminated study ends as an interrupted one does instead of dying with its worker pool's resources
+    left to the resource tracker ("leaked semaphore objects"). The previous handlers are restored after."""
+    import signal
+
+    if threading.current_thread() is not threading.main_thread():  # signal handlers belong to the main thread
+        yield
+        return
+
+    def stop(signum, frame):
+        stopped.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {}
+    for name in STOP_SIGNALS:
+        if hasattr(signal, name):
+            number = getattr(signal, name)
+            previous[number] = signal.signal(number, stop)
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
 
 
 def execute_study(study, folder: Path, executor, *, show_progress: bool = False, say=None):

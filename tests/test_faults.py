@@ -718,3 +718,32 @@ def test_a_real_scheduler_passes_the_handshake_probe():
         probe_scheduler(cluster.scheduler_address, 10.0)  # no InputError
     finally:
         cluster.close()
+
+
+# ---------------------------------------------------------------- issue 30 item 5: SIGTERM to a study with workers
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_terminated_study_ends_like_an_interrupted_one(tmp_path, sig):
+    """SIGTERM / SIGHUP mid-study: the pool is shut down (no "leaked semaphore objects"), exit 128 + signal,
+    the finished rows are kept and the same command finishes the study."""
+    grid = ["study", "--noise", "0", "--poses", "10,12,14,16", "--methods", "lm,pso", "--runs", "3", "--workers", "2", "--out", "st"]
+    child = subprocess.Popen([sys.executable, "-m", "calsim.cli.main", *grid], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    results = tmp_path / "st" / "results.csv"
+    deadline = time.monotonic() + CHILD_TIMEOUT_S  # a guard against a hung child only
+    while child.poll() is None and time.monotonic() < deadline:
+        if results.exists() and len(results.read_text().splitlines()) >= 2:  # a run is done: the workers are up
+            break
+        time.sleep(0.1)
+    if child.poll() is not None:
+        pytest.fail(f"the study ended before the signal: {child.stderr.read()}")
+    child.send_signal(sig)
+    out, err = child.communicate(timeout=CHILD_TIMEOUT_S)  # EOF once every holder of stderr, the resource tracker too, is gone
+    assert child.returncode == 128 + sig, err
+    assert "leaked" not in err and "Traceback" not in err, err
+    assert "calsim: interrupted:" in err
+    done = len(results.read_text().splitlines()) - 1
+    finish = subprocess.run([sys.executable, "-m", "calsim.cli.main", *grid, "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    assert finish.returncode == 0, finish.stderr
+    assert len(results.read_text().splitlines()) - 1 == 24 and done < 24
