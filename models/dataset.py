@@ -267,11 +267,13 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     joints = len(mapping.joints)
     targets = len(mapping.points)
     q, points, sigma = convert(values, mapping)
-    if sigma is not None:
-        check_sigmas(sigma, path, mapping.sigma)
+    if sigma is not None and not np.all(sigma > 0):
+        raise InputError(f"{path}: column {mapping.sigma} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
     meta = read_sidecar(path)
     if meta:
         check_sidecar(meta, joints, sidecar_path(path))
+    if sigma is not None:
+        check_sigmas(sigma, path, mapping.sigma)
     if targets_mm is not None and targets > 1:
         if "tool_offsets_mm" in meta:
             raise InputError(f"{path}: its sidecar gives the targets' tool_offsets_mm already; drop --targets")
@@ -298,18 +300,6 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
         np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta,
         sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
     )
-
-
-def check_sigmas(sigma: np.ndarray, path, column: str) -> None:
-    """A --sigma-column's values (N,) mm: positive, and at most MAX_SIGMA_MM like a stated --noise-mm."""
-    if not np.all(sigma > 0):
-        raise InputError(f"{path}: column {column} (--sigma-column) must hold positive sigmas, got {float(np.min(sigma)):g}")
-    if np.max(sigma) > MAX_SIGMA_MM:
-        row = int(np.argmax(sigma)) + 1
-        raise InputError(
-            f"{path}: column {column} (--sigma-column) holds a sigma of {float(np.max(sigma)):g} mm (data row {row}); "
-            f"at most {MAX_SIGMA_MM:g} mm (a noise sigma above 1 m describes no measurement)"
-        )
 
 
 def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:
@@ -374,7 +364,7 @@ def _check_noise(noise, where) -> None:
         raise InputError(f"{where}: noise must be an object with model = {' or '.join(map(repr, NOISE_FIELDS))}, got {shown}")
     for key, bound in NOISE_FIELDS[model].items():
         value = noise.get(key)
-        number = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        number = isinstance(value, (int, float)) and not isinstance(value, bool) and bool(np.isfinite(value))
         if key in noise and not (number and 0 <= value <= bound):
             raise InputError(f"{where}: noise {key} must be a number from 0 to {bound:g}, got {repr(value)[:40]}")
     if model == "isotropic" and "sigma_mm" not in noise:
@@ -390,3 +380,12 @@ def _check_tracker(tracker, where) -> None:
     if "rpy_deg" in tracker and not _numbers(tracker["rpy_deg"], (3,), 3600.0):
         raise InputError(f"{where}: tracker rpy_deg must be three angles within 3600 deg")
 
+
+def check_sigmas(sigma: np.ndarray, path, column: str) -> None:
+    """A --sigma-column's values (N,) mm, positive already: at most MAX_SIGMA_MM, like a stated --noise-mm."""
+    if np.max(sigma) > MAX_SIGMA_MM:
+        row = int(np.argmax(sigma)) + 1
+        raise InputError(
+            f"{path}: column {column} (--sigma-column) holds a sigma of {float(np.max(sigma)):g} mm (data row {row}); "
+            f"at most {MAX_SIGMA_MM:g} mm (a noise sigma above 1 m describes no measurement)"
+        )
