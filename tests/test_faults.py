@@ -8,6 +8,7 @@ is impossible they fail and say so rather than skip.
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 import json
 import os
 import signal
@@ -619,3 +620,130 @@ def test_a_writer_that_exited_unreaped_is_dead_and_a_running_one_alive():
     finally:
         child.wait()
     assert partials._alive(os.getpid()) and not partials._zombie(os.getpid())
+
+
+# ---------------------------------------------------------------- issue 30 item 4: rows no run can have
+
+
+@pytest.mark.parametrize("change", [{"nfev": -5}, {"nit": -1}, {"poses": 0}, {"data_seed": -1}, {"val_mean_mm": -0.5}, {"misfit_p_value": 1.5}, {"wall_s": -2.0}])
+def test_a_row_with_impossible_values_and_a_valid_checksum_is_a_corrupt_line_redone(cli, finished_study, tmp_path, change):
+    from calsim.optim.studies.results import encode_row, plausible, read_results
+
+    folder = _copy_study(finished_study, tmp_path / "st")
+    path = folder / "results.csv"
+    rows = read_results(folder)
+    assert all(plausible(r) for r in rows)
+    lines = path.read_text().splitlines(keepends=True)
+    forged = dataclasses.replace(rows[0], **change)
+    lines[1] = encode_row(forged)  # a valid checksum: only the values betray it
+    path.write_text("".join(lines))
+    assert len(read_results(folder)) == len(rows) - 1
+    res = cli("study", "--summary", folder, "--quiet")
+    assert res.code == 0, res.err
+    assert f"{len(rows) - 1} of {len(rows)} runs finished" in (folder / "summary.md").read_text()
+    res = cli("study", *STUDY, "--out", folder)
+    assert res.code == 0, res.err
+    assert "dropped 1 torn or corrupt line(s)" in res.err
+    assert _rows_without_timings(folder) == _rows_without_timings(finished_study)
+
+
+# ---------------------------------------------------------------- issue 30 item 6: an address that is no Dask scheduler
+
+
+@contextmanager
+def _fake_server(reply: bytes | None):
+    """A TCP server on 127.0.0.1 that writes ``reply`` to each connection (None: says nothing) and keeps it open."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    held, stop = [], threading.Event()
+
+    def serve():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                continue
+            held.append(conn)
+            if reply:
+                conn.sendall(reply)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    finally:
+        stop.set()
+        thread.join()
+        for conn in held:
+            conn.close()
+        server.close()
+
+
+REMOTE = STUDY[: STUDY.index("--workers")]  # --workers is for local pools only
+
+
+@pytest.mark.parametrize("reply, expected", [
+    (b"SSH-2.0-OpenSSH_9.6\r\n", "is not a Dask scheduler: its first bytes are no Dask handshake"),
+    (b"\xff" * 64, "its first bytes are no Dask handshake"),  # the exabyte frame length
+    (b"\x10\x00\x00\x00\x00\x00\x00\x00" + b"\x00" * 16, "its first bytes are no Dask handshake"),  # a plausible length, no handshake
+    (None, "no Dask handshake within 1 s (--dask-timeout-s)"),  # a server that waits for a request (HTTP)
+], ids=["ssh", "huge-length", "no-handshake", "silent"])
+def test_an_address_that_is_no_dask_scheduler_is_one_line(cli, tmp_path, reply, expected):
+    with _fake_server(reply) as address:
+        res = cli("study", *REMOTE, "--dask", address, "--dask-timeout-s", "1", "--out", tmp_path / "st")
+    assert_clean_refusal(res, expected)
+    assert not (tmp_path / "st").exists()
+
+
+def test_a_closed_port_is_no_scheduler(cli, tmp_path):
+    port = _free_port()
+    assert_clean_refusal(cli("study", *REMOTE, "--dask", f"tcp://127.0.0.1:{port}", "--dask-timeout-s", "1", "--out", tmp_path / "st"), "no Dask scheduler answers at")
+
+
+@pytest.mark.slow
+def test_a_real_scheduler_passes_the_handshake_probe():
+    import logging
+
+    distributed = pytest.importorskip("distributed")
+    from calsim.cli.dask_probe import probe_scheduler
+
+    cluster = distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None,
+                                       silence_logs=logging.ERROR, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    try:
+        probe_scheduler(cluster.scheduler_address, 10.0)  # no InputError
+    finally:
+        cluster.close()
+
+
+# ---------------------------------------------------------------- issue 30 item 5: SIGTERM to a study with workers
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_terminated_study_ends_like_an_interrupted_one(tmp_path, sig):
+    """SIGTERM / SIGHUP mid-study: the pool is shut down (no "leaked semaphore objects"), exit 128 + signal,
+    the finished rows are kept and the same command finishes the study."""
+    grid = ["study", "--noise", "0", "--poses", "10,12,14,16", "--methods", "lm,pso", "--runs", "3", "--workers", "2", "--out", "st"]
+    child = subprocess.Popen([sys.executable, "-m", "calsim.cli.main", *grid], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    results = tmp_path / "st" / "results.csv"
+    deadline = time.monotonic() + CHILD_TIMEOUT_S  # a guard against a hung child only
+    while child.poll() is None and time.monotonic() < deadline:
+        if results.exists() and len(results.read_text().splitlines()) >= 2:  # a run is done: the workers are up
+            break
+        time.sleep(0.1)
+    if child.poll() is not None:
+        pytest.fail(f"the study ended before the signal: {child.stderr.read()}")
+    child.send_signal(sig)
+    out, err = child.communicate(timeout=CHILD_TIMEOUT_S)  # EOF once every holder of stderr, the resource tracker too, is gone
+    assert child.returncode == 128 + sig, err
+    assert "leaked" not in err and "Traceback" not in err, err
+    assert "calsim: interrupted:" in err
+    done = len(results.read_text().splitlines()) - 1
+    finish = subprocess.run([sys.executable, "-m", "calsim.cli.main", *grid, "--quiet"], cwd=tmp_path, capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    assert finish.returncode == 0, finish.stderr
+    assert len(results.read_text().splitlines()) - 1 == 24 and done < 24
