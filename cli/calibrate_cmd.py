@@ -52,6 +52,7 @@ def calibrate(
     point_columns: options.PointColumnsOpt = None,
     angle_units: options.AngleUnitsOpt = "deg",
     sigma_column: options.SigmaColumnOpt = None,
+    temperature_column: options.TemperatureColumnOpt = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
     targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
@@ -79,7 +80,7 @@ def calibrate(
     evaluations = options.budget(budget)
     named = None if auto else get_model(model)
     blocks = parse_estimate(estimate)
-    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column, temperature_column)
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:

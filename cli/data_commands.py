@@ -92,6 +92,7 @@ def simulate(
     encoder_step_deg: Annotated[float, typer.Option(help="Encoder resolution of the recorded joint angles, deg (0: exact).")] = 0.0,
     backlash_deg: Annotated[float, typer.Option(help="Dead band of every joint's transmission, deg (0: none).")] = 0.0,
     gear_error: Annotated[Optional[str], typer.Option(help=options.GEAR_HELP)] = None,
+    thermal_drift: options.ThermalDriftOpt = None,
 ) -> None:
     """Measure the perturbed arm with the virtual laser tracker and write a dataset."""
     options.check_ranges(locals())
@@ -108,6 +109,9 @@ def simulate(
     world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
     effects = _joint_effects(arm, compliance, payload_kg, encoder_step_deg, backlash_deg, gear_error)
     noise = options.noise_model(noise_model, noise_mm)
+    from calsim.sim.thermal import ThermalDrift
+
+    drift = None if thermal_drift is None else ThermalDrift.parse(thermal_drift)
     placement = TrackerPlacement()
     if tracker_pos is not None:
         placement = TrackerPlacement(options.parse_vector(tracker_pos, 3, "--tracker-pos"), placement.rpy_deg)
@@ -120,7 +124,7 @@ def simulate(
             raise InputError(f"{poses_from}: {int(outside.sum())} poses lie outside the joint limits of {arm.name} (first: row {int(np.argmax(outside)) + 1})")
     dataset = simulate_campaign(
         world, None, poses if q_deg is None else len(q_deg), noise=noise, seed=seed, placement=placement, margin_deg=margin_deg, q_deg=q_deg,
-        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets, effects=effects,
+        extra_meta={"error_set": errors}, outliers=gross, targets_mm=offsets, effects=effects, thermal=drift,
     )
     write_dataset(out, dataset)
     typer.echo(f"wrote {dataset.n_poses} poses" + (f" x {dataset.n_targets} targets" if dataset.n_targets > 1 else "") + f" to {out} (+ {out.with_suffix('.json').name})")

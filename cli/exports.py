@@ -40,12 +40,15 @@ def exportable(doc_or_model: dict | str) -> bool:
 
 
 def check_export_formats(model_name: str, urdf, mjcf=None) -> None:
-    """A sag term a format cannot express is refused before any work (one line, never dropped)."""
-    if urdf is not None and model_name.endswith("+compliance"):
-        raise InputError(f"--export-urdf: URDF cannot express the joint compliance of model {model_name!r}; use --export-mjcf (joint stiffness) or the calibrated.toml")
-    if model_name.endswith("+gravity") and (urdf is not None or mjcf is not None):
-        which = "--export-urdf" if urdf is not None else "--export-mjcf"
-        raise InputError(f"{which}: URDF and MJCF cannot express the lumped gravity sag of model {model_name!r} (no stiffness and masses behind it); it is in the calibrated.toml")
+    """A term a format cannot express is refused before any work (one line, never dropped); each
+    modifier states what it can be written as (optim/idmodels: ``ModelSpec.refusal``)."""
+    from calsim.optim.idmodels import get_model
+
+    spec = get_model(model_name)
+    for fmt, path, flag in (("urdf", urdf, "--export-urdf"), ("mjcf", mjcf, "--export-mjcf")):
+        line = spec.refusal(fmt) if path is not None else None
+        if line:
+            raise InputError(f"{flag}: {line}")
 
 
 def calibrated_arm_of(calibration):

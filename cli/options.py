@@ -32,6 +32,8 @@ JointColumnsOpt = Annotated[Optional[str], typer.Option(help="Joint columns of t
 PointColumnsOpt = Annotated[Optional[str], typer.Option(help="Point columns by name, 'x,y,z', several targets 'x1,y1,z1;x2,y2,z2;...' (default: x_mm,y_mm,z_mm, else x1_mm,y1_mm,z1_mm,...).")]
 UnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's points and prismatic joints: mm (the format's) or m (converted).")]
 AngleUnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's revolute joint columns: deg (the format's) or rad (converted).")]
+TemperatureColumnOpt = Annotated[Optional[str], typer.Option(help="A column of each row's room temperature, deg C, for the +thermal model (default: a temperature_c column, when the file has one).")]
+ThermalDriftOpt = Annotated[Optional[str], typer.Option(help="Thermal drift of the measured arm, ALPHA_PPM_PER_K:START_C:END_C (e.g. 12:20:24): every length scales with a room temperature ramp over the poses (sim/thermal.py); writes a temperature_c column.")]
 SigmaColumnOpt = Annotated[Optional[str], typer.Option(help="A column of per-row measurement sigmas to carry (mm, or --units unless its name ends in _mm / _m); not used by the fit yet.")]
 FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
 FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]
@@ -171,9 +173,10 @@ def dataset_robot(robot: str | None, dataset, source) -> str:
     return robot
 
 
-def column_spec(joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm", angle_units: str = "deg", sigma_column: str | None = None) -> Columns:
+def column_spec(joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm", angle_units: str = "deg", sigma_column: str | None = None,
+                temperature_column: str | None = None) -> Columns:
     """The column options of a command that reads measurement files (models/columns.py)."""
-    return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column)
+    return Columns.parse(joint_columns, point_columns, units, angle_units, sigma_column, temperature_column)
 
 
 def read_measurements(path: Path, robot: str | None, columns: Columns, targets: str | None = None, tool_frame: str = "dh", load=load_robot) -> Dataset:

@@ -7,6 +7,10 @@ docs/world.md):
     target(q) = B · E(b) · prod_i [ DH_i(nominal_i + ddh_i, q_link_i) · E(p_i) ] · [tool; 1]
     q_link = q - c ⊙ g(q)        (+compliance only; g from the *nominal* geometry and the assumed masses)
     q_link = q - 1e-6 Phi(q) theta   (+gravity instead: lumped terms, Phi of optim/idmodels/gravity.py; TOML only)
+    q_link += h_a sin q + h_b cos q + h_c sin 2q + h_d cos 2q   (+harmonics, per joint, rad; TOML only)
+    target(q, T) = o + (1 + alpha (T - T0)) (target(q) - o)      (+thermal, alpha 1/K; TOML only; at T0 by default)
+
+o: the point the arm expands about, the nominal base's origin placed by the registration R.
 
 B: the robot's nominal base (``Robot.base``: DH frame 0 in the robot base frame, a URDF chain's
 base link; the identity for DH files without [base]); b: the placement of DH frame 0, B · E(b) in
@@ -30,6 +34,8 @@ hold goes in an optional ``[calibration]`` table, written only when needed:
     compliance_urad_per_nm = [c_1, ..., c_J]   # 0: rigid
     link_mass_kg = [...]; link_com_mm = [[...], ...]; payload_kg = ...; payload_com_mm = [...]
     gravity_terms_urad = [...]                 # +gravity: lumped theta, q_link = q - 1e-6 Phi(q) theta (optim/idmodels/gravity.py)
+    harmonics_rad = [[a, b, c, d], ...]        # +harmonics: one row per joint (optim/idmodels/harmonics.py)
+    thermal_alpha_per_k = ...; reference_temperature_c = ...   # +thermal (optim/idmodels/thermal.py)
     not_determined = ["dd3", ...]              # directions the data did not determine (held at nominal)
 
 Numbers are ``repr`` floats, so a file reads back to the same arm to rounding (1e-12 mm).
@@ -50,6 +56,7 @@ C_UNIT = 1e-6  # rad / (N m) per compliance unit (urad per N m), as optim/idmode
 _BLOCK_KEYS = (
     "model", "dh_errors", "base_placement", "registration", "gravity", "frame_placements", "compliance_urad_per_nm",
     "link_mass_kg", "link_com_mm", "payload_kg", "payload_com_mm", "not_determined", "gravity_terms_urad",
+    "harmonics_rad", "thermal_alpha_per_k", "reference_temperature_c",
 )
 
 
@@ -69,6 +76,9 @@ class CalibratedArm:
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -1.0]))  # g direction in the measurement frame (masses.py)
     registration: np.ndarray = None  # (6,) R: the robot base frame in the measurement frame (the --estimate base block); part of ``base``
     gravity_terms_urad: np.ndarray | None = None  # (4J(J+1)/2,) a +gravity model's lumped theta (optim/idmodels/gravity.py), or None
+    harmonics_rad: np.ndarray | None = None  # (J, 4) a +harmonics model's a, b, c, d per joint, rad (optim/idmodels/harmonics.py), or None
+    thermal_alpha_per_k: float | None = None  # a +thermal model's alpha, 1/K (optim/idmodels/thermal.py), or None
+    reference_temperature_c: float | None = None  # its T0, deg C: the identification campaign's mean
 
     def __post_init__(self):
         j = self.nominal.n_joints
@@ -79,6 +89,13 @@ class CalibratedArm:
         set_(self, "registration", _array(np.zeros(6) if self.registration is None else self.registration, (6,), "registration"))
         if self.gravity_terms_urad is not None:
             set_(self, "gravity_terms_urad", _array(self.gravity_terms_urad, (2 * j * (j + 1),), "gravity_terms_urad"))
+        if self.harmonics_rad is not None:
+            set_(self, "harmonics_rad", _array(self.harmonics_rad, (j, 4), "harmonics_rad"))
+        if (self.thermal_alpha_per_k is None) != (self.reference_temperature_c is None):
+            raise InputError("calibrated arm: a thermal expansion needs both alpha and its reference temperature")
+        if self.thermal_alpha_per_k is not None:
+            set_(self, "thermal_alpha_per_k", float(_numbers(self.thermal_alpha_per_k, (), "calibrated arm: thermal_alpha_per_k")))
+            set_(self, "reference_temperature_c", float(_numbers(self.reference_temperature_c, (), "calibrated arm: reference_temperature_c")))
         if self.compliance_urad_per_nm is not None:
             set_(self, "compliance_urad_per_nm", _array(self.compliance_urad_per_nm, (j,), "compliance"))
             if self.masses is None:
@@ -100,9 +117,17 @@ class CalibratedArm:
         return self.gravity_terms_urad is not None and bool(np.any(self.gravity_terms_urad))
 
     @property
+    def has_harmonics(self) -> bool:
+        return self.harmonics_rad is not None and bool(np.any(self.harmonics_rad))
+
+    @property
+    def has_thermal(self) -> bool:
+        return self.thermal_alpha_per_k is not None
+
+    @property
     def is_dh_table(self) -> bool:
-        """True when the arm is exactly its calibrated DH table (no base, placements or sag term)."""
-        return not (self.base.any() or self.placements.any() or self.has_compliance or self.has_lumped_gravity)
+        """True when the arm is exactly its calibrated DH table (no base, placements, sag, harmonic or thermal term)."""
+        return not (self.base.any() or self.placements.any() or self.has_compliance or self.has_lumped_gravity or self.has_harmonics or self.has_thermal)
 
     def world(self):
         """The geometric arm as a models.world.World (no compliance)."""
@@ -115,8 +140,14 @@ class CalibratedArm:
         return replace(self, compliance_urad_per_nm=None, gravity_terms_urad=None, model=self.model.split("+")[0])
 
     def link_angles(self, q_rad) -> np.ndarray:
-        """(N, J) link-side angles q - c ⊙ g(q), rad (q itself for a rigid arm)."""
+        """(N, J) link-side angles q - c ⊙ g(q) (or the lumped sag) + the harmonic error h(q), rad (q itself for a rigid arm)."""
         q = np.atleast_2d(np.asarray(q_rad, dtype=float))
+        if not self.has_harmonics:
+            return self._sagged(q)
+        h = self.harmonics_rad  # every term at the recorded q, as the identification models (optim/idmodels/chain.py)
+        return self._sagged(q) + h[:, 0] * np.sin(q) + h[:, 1] * np.cos(q) + h[:, 2] * np.sin(2 * q) + h[:, 3] * np.cos(2 * q)
+
+    def _sagged(self, q) -> np.ndarray:
         if self.has_lumped_gravity:  # the +gravity model's sag, on the nominal geometry
             from .lumped_gravity import G_UNIT, gravity_regressor
 
@@ -127,13 +158,28 @@ class CalibratedArm:
 
         return q - C_UNIT * self.compliance_urad_per_nm * gravity_torque(self.nominal, self.masses, q)
 
-    def frames(self, q_rad) -> np.ndarray:
-        """(N, J+1, 4, 4) frames 0..J in the measurement frame, mm (J: the flange, DH frame J · E(p_J))."""
-        return self.world().frames(self.link_angles(q_rad))
+    def frames(self, q_rad, temperature_c=None) -> np.ndarray:
+        """(N, J+1, 4, 4) frames 0..J in the measurement frame, mm (J: the flange, DH frame J · E(p_J)).
 
-    def positions(self, q_rad) -> np.ndarray:
-        """(N, 3) target positions, mm, at joint angles q_rad (N, J) rad: the calibration's predictions."""
-        flange = self.frames(q_rad)[:, -1]
+        ``temperature_c`` (N,) deg C: a +thermal arm at those temperatures (default its T0)."""
+        f = self.world().frames(self.link_angles(q_rad))
+        if self.has_thermal and temperature_c is not None:
+            o = self.thermal_origin
+            s = 1.0 + self.thermal_alpha_per_k * (np.asarray(temperature_c, float) - self.reference_temperature_c)
+            f[..., :3, 3] = o + s[:, None, None] * (f[..., :3, 3] - o)
+        return f
+
+    @property
+    def thermal_origin(self) -> np.ndarray:
+        """(3,) the point a +thermal arm expands about in the measurement frame: R applied to the nominal base's origin, mm."""
+        from .transforms import placement
+
+        return (placement(self.registration) @ np.append(np.asarray(self.nominal.base, float)[:3, 3], 1.0))[:3]
+
+    def positions(self, q_rad, temperature_c=None) -> np.ndarray:
+        """(N, 3) target positions, mm, at joint angles q_rad (N, J) rad: the calibration's predictions
+        (a +thermal arm at ``temperature_c`` (N,) deg C, default its T0)."""
+        flange = self.frames(q_rad, temperature_c)[:, -1]
         return flange[:, :3, :3] @ self.nominal.tool + flange[:, :3, 3]
 
     def calibrated_rows(self) -> Robot:
@@ -166,6 +212,11 @@ class CalibratedArm:
             out["masses"] = self.masses.describe()
         if self.gravity_terms_urad is not None:
             out["gravity_terms_urad"] = self.gravity_terms_urad.tolist()
+        if self.harmonics_rad is not None:
+            out["harmonics_rad"] = self.harmonics_rad.tolist()
+        if self.has_thermal:
+            out["thermal_alpha_per_k"] = self.thermal_alpha_per_k
+            out["reference_temperature_c"] = self.reference_temperature_c
         return out
 
 
@@ -194,6 +245,8 @@ def arm_from_description(nominal: Robot, doc, where: str = "result.json") -> Cal
             masses, str(doc.get("model", "dh")), tuple(doc.get("not_determined", ())), str(doc.get("name", "")),
             np.asarray(doc.get("gravity", [0.0, 0.0, -1.0]), float), np.asarray(doc.get("registration", np.zeros(6)), float),
             None if "gravity_terms_urad" not in doc else np.asarray(doc["gravity_terms_urad"], float),
+            None if "harmonics_rad" not in doc else np.asarray(doc["harmonics_rad"], float),
+            doc.get("thermal_alpha_per_k"), doc.get("reference_temperature_c"),
         )
     except (KeyError, TypeError, ValueError) as exc:
         raise InputError(f"{where}: calibrated_arm is incomplete or malformed ({exc})") from None
@@ -275,6 +328,10 @@ def arm_toml(arm: CalibratedArm, notes=()) -> str:
         ]
     if arm.gravity_terms_urad is not None:
         lines.append(f"gravity_terms_urad = {_vector(arm.gravity_terms_urad)}")
+    if arm.harmonics_rad is not None:
+        lines.append("harmonics_rad = [" + ", ".join(_vector(r) for r in arm.harmonics_rad) + "]")
+    if arm.has_thermal:
+        lines += [f"thermal_alpha_per_k = {_num(arm.thermal_alpha_per_k)}", f"reference_temperature_c = {_num(arm.reference_temperature_c)}"]
     lines.append("not_determined = [" + ", ".join(toml_string(n) for n in arm.not_determined) + "]")
     return text + "\n".join(lines) + "\n"
 
@@ -314,6 +371,12 @@ def parse_block(table, rows: Robot, source: str) -> dict:
         out["payload_com_mm"] = matrix("payload_com_mm", (3,), [0.0, 0.0, 0.0])
     if "gravity_terms_urad" in table:
         out["gravity_terms"] = matrix("gravity_terms_urad", (2 * j * (j + 1),), None)
+    if "harmonics_rad" in table:
+        out["harmonics"] = matrix("harmonics_rad", (j, 4), None)
+    if ("thermal_alpha_per_k" in table) != ("reference_temperature_c" in table):
+        raise InputError(f"{source}: [calibration] thermal_alpha_per_k and reference_temperature_c go together")
+    if "thermal_alpha_per_k" in table:
+        out["thermal"] = (float(matrix("thermal_alpha_per_k", (), None)), float(matrix("reference_temperature_c", (), None)))
     return out
 
 
@@ -335,7 +398,8 @@ def arm_of_robot(robot: Robot) -> CalibratedArm:
         masses = MassModel(tuple(block["link_mass_kg"].tolist()), tuple(tuple(c) for c in block["link_com_mm"].tolist()),
                            block["payload_kg"], tuple(block["payload_com_mm"].tolist()))
     return CalibratedArm(nominal, block["dh_errors"], block["base"], block["placements"], block.get("compliance"), masses,
-                         block["model"], block["not_determined"], robot.name, block["gravity"], block["registration"], block.get("gravity_terms"))
+                         block["model"], block["not_determined"], robot.name, block["gravity"], block["registration"], block.get("gravity_terms"),
+                         block.get("harmonics"), *block.get("thermal", (None, None)))
 
 
 __all__ = ["ARM_FORMAT", "CalibratedArm", "arm_from_description", "arm_of_robot", "arm_toml", "calibrated_robot", "calibrated_toml", "parse_block"]

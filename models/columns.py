@@ -49,6 +49,7 @@ class Columns:
     units: str = "mm"  # unit of the points, prismatic joints and an unsuffixed sigma column
     angle_units: str = "deg"  # unit of the revolute joint columns
     sigma: str | None = None  # extra column carried as per-row sigma
+    temperature: str | None = None  # column of each row's temperature, deg C (--temperature-column; read by models/dataset.py)
 
     def __post_init__(self):
         if self.units not in LENGTH_UNITS:
@@ -58,7 +59,7 @@ class Columns:
 
     @classmethod
     def parse(cls, joint_columns: str | None = None, point_columns: str | None = None, units: str = "mm",
-              angle_units: str = "deg", sigma_column: str | None = None) -> Columns:
+              angle_units: str = "deg", sigma_column: str | None = None, temperature_column: str | None = None) -> Columns:
         """From the option texts ``a,b,c`` and ``x1,y1,z1;x2,y2,z2``."""
         joints = None
         if joint_columns is not None:
@@ -74,7 +75,10 @@ class Columns:
         sigma = None if sigma_column is None else sigma_column.strip()
         if sigma == "":
             raise InputError("--sigma-column must name a column")
-        return cls(joints, points, units.strip().lower(), angle_units.strip().lower(), sigma)
+        temperature = None if temperature_column is None else temperature_column.strip()
+        if temperature == "":
+            raise InputError("--temperature-column must name a column")
+        return cls(joints, points, units.strip().lower(), angle_units.strip().lower(), sigma, temperature)
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,10 @@ and in the sidecar. The sidecar ``<stem>.json`` may hold ``robot``, ``tool_offse
 for simulated data, ``true_world`` (the measured World's description, docs/world.md) and, when
 that world is only DH errors, ``true_error_table``. Target offsets are in DH frame J.
 
+A temperature per row (deg C, the ``+thermal`` model's input, optim/idmodels/thermal.py) is read
+from the column ``--temperature-column`` names (``Columns.temperature``), or from calsim's own ``temperature_c`` column when
+the file has one; a dataset that holds temperatures writes them in a ``temperature_c`` column.
+
 Several targets per pose (SMRs on a tool plate): columns ``x1_mm,y1_mm,z1_mm,...,xK_mm,yK_mm,zK_mm``
 and the sidecar's ``tool_offsets_mm`` (K offsets, same order). In memory such a dataset has one
 row per (pose, target), pose-major, each row's target given by ``Dataset.targets_mm``. Values are written with ``repr`` so reading a file back
@@ -37,6 +41,7 @@ if TYPE_CHECKING:
     from .robot import Robot
     from .world import World
 
+TEMPERATURE_COLUMN = "temperature_c"  # calsim's name of the per-row temperature column, deg C
 MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounded (files/limits.py)
 
 
@@ -47,6 +52,7 @@ class Dataset:
     meta: dict = field(default_factory=dict)  # sidecar content
     sigma_mm: np.ndarray | None = None  # (N,) per-row measurement sigma from --sigma-column, mm; None: none given
     columns: dict = field(default_factory=dict)  # which file columns and units the values came from (models/columns.py)
+    temperature_c: np.ndarray | None = None  # (N,) room temperature of each row, deg C (--temperature-column; +thermal); None: not given
 
     @property
     def joint_units(self) -> tuple[str, ...]:
@@ -144,9 +150,10 @@ def dataset_texts(path: Path, dataset: Dataset) -> dict[Path, str]:
     q_deg, points = dataset.q_deg[::k], dataset.points_mm.reshape(-1, 3 * k)  # one line per pose
     if k > 1 and not np.array_equal(np.repeat(q_deg, k, axis=0), dataset.q_deg):
         raise ValueError("rows of a several-target dataset must repeat each pose once per target")
-    lines = [",".join(header(dataset.n_joints, k, dataset.joint_units))]
-    for q_row, p_row in zip(q_deg, points):
-        lines.append(",".join(repr(float(v)) for v in (*q_row, *p_row)))
+    lines = [",".join(header(dataset.n_joints, k, dataset.joint_units) + ([TEMPERATURE_COLUMN] if dataset.temperature_c is not None else []))]
+    temperature = [()] * len(q_deg) if dataset.temperature_c is None else [(t,) for t in dataset.temperature_c[::k]]
+    for q_row, p_row, t_row in zip(q_deg, points, temperature):
+        lines.append(",".join(repr(float(v)) for v in (*q_row, *p_row, *t_row)))
     files = {path: "\n".join(lines) + "\n"}
     if dataset.meta:
         files[sidecar_path(path)] = json.dumps(dataset.meta, indent=2) + "\n"
@@ -251,18 +258,31 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     holds degrees and mm whatever the file's units, and records the mapping in ``columns``.
     ``targets_mm`` (K, 3): the offsets (DH frame J, mm) of a file's K >= 2 point groups when its
     sidecar gives no ``tool_offsets_mm`` (``--targets``); they join ``meta`` in memory.
+    ``columns.temperature``: the column of each row's temperature, deg C (``--temperature-column``);
+    default calsim's ``temperature_c`` when the file has one.
     """
     path = Path(path)
     spec = Columns() if columns is None else columns
+    temperature_column = spec.temperature
     resolved = []
+    found_temperature = []
 
     def select(header):
         mapping, picks = resolve(header, spec, path, robot=robot, n_joints=n_joints)
         resolved.append(mapping)
-        return picks
+        column = _temperature_index(header, temperature_column, path)
+        if column is not None and column in picks:
+            raise InputError(f"{path}: column {header[column]} (--temperature-column) is already read as a joint / point / sigma column")
+        found_temperature.append(column)
+        return picks + ([] if column is None else [column])
 
     _, values = read_number_table(path, "dataset file", select=select)
     mapping = resolved[0]
+    temperature = None
+    if found_temperature[0] is not None:
+        temperature, values = values[:, -1], values[:, :-1]
+        if not np.all(np.abs(temperature) <= MAX_TEMPERATURE_C):
+            raise InputError(f"{path}: temperature column holds {float(np.max(np.abs(temperature))):g}; temperatures are deg C within +-{MAX_TEMPERATURE_C:g}")
     joints = len(mapping.joints)
     targets = len(mapping.points)
     q, points, sigma = convert(values, mapping)
@@ -293,10 +313,29 @@ def read_dataset(path: Path, n_joints: int | None = None, *, robot: Robot | None
     elif meta.get("joint_units") is not None and "mm" in meta["joint_units"]:
         raise InputError(f"{side}: joint_units {meta['joint_units']} disagree with the header of {path} (all degrees)")
     # several targets: one row per (pose, target), pose-major
+    described = mapping.describe()
+    if temperature is not None:
+        name = next(n for n in described["ignored"] if n.lower() == (temperature_column or TEMPERATURE_COLUMN).lower())
+        described = {**described, "ignored": [n for n in described["ignored"] if n != name], "temperature_c": name}
     return Dataset(
         np.repeat(q, targets, axis=0), points.reshape(-1, 3), meta,
-        sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=mapping.describe(),
+        sigma_mm=None if sigma is None else np.repeat(sigma, targets), columns=described,
+        temperature_c=None if temperature is None else np.repeat(temperature, targets),
     )
+
+
+MAX_TEMPERATURE_C = 200.0  # a room (or oven) temperature, deg C; beyond it the column is not temperatures
+
+
+def _temperature_index(header: list[str], name: str | None, path) -> int | None:
+    """Index of the temperature column: ``name`` (an InputError when missing), else calsim's ``temperature_c`` if present."""
+    lower = [h.lower() for h in header]
+    wanted = TEMPERATURE_COLUMN if name is None else name.strip().lower()
+    if wanted in lower:
+        return lower.index(wanted)
+    if name is not None:
+        raise InputError(f"{path}: the header has no column {name} (--temperature-column); the file's columns are {','.join(header[:12])}")
+    return None
 
 
 def _numbers(value, shape, bound: float = MAX_FILE_NUMBER) -> bool:

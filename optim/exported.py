@@ -106,8 +106,11 @@ def arm_from_problem(problem: Problem, x, *, not_determined=(), name: str = "") 
         compliance, masses = model.compliance(problem.model_part(x)), model.masses
     if isinstance(model, GravityModel):  # +gravity: its lumped theta, after the geometric part
         lumped = problem.model_part(x)[model.n_geometric :]
-    return CalibratedArm(nominal, terms["dh_errors"], base6, terms["placements"], compliance, masses, model.name,
-                         tuple(not_determined), name, gravity, registration, lumped)
+    fields = {"compliance_urad_per_nm": compliance, "masses": masses, "gravity_terms_urad": lumped}
+    if hasattr(model, "arm_terms"):  # chained modifiers state their own fields (optim/idmodels/chain.py, thermal.py)
+        fields.update(model.arm_terms(problem.model_part(x)))
+    return CalibratedArm(nominal, terms["dh_errors"], base6, terms["placements"], model=model.name, not_determined=tuple(not_determined),
+                         name=name, gravity=gravity, registration=registration, **fields)
 
 
 def exported_arm(calibration, *, minimum: bool = True) -> tuple[CalibratedArm, MinimumNorm | None]:

@@ -25,6 +25,7 @@ from .frames import FrameModel, frame_model
 from .selection import describe as describe_selection
 from .selection import free_mask
 from .idmodels import DEFAULT_MODEL, SEVERAL_TARGETS, DHModel, ModelBase, get_model
+from .idmodels.base import bind_rows, select_rows
 
 
 JACOBIAN_CHUNK = 2048  # poses per Jacobian pass on large campaigns (``Problem.jacobian``)
@@ -87,6 +88,7 @@ class Problem:
         check_joint_units(robot, dataset)
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
+        model = bind_rows(model, dataset)  # per-row conditions (+thermal's temperatures); other models unchanged
         if dataset.targets_mm is not None and model.name not in SEVERAL_TARGETS:
             raise InputError(f"several targets per pose work with the dh model only (and its subset offsets); model {model.name!r} takes one target per pose")
         points = np.asarray(dataset.points_mm, float)
@@ -115,7 +117,7 @@ class Problem:
             raise InputError(f"dataset has {dataset.n_joints} joints, robot {self.robot.name} has {self.robot.n_joints}")
         check_joint_units(self.robot, dataset)
         poses = kinematics.prepare_poses(self.robot, dataset.q, dataset.targets_mm)
-        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float))
+        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float), model=bind_rows(self.model, dataset))
 
     @cached_property
     def n_params(self) -> int:
@@ -207,13 +209,14 @@ class Problem:
         for start in range(0, self.n_poses, JACOBIAN_CHUNK):
             part = slice(start, start + JACOBIAN_CHUNK)
             chunk = kinematics.PoseSet(self.poses.q[part], self.poses.cos[part], self.poses.sin[part], self.poses.shift[part])
-            out[part] = self._jacobian_rows(x_full, chunk).reshape(-1, 3, self.n_params)
+            out[part] = self._jacobian_rows(x_full, chunk, select_rows(self.model, part)).reshape(-1, 3, self.n_params)
         return out.reshape(-1, self.n_params)
 
-    def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet) -> np.ndarray:
+    def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet, model: ModelBase | None = None) -> np.ndarray:
+        model = self.model if model is None else model  # a chunk's rows: the model bound to them
         if not self.frames.n_extra:
-            return self.model.jacobian(x_full, poses).reshape(-1, self.n_params)
-        return self.frames.jacobian(self.model, x_full, poses).reshape(-1, self.n_params)
+            return model.jacobian(x_full, poses).reshape(-1, self.n_params)
+        return self.frames.jacobian(model, x_full, poses).reshape(-1, self.n_params)
 
     @cached_property
     def nominal_jacobian(self) -> np.ndarray:
@@ -232,9 +235,10 @@ class Problem:
         q = np.asarray(q_rad, float).reshape(-1, self.robot.n_joints)
         if len(q) == 0:
             return np.zeros((0, 3, self.n_params))
+        model = select_rows(self.model, None)  # poses without a measurement: at the reference conditions (+thermal: T0)
         if not self.frames.n_extra:
-            return self.model.jacobian(x, q)
-        return self.frames.jacobian(self.model, x, q)
+            return model.jacobian(x, q)
+        return self.frames.jacobian(model, x, q)
 
     def position_errors(self, x_full: np.ndarray) -> np.ndarray:
         """(N,) |predicted - measured| per pose, mm."""

@@ -232,6 +232,8 @@ def quantity_unit(label: str) -> str:
     first = re.split(r"[\s*+-]+", label.strip().lstrip("-"), maxsplit=1)[0]
     if first.endswith("_urad_per_nm"):
         return "µrad/(N m)"
+    if first.endswith("_ppm_per_k"):
+        return "ppm/K"
     return "rad" if re.fullmatch(r"d(alpha|theta)\d+", first) or first.endswith("_rad") else "mm"
 
 

@@ -14,6 +14,7 @@ from calsim.models.world import World, as_world
 from .joint_effects import JointEffects
 from .noise import NoiseModel, sample_noise
 from .outliers import GrossErrors, outlier_rng
+from .thermal import ThermalDrift
 from .defaults import DEFAULT_POOL  # noqa: F401  (candidate poses of a pose selection; a plain value there, for the help)
 from .poses import DEFAULT_MARGIN_DEG, sample_poses
 from .tracker import TrackerPlacement, VirtualTracker
@@ -39,6 +40,7 @@ def simulate(
     effects: JointEffects | None = None,
     outliers: GrossErrors | None = None,
     targets_mm: np.ndarray | None = None,
+    thermal: ThermalDrift | None = None,
 ) -> Dataset:
     """Measure ``n_poses`` random collision-free poses (or the given ``q_deg``) of the actual arm.
 
@@ -52,6 +54,8 @@ def simulate(
     ``outliers``: gross errors added to a fraction of the measurements (sim/outliers.py).
     ``targets_mm``: (K, 3) offsets in DH frame J of K >= 2 targets measured at every pose (instead
     of the robot's tool offset); the dataset then has one row per (pose, target), pose-major.
+    ``thermal``: the arm's lengths drift with a room temperature ramp over the poses (sim/thermal.py);
+    the dataset then carries each row's temperature.
     """
     world = as_world(actual, error_table)
     robot = world.robot
@@ -65,7 +69,11 @@ def simulate(
         recorded_deg, link_rad = np.asarray(q_deg, dtype=float), robot.q_from_file(q_deg)
     else:
         recorded_deg, link_rad = effects.realise(world, None, q_deg)
-    if targets_mm is None:
+    if thermal is not None:
+        if targets_mm is not None:
+            raise InputError("--thermal-drift measures one target per pose; drop --targets")
+        points = _measure_drifted(tracker, thermal, link_rad, noise_rng)
+    elif targets_mm is None:
         points = tracker.measure(link_rad, noise_rng)
     else:
         targets_mm = _check_targets(targets_mm)
@@ -83,10 +91,19 @@ def simulate(
         "true_world": world.describe(),
         **({"joint_effects": effects.describe()} if effects is not None and effects.active else {}),
         **({"outliers": outliers.describe(hit)} if hit is not None else {}),
+        **({"thermal_drift": thermal.describe()} if thermal is not None else {}),
         **(extra_meta or {}),
         **({"joint_units": list(robot.joint_units)} if robot.has_prismatic else {}),
     }
-    return Dataset(recorded_deg, points, meta)
+    return Dataset(recorded_deg, points, meta, temperature_c=None if thermal is None else thermal.temperatures(len(points)))
+
+
+def _measure_drifted(tracker: VirtualTracker, thermal: ThermalDrift, q_rad: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) measured base-frame positions of the drifting arm, mm: drift on the true point, then noise."""
+    place = tracker.placement
+    true_base = place.to_base(tracker.target_in_tracker(q_rad))
+    local = place.to_tracker(thermal.drifted(true_base, np.asarray(tracker.robot.base, float)[:3, 3]))
+    return tracker.assumed_placement.to_base(local + sample_noise(tracker.noise, local, rng))
 
 
 def _check_targets(targets_mm) -> np.ndarray:

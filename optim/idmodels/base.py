@@ -84,6 +84,18 @@ class IdentificationModel(Protocol):
     def world_terms(self, x) -> dict: ...
 
 
+def bind_rows(model, dataset):
+    """``model.bind_rows(dataset)`` for a model that offers it (``ModelBase``), else the model itself."""
+    bind = getattr(model, "bind_rows", None)
+    return model if bind is None else bind(dataset)
+
+
+def select_rows(model, rows):
+    """``model.select_rows(rows)`` for a model that offers it (``ModelBase``), else the model itself."""
+    pick = getattr(model, "select_rows", None)
+    return model if pick is None else pick(rows)
+
+
 def batch(x) -> tuple[np.ndarray, bool]:
     """(K, P) float array and whether the input was a single vector (P,)."""
     x = np.asarray(x, dtype=float)
@@ -132,6 +144,15 @@ class ModelBase:
 
     def error_table(self, x) -> np.ndarray | None:
         return None
+
+    def bind_rows(self, dataset) -> ModelBase:
+        """This model for ``dataset``'s rows: a model that needs per-row conditions (``+thermal``'s
+        temperatures, thermal.py) holds them; every other model is itself."""
+        return self
+
+    def select_rows(self, rows) -> ModelBase:
+        """The bound rows ``rows`` (a slice; None: none, at the reference conditions); itself unless bound."""
+        return self
 
     def world_terms(self, x) -> dict:
         """The geometric arm of x as World terms (models/world.py): dh_errors (J, 4), base (6,), placements (J, 6)."""
