@@ -33,7 +33,9 @@ PointColumnsOpt = Annotated[Optional[str], typer.Option(help="Point columns by n
 UnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's points and prismatic joints: mm (the format's) or m (converted).")]
 AngleUnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's revolute joint columns: deg (the format's) or rad (converted).")]
 TemperatureColumnOpt = Annotated[Optional[str], typer.Option(help="A column of each row's room temperature, deg C, for the +thermal model (default: a temperature_c column, when the file has one).")]
-ThermalDriftOpt = Annotated[Optional[str], typer.Option(help="Thermal drift of the measured arm, ALPHA_PPM_PER_K:START_C:END_C (e.g. 12:20:24): every length scales with a room temperature ramp over the poses (sim/thermal.py); writes a temperature_c column.")]
+ThermalDriftOpt = Annotated[Optional[str], typer.Option(
+    help="Thermal drift of the measured arm, ALPHA_PPM_PER_K:START_C:END_C (e.g. 12:20:24): every length follows a room temperature ramp over the poses; "
+         "writes a temperature_c column.")]
 SigmaColumnOpt = Annotated[Optional[str], typer.Option(help="A column of per-row measurement sigmas to carry (mm, or --units unless its name ends in _mm / _m); not used by the fit yet.")]
 FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
 FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]

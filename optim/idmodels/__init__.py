@@ -165,7 +165,8 @@ def build_model(name: str, robot: Robot, **options) -> IdentificationModel:
 
 
 __all__ = [
-    "COMPLIANCE", "CANONICAL_ORDER", "ChainModel", "CompliantModel", "HARMONICS", "HarmonicTerm", "THERMAL", "ThermalModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "IdentificationModel", "JointFramesModel",
+    "CANONICAL_ORDER", "ChainModel", "HARMONICS", "HarmonicTerm", "THERMAL", "ThermalModel",
+    "COMPLIANCE", "CompliantModel", "DEFAULT_MODEL", "DHModel", "GRAVITY", "GravityModel", "gravity_model", "HayatiModel", "IdentificationModel", "JointFramesModel",
     "GEOMETRIC_LEVEL", "MODELS", "MODIFIERS", "MODIFIER_LEVEL", "richer_models",
     "ModelBase", "ModelEntry", "ModelSpec", "OffsetsModel", "SEVERAL_TARGETS", "assumed_masses", "build_model", "compliant_model", "get_model", "hayati_model",
     "parallel_links",
