@@ -41,7 +41,7 @@ from calsim.models.dataset import Dataset
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
 
-from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model
+from .idmodels import COMPLIANCE, GRAVITY, HARMONICS, MODELS, get_model
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
 from .ridge import RANK_RTOL, RidgeLeastSquares, basis_scale, ridge_basis  # noqa: F401  (part of this module's interface)
@@ -83,7 +83,8 @@ def parse_folds(text) -> int | None:
 
 
 def candidate_names(robot: Robot) -> list[str]:
-    """Registered models that apply to ``robot``, simplest first, each followed by +compliance (when the robot has masses) and +gravity."""
+    """Registered models that apply to ``robot``, simplest first, each followed by +compliance (when the robot has masses), +gravity,
+    +harmonics and +gravity+harmonics (revolute joints)."""
     names = []
     for name, entry in MODELS.items():
         try:
@@ -94,6 +95,8 @@ def candidate_names(robot: Robot) -> list[str]:
         if robot.has_masses:
             names.append(f"{name}+{COMPLIANCE}")
         names.append(f"{name}+{GRAVITY}")
+        if not all(robot.prismatic):  # joint transmission errors, alone and with the sag (optim/idmodels/harmonics.py)
+            names += [f"{name}+{HARMONICS}", f"{name}+{GRAVITY}+{HARMONICS}"]
     return names
 
 
