@@ -136,8 +136,9 @@ class CalibratedArm:
         return World(self.nominal, self.dh_errors, self.base, self.placements)
 
     def rigid(self) -> CalibratedArm:
-        """The same geometry without the compliance term."""
-        return replace(self, compliance_urad_per_nm=None, gravity_terms_urad=None, model=self.model.split("+")[0])
+        """The same geometry without the joint terms (compliance or lumped sag, harmonics) and the thermal term."""
+        return replace(self, compliance_urad_per_nm=None, gravity_terms_urad=None, harmonics_rad=None, thermal_alpha_per_k=None,
+                       reference_temperature_c=None, model=self.model.split("+")[0])
 
     def link_angles(self, q_rad) -> np.ndarray:
         """(N, J) link-side angles q - c ⊙ g(q) (or the lumped sag) + the harmonic error h(q), rad (q itself for a rigid arm)."""

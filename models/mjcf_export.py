@@ -39,6 +39,8 @@ def arm_spec(arm: CalibratedArm) -> mujoco.MjSpec:
     A +gravity model's lumped sag (no stiffness and masses behind it) is refused: it is in calibrated.toml."""
     if arm.has_lumped_gravity:
         raise InputError(f"MJCF cannot express the lumped gravity sag of model {arm.model!r} (no stiffness and masses behind it); it is in calibrated.toml")
+    if arm.has_harmonics or arm.has_thermal:
+        raise InputError(f"MJCF cannot express the joint harmonic or thermal terms of model {arm.model!r}; they are in calibrated.toml")
     spec = build_spec(arm.world())
     spec.modelname = xml_chars(arm.name)  # as models/mjcf.py: MuJoCo escapes <, &, " itself, not control characters
     if arm.compliance_urad_per_nm is None:

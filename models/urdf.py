@@ -89,6 +89,8 @@ def arm_urdf(arm: CalibratedArm, *, name: str | None = None) -> str:
         raise InputError(f"URDF cannot express the joint compliance of model {arm.model!r}; export it with --export-mjcf (joint stiffness) or calibrated.toml")
     if arm.has_lumped_gravity:
         raise InputError(f"URDF cannot express the lumped gravity sag of model {arm.model!r}; it is in calibrated.toml")
+    if arm.has_harmonics or arm.has_thermal:
+        raise InputError(f"URDF cannot express the joint harmonic or thermal terms of model {arm.model!r}; they are in calibrated.toml")
     robot = arm.nominal
     dh = robot.dh + arm.dh_errors
     radii = [LINK_RADIUS_M[min(i, len(LINK_RADIUS_M) - 1)] for i in range(robot.n_joints + 1)]
