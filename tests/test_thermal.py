@@ -8,10 +8,11 @@ import numpy as np
 import pytest
 
 from calsim.files.exceptions import InputError
+from calsim.models.calibrated import arm_of_robot, arm_toml
 from calsim.models.columns import Columns
 from calsim.models.dataset import read_dataset, write_dataset
 from calsim.models.error_sets import make_world
-from calsim.models.robot import load_robot
+from calsim.models.robot import load_robot, parse_robot
 from calsim.optim import problem as problem_module
 from calsim.optim.calibration import calibrate
 from calsim.optim.exported import arm_from_problem
@@ -121,6 +122,9 @@ def test_the_calibrated_arm_predicts_the_calibration_at_each_rows_temperature():
     arm = arm_from_problem(cal.problem, cal.x)
     assert arm.reference_temperature_c == pytest.approx(23.0) and arm.has_thermal
     np.testing.assert_allclose(arm.positions(data.q, data.temperature_c), cal.problem.predict(cal.x), atol=1e-8)
+    again = arm_of_robot(parse_robot(arm_toml(arm), "calibrated.toml"))  # the robot file keeps alpha and T0
+    np.testing.assert_allclose(again.positions(data.q, data.temperature_c), arm.positions(data.q, data.temperature_c), atol=1e-9)
+    assert not np.allclose(arm.positions(data.q), arm.positions(data.q, data.temperature_c), atol=1e-3)  # default: at T0
 
 
 def test_simulate_and_calibrate_on_the_command_line(cli, tmp_path):
