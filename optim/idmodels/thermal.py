@@ -85,7 +85,8 @@ class ThermalModel(ModelBase):
         """This model with ``dataset``'s temperatures; T0 their mean unless already fixed."""
         t = getattr(dataset, "temperature_c", None)
         if t is None:
-            raise InputError(f"model {self.name!r} needs each row's temperature: name the column with --temperature-column")
+            raise InputError(f"model {self.name!r} needs each row's temperature: name the data's column with --temperature-column "
+                             "(calsim simulate --thermal-drift writes one)")
         t = np.asarray(t, float)
         t0 = float(np.mean(t)) if self.reference_c is None else self.reference_c
         return replace(self, temperature_c=t, reference_c=t0)
