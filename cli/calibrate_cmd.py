@@ -57,6 +57,7 @@ def calibrate(
     orientation_units: options.OrientationUnitsOpt = "deg",
     sigma_columns: options.SigmaColumnsOpt = None,
     orientation_noise_deg: options.OrientationNoiseOpt = None,
+    temperature_column: options.TemperatureColumnOpt = None,
     fix: options.FixOpt = None,
     free: options.FreeOpt = None,
     targets: Annotated[Optional[str], typer.Option(help="Offsets of the targets of several point groups (--point-columns x1,y1,z1;x2,...), 'x,y,z;x,y,z;...' mm in the flange (--tool-frame), when the sidecar gives none.")] = None,
@@ -84,7 +85,7 @@ def calibrate(
     evaluations = options.budget(budget)
     named = None if auto else get_model(model)
     blocks = parse_estimate(estimate)
-    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column)
+    columns = options.column_spec(joint_columns, point_columns, units, angle_units, sigma_column, temperature_column)
     if orientation_columns is not None or sigma_columns is not None:  # full-pose rows (models/orientation_columns.py)
         from dataclasses import replace
 

@@ -95,6 +95,8 @@ def check_expressible(arm: CalibratedArm) -> None:
         raise InputError(f"URDF cannot express the joint compliance of model {arm.model!r}; export it with --export-mjcf (joint stiffness) or calibrated.toml")
     if arm.has_lumped_gravity:
         raise InputError(f"URDF cannot express the lumped gravity sag of model {arm.model!r}; it is in calibrated.toml")
+    if arm.has_harmonics or arm.has_thermal:
+        raise InputError(f"URDF cannot express the joint harmonic or thermal terms of model {arm.model!r}; they are in calibrated.toml")
 
 
 def export_urdf(arm: CalibratedArm) -> str:

@@ -31,6 +31,7 @@ from .frames import FrameModel, frame_model
 from .selection import describe as describe_selection
 from .selection import free_mask
 from .idmodels import DEFAULT_MODEL, SEVERAL_TARGETS, DHModel, ModelBase, get_model
+from .idmodels.base import bind_rows, select_rows
 
 
 JACOBIAN_CHUNK = 2048  # poses per Jacobian pass on large campaigns (``Problem.jacobian``)
@@ -94,6 +95,7 @@ class Problem:
         check_joint_units(robot, dataset)
         if isinstance(model, str):
             model = get_model(model).build(robot, meta=dataset.meta, **model_options)
+        model = bind_rows(model, dataset)  # per-row conditions (+thermal's temperatures); other models unchanged
         if dataset.targets_mm is not None and model.name not in SEVERAL_TARGETS:
             raise InputError(f"several targets per pose work with the dh model only (and its subset offsets); model {model.name!r} takes one target per pose")
         points = np.asarray(dataset.points_mm, float)
@@ -131,7 +133,7 @@ class Problem:
             if dataset.pose is None:
                 raise InputError("the calibration was fitted on full-pose rows; the held-out file needs the same orientation columns")
             terms = _full_pose_terms(self.model, self.frames, dataset, poses, terms.estimate_tool, terms.tool_rotation)
-        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float), full_pose=terms)
+        return replace(self, poses=poses, measured=np.asarray(dataset.points_mm, float), full_pose=terms, model=bind_rows(self.model, dataset))
 
     @cached_property
     def n_params(self) -> int:
@@ -238,16 +240,17 @@ class Problem:
         out = np.empty((self.n_poses, 3, self.n_params))
         for start in range(0, self.n_poses, JACOBIAN_CHUNK):
             part = slice(start, start + JACOBIAN_CHUNK)
-            out[part] = self._jacobian_rows(x_full, self._chunk(part)).reshape(-1, 3, self.n_params)
+            out[part] = self._jacobian_rows(x_full, self._chunk(part), select_rows(self.model, part)).reshape(-1, 3, self.n_params)
         return out.reshape(-1, self.n_params)
 
     def _chunk(self, part: slice) -> kinematics.PoseSet:
         return kinematics.PoseSet(self.poses.q[part], self.poses.cos[part], self.poses.sin[part], self.poses.shift[part])
 
-    def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet) -> np.ndarray:
+    def _jacobian_rows(self, x_full: np.ndarray, poses: kinematics.PoseSet, model: ModelBase | None = None) -> np.ndarray:
+        model = self.model if model is None else model  # a chunk's rows: the model bound to them
         if not self.frames.n_extra:
-            return self.model.jacobian(x_full, poses).reshape(-1, self.n_params)
-        return self.frames.jacobian(self.model, x_full, poses).reshape(-1, self.n_params)
+            return model.jacobian(x_full, poses).reshape(-1, self.n_params)
+        return self.frames.jacobian(model, x_full, poses).reshape(-1, self.n_params)
 
     @cached_property
     def nominal_jacobian(self) -> np.ndarray:
@@ -268,9 +271,10 @@ class Problem:
             return np.zeros((0, 3, self.n_params))
         if self.full_pose is not None:
             return self._position_jacobian(x, q)
+        model = select_rows(self.model, None)  # poses without a measurement: at the reference conditions (+thermal: T0)
         if not self.frames.n_extra:
-            return self.model.jacobian(x, q)
-        return self.frames.jacobian(self.model, x, q)
+            return model.jacobian(x, q)
+        return self.frames.jacobian(model, x, q)
 
     def position_jacobian(self, x_full: np.ndarray) -> np.ndarray:
         """(N, 3, P) d predicted points (mm) / d parameters: ``jacobian`` reshaped, unwhitened for full-pose rows."""

@@ -14,6 +14,7 @@ from calsim.models.world import World, as_world
 from .joint_effects import JointEffects
 from .noise import NoiseModel, sample_noise
 from .outliers import GrossErrors, outlier_rng
+from .thermal import ThermalDrift
 from .defaults import DEFAULT_POOL  # noqa: F401  (candidate poses of a pose selection; a plain value there, for the help)
 from .poses import DEFAULT_MARGIN_DEG, sample_poses
 from .tracker import TrackerPlacement, VirtualTracker
@@ -40,6 +41,7 @@ def simulate(
     outliers: GrossErrors | None = None,
     targets_mm: np.ndarray | None = None,
     orientation_noise_deg: float | None = None,
+    thermal: ThermalDrift | None = None,
 ) -> Dataset:
     """Measure ``n_poses`` random collision-free poses (or the given ``q_deg``) of the actual arm.
 
@@ -58,6 +60,8 @@ def simulate(
     ``orientation_noise_deg``: opt-in full-pose rows (``Dataset.pose``): the target site's frame
     read as intrinsic XYZ Euler angles with Gaussian noise of this sigma per angle, from a stream
     of its own (positions and every other output are unchanged); isotropic position noise only.
+    ``thermal``: the arm's lengths drift with a room temperature ramp over the poses (sim/thermal.py);
+    the dataset then carries each row's temperature.
     """
     world = as_world(actual, error_table)
     robot = world.robot
@@ -71,7 +75,11 @@ def simulate(
         recorded_deg, link_rad = np.asarray(q_deg, dtype=float), robot.q_from_file(q_deg)
     else:
         recorded_deg, link_rad = effects.realise(world, None, q_deg)
-    if targets_mm is None:
+    if thermal is not None:
+        if targets_mm is not None:
+            raise InputError("--thermal-drift measures one target per pose; drop --targets")
+        points = _measure_drifted(tracker, thermal, link_rad, noise_rng)
+    elif targets_mm is None:
         points = tracker.measure(link_rad, noise_rng)
     else:
         targets_mm = _check_targets(targets_mm)
@@ -93,11 +101,12 @@ def simulate(
         **({"joint_effects": effects.describe()} if effects is not None and effects.active else {}),
         **({"true_points_mm": truth.tolist()} if truth is not None else {}),
         **({"outliers": outliers.describe(hit)} if hit is not None else {}),
+        **({"thermal_drift": thermal.describe()} if thermal is not None else {}),
         **(extra_meta or {}),
         **({"joint_units": list(robot.joint_units)} if robot.has_prismatic else {}),
     }
     pose = None if orientation_noise_deg is None else _full_pose(tracker, noise, link_rad, seed, orientation_noise_deg, targets_mm)
-    return Dataset(recorded_deg, points, meta, pose=pose)
+    return Dataset(recorded_deg, points, meta, pose=pose, temperature_c=None if thermal is None else thermal.temperatures(len(points)))
 
 
 def _full_pose(tracker: VirtualTracker, noise: NoiseModel, link_rad: np.ndarray, seed: int, sigma_deg: float, targets_mm):
@@ -127,6 +136,14 @@ def true_points(world: World, link_rad: np.ndarray, targets_mm: np.ndarray | Non
     targets = world.robot.tool[None] if targets_mm is None else np.asarray(targets_mm, float)
     points = np.einsum("mij,kj->mki", flange[:, :3, :3], targets) + flange[:, None, :3, 3]
     return points.reshape(-1, 3)
+
+
+def _measure_drifted(tracker: VirtualTracker, thermal: ThermalDrift, q_rad: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """(N, 3) measured base-frame positions of the drifting arm, mm: drift on the true point, then noise."""
+    place = tracker.placement
+    true_base = place.to_base(tracker.target_in_tracker(q_rad))
+    local = place.to_tracker(thermal.drifted(true_base, np.asarray(tracker.robot.base, float)[:3, 3]))
+    return tracker.assumed_placement.to_base(local + sample_noise(tracker.noise, local, rng))
 
 
 def _check_targets(targets_mm) -> np.ndarray:
