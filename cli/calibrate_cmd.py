@@ -95,6 +95,8 @@ def calibrate(
         columns = replace(columns, orientation=orientation)
         if robust or auto or ridge_choice == "auto":  # their folds and discounted rows count points of three coordinates
             raise InputError("full-pose rows (--orientation-columns) work with a named --model, without --robust or --ridge auto, for now")
+        if named is not None and "+thermal" in named.name:  # the probe's turn is not scaled by the thermal term
+            raise InputError("full-pose rows (--orientation-columns) do not take the +thermal modifier yet; fit the positions alone with it")
     written = [("--out", out), ("calibrated robot", calibrated_path(out)), ("--export-mjcf", export_mjcf), ("--export-urdf", export_urdf), ("--rrd", rrd)]
     outputs.check_outputs(written, dataset_inputs("DATA", data) + dataset_inputs("--validate", validate) + options.robot_inputs(robot))
     if targets is not None and tool_offset is not None:
