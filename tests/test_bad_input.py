@@ -352,6 +352,11 @@ COLUMN_CASES = [
 def test_bad_columns_and_parameter_choices_are_refused_cleanly(cli, work, argv, expected):
     """Named-column files and --fix / --free: one line, exit 2, nothing written, inputs untouched."""
     _column_files(work)
+    before = snapshot(work)
+    assert_clean_refusal(cli(*argv), expected)
+    assert snapshot(work) == before
+
+
 # ---------------------------------------------------------------- issue 17: the second audit (classes 3, 4, 7, 11, 12, 14)
 
 

@@ -125,9 +125,8 @@ def test_a_bad_thread_count_in_the_environment_is_one_line(cli, work, monkeypatc
 def test_valid_thread_counts_pass_the_check():
     from calsim.models.threads import check_thread_environment
 
-    check_thread_environment({"NUMBA_NUM_THREADS": "2", "CALSIM_THREADS": "1"})
-    check_thread_environment({"NUMBA_NUM_THREADS": "", "CALSIM_THREADS": " 4 "})
-    check_thread_environment({})
+    for environ in ({"NUMBA_NUM_THREADS": "2", "CALSIM_THREADS": "1"}, {"NUMBA_NUM_THREADS": "", "CALSIM_THREADS": " 4 "}, {}):
+        assert check_thread_environment(environ) is None  # no InputError
 
 
 @pytest.mark.parametrize("mode", [0o600, 0o640, 0o444 | 0o200, 0o755])

@@ -715,7 +715,7 @@ def test_a_real_scheduler_passes_the_handshake_probe():
     cluster = distributed.LocalCluster(n_workers=0, processes=True, host="127.0.0.1", dashboard_address=None,
                                        silence_logs=logging.ERROR, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
     try:
-        probe_scheduler(cluster.scheduler_address, 10.0)  # no InputError
+        assert probe_scheduler(cluster.scheduler_address, 10.0) is None  # no InputError
     finally:
         cluster.close()
 

@@ -70,4 +70,4 @@ def test_the_forkserver_preloads_modules_that_exist():
     preload = ast.literal_eval(source.split("set_forkserver_preload(")[1].split(")")[0].replace(", __name__", ""))
     for name in preload:
         if name != "__main__":
-            importlib.import_module(name)
+            assert importlib.import_module(name).__name__ == name
