@@ -44,6 +44,7 @@ def poses(
     seed: Annotated[int, typer.Option(help="Seed of the random pool (and of --measure's noise).")] = 0,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     estimate: Annotated[Optional[str], typer.Option(help="Choose for a model that also estimates these frames: base, tool, base,tool.")] = None,
+    model: Annotated[Optional[str], typer.Option(help="Choose for this identification model (calsim models; default dh, the seed's 4J errors).")] = None,
     margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
     measure: Annotated[Optional[Path], typer.Option(help="Also measure the chosen poses; write this measurement CSV.")] = None,
     errors: Annotated[str, typer.Option(help="--measure: error set table2, zero or random.")] = "table2",
@@ -63,6 +64,10 @@ def poses(
     if pool is not None and pool_size is not None:
         raise InputError("give either --from N (random candidates) or --pool CSV, not both")
     blocks = parse_estimate(estimate)
+    if model is not None:
+        from calsim.optim.idmodels import get_model
+
+        model = get_model(model).name  # an unknown name is one line before any work
     arm = options.robot_with_tool(robot, tool_offset)
     outputs.check_outputs(
         dataset_outputs("--out", out) + (dataset_outputs("--measure", measure) if measure is not None else []),
@@ -76,10 +81,11 @@ def poses(
     else:
         n = DEFAULT_POOL if pool_size is None else pool_size
         pool_deg, source = candidate_pool(arm, n, seed, margin_deg), {"random": n, "seed": seed, "margin_deg": margin_deg}
-    chosen, sel, baseline = choose(arm, pool_deg, select, criterion, blocks)
+    chosen, sel, baseline = choose(arm, pool_deg, select, criterion, blocks, model)
     report = {
         "robot": arm.source or arm.name,
         "tool_offset_mm": list(arm.tool_offset_mm),
+        "model": model or "dh",
         "estimate": list(blocks),
         "pool": {**source, "n": len(pool_deg)},
         "selection": sel.to_dict(),

@@ -105,6 +105,13 @@ def scaled_blocks(jacobian: np.ndarray, names: Sequence[str], length_mask) -> tu
     return cols / np.where(scale > 0, scale, 1.0), basis
 
 
+def held_out_information(jacobian: np.ndarray, held_out: np.ndarray, basis: np.ndarray) -> np.ndarray:
+    """(L, L) mean per-pose information of the held-out poses (H, 3, P), in the candidates' (M, 3, P) scaling and basis."""
+    scale = np.sqrt(np.sum(jacobian[:, :, basis] ** 2, axis=(0, 1)) / max(len(jacobian), 1))
+    h = np.asarray(held_out, float)[:, :, basis] / np.where(scale > 0, scale, 1.0)
+    return np.einsum("mri,mrj->ij", h, h) / max(len(h), 1)
+
+
 def criteria(info: np.ndarray, n_rows: int) -> dict[str, float]:
     """Every criterion of information matrices (..., L, L); ``i`` needs the pool and is left out."""
     lam = np.clip(np.linalg.eigvalsh(info), 0.0, None)  # ascending
@@ -145,8 +152,13 @@ def select_poses(
     *,
     criterion: str = "d",
     max_passes: int = MAX_PASSES,
+    held_out: np.ndarray | None = None,
 ) -> Selection:
-    """Choose k of the M candidate poses. jacobian (M, 3, P) mm per unit; names, length_mask (P,)."""
+    """Choose k of the M candidate poses. jacobian (M, 3, P) mm per unit; names, length_mask (P,).
+
+    held_out: (H, 3, P) Jacobian of the poses the error is to be predicted at (criterion ``i``
+    averages over them instead of over the candidates; scaled and restricted as the candidates).
+    """
     if criterion not in CRITERIA:
         raise InputError(f"unknown criterion {criterion!r}; choose from {', '.join(CRITERIA)}")
     jac = np.asarray(jacobian, dtype=float)
@@ -164,7 +176,7 @@ def select_poses(
             f"{k} poses give {3 * k} equations for the {size} quantities the pool can identify; select at least {math.ceil(size / 3)}"
         )
     blocks = np.einsum("mri,mrj->mij", g, g)  # (M, L, L) per-pose information
-    pool_mean = blocks.mean(axis=0)
+    pool_mean = blocks.mean(axis=0) if held_out is None else held_out_information(jac, held_out, basis)
     chosen = _greedy(g, k)
     greedy_value = float(_value(blocks[chosen].sum(0), criterion, 3 * k, pool_mean))
     chosen, swaps, passes = _exchange(g, blocks, chosen, criterion, max_passes, pool_mean)
@@ -317,16 +329,46 @@ CRITERIA: dict[str, Criterion] = {
 assert tuple(CRITERIA) == POSE_CRITERIA, "optim/defaults.POSE_CRITERIA must name CRITERIA's entries in order"
 
 
-def pool_jacobian(arm: Robot, q_deg: np.ndarray, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, list[str], np.ndarray]:
-    """(M, 3, P) nominal Jacobian of the model with the given frame blocks, its names and length mask."""
+def pool_jacobian(arm: Robot, q_deg: np.ndarray, estimate: tuple[str, ...] = (), model: str | None = None) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """(M, 3, P) nominal Jacobian of the model with the given frame blocks, its names and length mask.
+
+    model: an identification model's name (optim/idmodels); None: the dh model (the seed's 4J errors).
+    """
+    if model is not None:
+        return model_jacobian(arm, q_deg, model, estimate)
     model = FrameModel(base="base" in estimate, tool="tool" in estimate)
     jac = model.jacobian(arm, np.zeros(arm.n_params + model.n_extra), arm.q_from_file(q_deg))
     return jac, model.names(arm.n_joints), model.length_mask(arm.n_joints)
 
 
-def choose(arm: Robot, pool_deg: np.ndarray, k: int, criterion: str, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, Selection, dict]:
-    """Selected poses (k, J) degrees, the selection report, and the criteria of the pool's first k poses."""
-    jac, names, mask = pool_jacobian(arm, pool_deg, estimate)
+def model_jacobian(arm: Robot, q_deg: np.ndarray, model: str, estimate: tuple[str, ...] = ()) -> tuple[np.ndarray, list[str], np.ndarray]:
+    """(M, 3, P) Jacobian at x = 0 of a registered identification model (with frame blocks), its names and length mask.
+
+    Built as the identification builds it (``Problem.from_dataset`` on the poses with their nominal
+    targets as measurements), so the columns are exactly those the identifier will see.
+    """
+    from calsim.models.dataset import Dataset
+
+    from .problem import Problem
+
+    q_deg = np.asarray(q_deg, float)
+    meta = {"joint_units": list(arm.joint_units)} if arm.has_prismatic else {}
+    nominal = Dataset(q_deg, np.zeros((len(q_deg), 3)), meta)
+    probe = Problem.from_dataset(arm, nominal, model=model)
+    points = probe.predict(np.zeros(probe.n_params)).reshape(-1, 3)
+    problem = Problem.from_dataset(arm, Dataset(q_deg, points, meta), model=model, estimate=tuple(estimate))
+    jac = np.array(problem.nominal_jacobian).reshape(len(q_deg), 3, problem.n_params)
+    return jac, list(problem.names), np.asarray(problem.length_mask, bool)
+
+
+def choose(
+    arm: Robot, pool_deg: np.ndarray, k: int, criterion: str, estimate: tuple[str, ...] = (), model: str | None = None
+) -> tuple[np.ndarray, Selection, dict]:
+    """Selected poses (k, J) degrees, the selection report, and the criteria of the pool's first k poses.
+
+    model: the identification model the poses are chosen for (None: dh, as before the option existed).
+    """
+    jac, names, mask = pool_jacobian(arm, pool_deg, estimate, model)
     sel = select_poses(jac, names, mask, k, criterion=criterion)
     g, _ = scaled_blocks(jac, names, mask)
     first = np.einsum("mri,mrj->ij", g[:k], g[:k])
