@@ -18,6 +18,7 @@ from calsim.models.dataset import read_number_table
 from calsim.files.exceptions import InputError
 
 POSITION_COLUMNS = ["x_mm", "y_mm", "z_mm"]
+PLAN_COLUMNS = ["predicted_mm"]  # a plan's predicted held-out error after each pose (calsim plan); empty while undefined
 
 
 def pose_header(n_joints: int, joint_units=None) -> list[str]:
@@ -39,17 +40,22 @@ def write_poses(path: Path, q_deg: np.ndarray, joint_units=None) -> None:
     outputs.write_files({Path(path): pose_csv_text(q_deg, joint_units)})
 
 
+def _pose_and_number_columns(names: list[str]) -> list[int]:
+    """Every column but a plan's predicted_mm, which is empty where the prediction is undefined."""
+    return [i for i, h in enumerate(names) if h not in PLAN_COLUMNS]
+
+
 def read_poses(path: Path, n_joints: int | None = None, joint_units=None) -> np.ndarray:
     """(N, J) joint angles in degrees (mm for prismatic joints) from a joint-angle or measurement CSV.
 
     ``joint_units``: the robot's ("deg" / "mm" per joint); the file's q columns must say the same.
     Bad content is an InputError."""
-    names, values = read_number_table(path, "pose file")
+    names, values = read_number_table(path, "pose file", select=_pose_and_number_columns)
     joints = sum(1 for h in names if h.startswith("q"))
     units = tuple(joint_units) if joint_units is not None and len(joint_units) == joints else None
     expected = pose_header(joints, units)
-    if joints < 1 or names not in (expected, expected + POSITION_COLUMNS):
-        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm), got {','.join(names)}")
+    if joints < 1 or names not in (expected, expected + POSITION_COLUMNS, expected + PLAN_COLUMNS):
+        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm or predicted_mm), got {','.join(names)}")
     if n_joints is not None and joints != n_joints:
         raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     return values[:, :joints]
