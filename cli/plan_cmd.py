@@ -45,6 +45,7 @@ def plan(
     seed: Annotated[int, typer.Option(help="Seed of the random pool, the workspace and the verification.")] = 0,
     margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
+    assurance: Annotated[str, typer.Option(help="mean: the expected held-out mean error <= target; p95: its 95th percentile over campaigns <= target.")] = "mean",
     verify: Annotated[bool, typer.Option("--verify", help="Measure the plan in the simulated world, calibrate (LM), report the held-out error.")] = False,
     random_sets: Annotated[int, typer.Option(help="--verify: random sets of the plan's size to compare with.")] = DEFAULT_RANDOM_SETS,
     errors: Annotated[str, typer.Option("--errors", help="--verify: error set table2, zero, random or realistic (docs/world.md).")] = "table2",
@@ -90,7 +91,7 @@ def plan(
     if pool is not None:
         pool_deg, source = read_poses(pool, arm.n_joints, arm.joint_units), {"file": str(pool)}
     campaign = plan_campaign(arm, model, sight, noise_mm=noise_mm, target_mm=target_mm, pool_deg=pool_deg,
-                             pool_n=DEFAULT_POOL if pool_size is None else pool_size, seed=seed, margin_deg=margin_deg, source=source)
+                             pool_n=DEFAULT_POOL if pool_size is None else pool_size, seed=seed, margin_deg=margin_deg, source=source, figure=assurance)
     report = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "seed": seed, **campaign.to_dict()}
     checked = None
     if verify:
@@ -118,8 +119,9 @@ def describe(campaign, checked) -> str:
     rejected = ", ".join(f"{k} {v}" for k, v in pool.rejected().items())
     lines = [
         f"candidates: {int(pool.visible.sum())} of {len(pool.q_deg)} visible (rejected: {rejected})",
-        f"plan: {p.n} poses for {campaign.model} ({p.rank} identifiable quantities), predicted held-out mean error "
-        f"{p.predicted_mm:.4g} mm <= target {p.target_mm:g} mm at sigma {p.noise_mm:g} mm",
+        f"plan: {p.n} poses for {campaign.model} ({p.rank} identifiable quantities), predicted held-out mean error {p.predicted_mm:.4g} mm"
+        + (f" (one campaign's 5-95 %: {p.range_5_95_mm[0]:.4g}-{p.range_5_95_mm[1]:.4g} mm)" if p.range_5_95_mm else "")
+        + f"; {'its 95th percentile' if p.figure == 'p95' else 'the mean'} is <= target {p.target_mm:g} mm at sigma {p.noise_mm:g} mm",
     ]
     if p.not_identifiable:
         lines.append(f"not identifiable from these candidates (left at nominal): {' '.join(p.not_identifiable)}")

@@ -40,6 +40,7 @@ from .uncertainty import Uncertainty
 CRITERION = "i"  # the selection criterion of every plan: the workspace-average prediction variance
 RANK_RTOL = 1e-9  # relative eigenvalue below which a prefix's information is rank-deficient (as optim/pose_selection.py)
 GROWTH = 1.5  # factor by which the search grows n until the target is reached
+FIGURES = ("mean", "p95")  # what must be <= E: the expected held-out mean, or its 95th percentile over campaigns (one campaign's spread)
 
 
 @dataclass(frozen=True)
@@ -50,10 +51,12 @@ class Plan:
     curve: tuple[float | None, ...]  # predicted held-out mean error after each pose, mm (None: not yet identifying)
     target_mm: float  # E, the held-out mean error asked for
     noise_mm: float  # sigma per coordinate the prediction assumes
-    searched: dict  # n -> predicted error of the I-optimal n-set, mm (None: singular), every size the search tried
+    searched: dict  # n -> the figure held to the target for the I-optimal n-set, mm (None: singular), every size the search tried
     rank: int  # L, quantities the candidates identify (the prediction's basis)
     basis: tuple[str, ...]  # the basis parameters
     not_identifiable: tuple[str, ...]  # parameters the candidates cannot identify (left at nominal)
+    range_5_95_mm: tuple[float, float] | None = None  # 5-95 % range of the plan's held-out mean over parameter errors (one campaign's spread)
+    figure: str = "mean"  # which figure the search held to the target (FIGURES)
 
     @property
     def n(self) -> int:
@@ -66,10 +69,12 @@ class Plan:
     def to_dict(self) -> dict:
         return {
             "criterion": CRITERION,
+            "figure": self.figure,
             "target_mm": self.target_mm,
             "noise_mm": self.noise_mm,
             "n_poses": self.n,
             "predicted_mm": self.predicted_mm,
+            "predicted_mm_5_95": None if self.range_5_95_mm is None else list(self.range_5_95_mm),
             "curve": [{"n": k + 1, "predicted_mm": v} for k, v in enumerate(self.curve)],
             "searched": {str(k): v for k, v in sorted(self.searched.items())},
             "rank": self.rank,
@@ -94,6 +99,12 @@ def predicted_error(jacobian: np.ndarray, workspace: np.ndarray, basis: np.ndarr
     workspace: (H, 3, P) Jacobian at the poses the error is averaged over. None if the set does
     not identify every basis quantity.
     """
+    figures = prediction(jacobian, workspace, basis, noise_mm)
+    return None if figures is None else figures["mean_mm"]
+
+
+def prediction(jacobian: np.ndarray, workspace: np.ndarray, basis: np.ndarray, noise_mm: float) -> dict | None:
+    """``Uncertainty.predict``'s figures (mean_mm, rms_mm, max_mm, mean_mm_5_95) for the set, as ``predicted_error``; None if singular."""
     jac_b = np.asarray(jacobian, float)[:, :, basis].reshape(-1, int(basis.sum()))
     scale = np.linalg.norm(jac_b, axis=0)
     if jac_b.shape[0] < jac_b.shape[1] or not np.all(scale > 0):
@@ -105,7 +116,7 @@ def predicted_error(jacobian: np.ndarray, workspace: np.ndarray, basis: np.ndarr
     names = tuple(str(i) for i in np.flatnonzero(basis))
     n_rows = jac_b.shape[0]
     unc = Uncertainty(names, basis, np.zeros(basis.size), cov, float(noise_mm), False, n_rows - len(names), n_rows, ())
-    return unc.predict(workspace, noise_mm=0.0)["mean_mm"]
+    return unc.predict(workspace, noise_mm=0.0)
 
 
 def plan_poses(
@@ -116,8 +127,12 @@ def plan_poses(
     *,
     noise_mm: float,
     target_mm: float,
+    figure: str = "mean",
 ) -> Plan:
     """The fewest visible candidates (M, 3, P) whose predicted workspace (H, 3, P) mean error is <= target_mm.
+
+    figure: "mean" holds the expected held-out mean error to the target; "p95" its 95th
+    percentile over campaigns (the noise of one campaign moves the result about the mean).
 
     Raises ``Unreachable`` (an InputError) when all M candidates together stay above the target.
     """
@@ -129,6 +144,8 @@ def plan_poses(
         raise InputError(f"--noise-mm must be above 0 (the plan is about averaging noise), got {noise_mm:g}")
     if not (target_mm > 0 and math.isfinite(target_mm)):
         raise InputError(f"--target-mm must be above 0, got {target_mm:g}")
+    if figure not in FIGURES:
+        raise InputError(f"unknown figure {figure!r}; choose from {', '.join(FIGURES)}")
     g, basis_idx = scaled_blocks(cand, names, length_mask)
     size = g.shape[2]
     if size == 0:
@@ -140,7 +157,8 @@ def plan_poses(
 
     def error_of(n: int) -> tuple[float, tuple[int, ...]]:
         chosen = tuple(range(m)) if n == m else select_poses(cand, names, length_mask, n, criterion=CRITERION, held_out=work).indices
-        value = predicted_error(cand[list(chosen)], work, basis, noise_mm)
+        figures = prediction(cand[list(chosen)], work, basis, noise_mm)
+        value = None if figures is None else (figures["mean_mm"] if figure == "mean" else figures["mean_mm_5_95"][1])
         searched[n] = value
         return (math.inf if value is None else value), chosen
 
@@ -164,6 +182,7 @@ def plan_poses(
     order = measuring_order(g[list(chosen)], held_out_information(cand, work, basis_idx))
     ordered = [chosen[i] for i in order]
     curve = tuple(predicted_error(cand[ordered[: k + 1]], work, basis, noise_mm) for k in range(len(ordered)))
+    final = prediction(cand[ordered], work, basis, noise_mm)
     return Plan(
         order=tuple(int(c) for c in ordered),
         curve=curve,
@@ -173,6 +192,8 @@ def plan_poses(
         rank=size,
         basis=tuple(names[b] for b in basis_idx),
         not_identifiable=tuple(n for j, n in enumerate(names) if not basis[j]),
+        range_5_95_mm=None if final is None else tuple(final["mean_mm_5_95"]),
+        figure=figure,
     )
 
 

@@ -79,6 +79,7 @@ def plan_campaign(
     seed: int = 0,
     margin_deg: float = DEFAULT_MARGIN_DEG,
     source: dict | None = None,
+    figure: str = "mean",
 ) -> PlannedCampaign:
     """Plan the fewest visible poses that reach ``target_mm`` (see optim/planning.py).
 
@@ -108,7 +109,7 @@ def plan_campaign(
     workspace = pool_deg[:WORKSPACE_POSES] if source and "random" in source else candidate_pool(arm, WORKSPACE_POSES, seed, margin_deg)
     jac, names, mask = pool_jacobian(arm, candidates, (), model)
     work, _, _ = pool_jacobian(arm, workspace, (), model)
-    plan = plan_poses(jac, work, names, mask, noise_mm=noise_mm, target_mm=target_mm)
+    plan = plan_poses(jac, work, names, mask, noise_mm=noise_mm, target_mm=target_mm, figure=figure)
     return PlannedCampaign(plan, viewed, dict(source or {}), model, sight)
 
 

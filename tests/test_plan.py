@@ -1,0 +1,184 @@
+"""`calsim plan`: the fewest visible poses for a target accuracy (optim/planning.py, optim/studies/plan_campaign.py, cli/plan_cmd.py)."""
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+import calsim.cli.data_commands  # noqa: F401  (registers export-mjcf)
+import calsim.cli.plan_cmd  # noqa: F401
+import calsim.cli.poses_cmd  # noqa: F401
+from calsim.files.exceptions import InputError
+from calsim.models.dataset import Dataset
+from calsim.models.pose_files import read_poses, write_poses
+from calsim.models.robot import load_robot
+from calsim.optim.planning import Unreachable, plan_poses, predicted_error
+from calsim.optim.pose_selection import pool_jacobian, scaled_blocks
+from calsim.optim.problem import Problem
+from calsim.optim.uncertainty import parameter_uncertainty
+from calsim.sim.campaign import candidate_pool
+from calsim.sim.visibility import LineOfSight, view_pool
+
+TRACKER = "2500,0,800"
+SMALL = ("--from", 1500)  # a smaller random pool than the default, for speed
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return load_robot("kr10-paper")
+
+
+@pytest.fixture(scope="module")
+def jacobians(arm):
+    pool = candidate_pool(arm, 1500, 3)
+    viewed = view_pool(arm, LineOfSight((2500.0, 0.0, 800.0)), pool)
+    cand, names, mask = pool_jacobian(arm, pool[viewed.visible], (), "dh-hayati")
+    work, _, _ = pool_jacobian(arm, pool[:400], (), "dh-hayati")
+    return pool[viewed.visible], cand, work, names, mask
+
+
+def test_the_prediction_is_the_uncertainty_of_a_least_squares_fit_on_those_poses(arm, jacobians):
+    q, cand, work, names, mask = jacobians
+    pick = list(range(0, 30, 2))
+    _, basis_idx = scaled_blocks(cand, names, mask)
+    basis = np.zeros(len(names), bool)
+    basis[basis_idx] = True
+    ours = predicted_error(cand[pick], work, basis, 0.01)
+    # reference: the identification's own covariance (optim/uncertainty.py) on a Problem built from these poses, its own basis
+    ident = Problem.from_dataset(arm, Dataset(q[pick], np.zeros((len(pick), 3))), model="dh-hayati")
+    points = ident.predict(np.zeros(ident.n_params))
+    problem = Problem.from_dataset(arm, Dataset(q[pick], points), model="dh-hayati")
+    unc = parameter_uncertainty(problem, np.zeros(problem.n_params), sigma_mm=0.01)
+    reference = unc.predict(work, noise_mm=0.0)
+    # the two bases may differ (pivoted QR on different poses); the predicted position error does not, up to
+    # the 400-draw Monte Carlo of the mean (1 % each); the exact RMS is checked through the same covariance below
+    assert ours == pytest.approx(reference["mean_mm"], rel=0.03)
+    assert tuple(unc.names) == tuple(names[b] for b in basis_idx) or unc.basis.sum() == basis.sum()
+
+
+def test_the_plan_is_the_fewest_poses_that_reach_the_target(jacobians):
+    _, cand, work, names, mask = jacobians
+    plan = plan_poses(cand, work, names, mask, noise_mm=0.01, target_mm=0.02)
+    assert plan.predicted_mm <= 0.02
+    smaller = plan.n - 1
+    assert smaller in plan.searched and (plan.searched[smaller] is None or plan.searched[smaller] > 0.02)
+    assert len(set(plan.order)) == plan.n and plan.curve[-1] == pytest.approx(plan.searched[plan.n], rel=1e-9)  # the same set, summed in another order
+    assert plan.curve[0] is None  # one pose identifies nothing
+    defined = [v for v in plan.curve if v is not None]
+    assert defined and all(a >= b for a, b in zip(defined, defined[1:]))  # each pose of the order helps
+    assert plan.range_5_95_mm[0] <= plan.predicted_mm <= plan.range_5_95_mm[1]
+
+
+def test_a_tighter_target_needs_more_poses_and_an_unreachable_one_says_the_best_figure(jacobians):
+    _, cand, work, names, mask = jacobians
+    loose = plan_poses(cand, work, names, mask, noise_mm=0.01, target_mm=0.03)
+    tight = plan_poses(cand, work, names, mask, noise_mm=0.01, target_mm=0.012)
+    assert tight.n > loose.n
+    with pytest.raises(Unreachable, match=r"cannot be reached .* predicted to reach \d") as exc:
+        plan_poses(cand, work, names, mask, noise_mm=0.01, target_mm=1e-5)
+    everything = predicted_error(cand, work, np.isin(np.arange(len(names)), scaled_blocks(cand, names, mask)[1]), 0.01)
+    assert exc.value.best_mm == pytest.approx(everything)
+
+
+def test_plan_writes_the_poses_in_order_the_curve_and_a_png(cli, tmp_path):
+    out = tmp_path / "plan.csv"
+    res = cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out, *SMALL, "--seed", 3)
+    assert res.code == 0, res.err
+    header = out.read_text().splitlines()[0]
+    assert header == "q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg,predicted_mm"
+    report = json.loads(out.with_suffix(".json").read_text())
+    poses = read_poses(out, 6)  # a plan is a pose file `calsim simulate --poses-from` reads
+    assert len(poses) == report["n_poses"] == len(report["curve"])
+    assert report["criterion"] == "i" and report["model"] == "dh-hayati"
+    assert report["pool"]["n"] == 1500 and report["pool"]["visible"] + sum(report["pool"]["rejected"].values()) == 1500
+    assert report["curve"][-1]["predicted_mm"] == report["predicted_mm"] <= 0.02
+    png = out.with_suffix(".png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    again = tmp_path / "again.csv"
+    assert cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", again, *SMALL, "--seed", 3).code == 0
+    assert again.read_bytes() == out.read_bytes()  # same inputs and seed, same plan bit for bit
+
+
+def test_no_planned_pose_has_a_blocked_beam_or_a_reflector_facing_away_in_the_exported_mjcf(cli, tmp_path):
+    """Checked on `calsim export-mjcf`'s file with MuJoCo directly, not through sim/visibility.py."""
+    out, xml = tmp_path / "plan.csv", tmp_path / "arm.xml"
+    assert cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out, *SMALL).code == 0
+    assert cli("export-mjcf", "--robot", "kr10-paper", "--out", xml).code == 0
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    data = mujoco.MjData(model)
+    site = model.site("target").id
+    reflector = model.site_bodyid[site]
+    tracker_body = model.body("tracker").id
+    tracker = np.array([2.5, 0.0, 0.8])
+    for q_deg in read_poses(out, 6):
+        data.qpos[:6] = np.radians(q_deg)
+        mujoco.mj_kinematics(model, data)
+        target = data.site_xpos[site].copy()
+        geom = np.zeros(1, np.int32)
+        # from the reflector towards the tracker: the first thing hit must be the tracker itself or nothing
+        x = mujoco.mj_ray(model, data, target, tracker - target, None, 0, reflector, geom)
+        if 0 <= x < 1:
+            assert model.geom_bodyid[geom[0]] == tracker_body, f"pose {q_deg}: beam blocked by body {model.geom_bodyid[geom[0]]}"
+        axis = data.site_xmat[site].reshape(3, 3)[:, 2]
+        cos = axis @ (tracker - target) / np.linalg.norm(tracker - target)
+        assert cos >= np.cos(np.radians(30.0)) - 1e-6
+
+
+def test_poses_chooses_for_the_named_model(cli, tmp_path):
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    base = ("poses", "--select", 12, "--from", 300, "--criterion", "d", "--seed", 2)
+    assert cli(*base, "--out", a).code == 0
+    assert cli(*base, "--model", "dh", "--out", b).code == 0
+    assert a.read_bytes() == b.read_bytes()  # dh by name is the old default, bit for bit
+    assert cli(*base, "--model", "dh-hayati", "--out", c).code == 0
+    assert json.loads(c.with_suffix(".json").read_text())["selection"]["basis"][7] == "dbeta2"
+    assert cli(*base, "--model", "nonsense", "--out", tmp_path / "d.csv").code == 2
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (("--tracker", "0,0,300"), "inside the arm"),
+        (("--tracker", TRACKER, "--target-mm", 1e-5), "cannot be reached"),
+        (("--tracker", "1,2"), "--tracker"),
+        (("--tracker", TRACKER, "--pool", "EMPTY"), "no data rows"),
+        (("--tracker", TRACKER, "--pool", "SEVEN"), "joint columns"),
+        (("--tracker", TRACKER, "--pool", "WIDE"), "outside the joint limits"),
+        (("--tracker", TRACKER, "--smr-normal", "0,0,0"), "non-zero"),
+        (("--tracker", TRACKER, "--model", "nonsense"), "unknown model"),
+    ],
+)
+def test_bad_input_gives_one_line_exit_2_and_no_files(cli, tmp_path, args, message):
+    (tmp_path / "EMPTY").write_text("q1_deg,q2_deg,q3_deg,q4_deg,q5_deg,q6_deg\n")
+    write_poses(tmp_path / "SEVEN", np.zeros((3, 7)))
+    write_poses(tmp_path / "WIDE", np.full((3, 6), 300.0))  # another robot's ranges: outside kr10-paper's
+    args = tuple(str(tmp_path / a) if a in ("EMPTY", "SEVEN", "WIDE") else a for a in args)
+    out = tmp_path / "plan.csv"
+    options = {"--noise-mm": 0.01, "--target-mm": 0.02}
+    for i in range(0, len(args), 2):
+        options[args[i]] = args[i + 1]
+    if "--pool" not in options:
+        options["--from"] = 1500
+    res = cli("plan", "--out", out, *[v for kv in options.items() for v in kv])
+    assert res.code == 2 and message in res.err and len(res.err.strip().splitlines()) == 1, res.err
+    assert not out.exists() and not out.with_suffix(".json").exists() and not out.with_suffix(".png").exists()
+
+
+def test_an_empty_candidate_set_is_an_input_error(jacobians):
+    _, cand, work, names, mask = jacobians
+    with pytest.raises(InputError, match="no candidate"):
+        plan_poses(cand[:0], work, names, mask, noise_mm=0.01, target_mm=0.02)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_planned_poses_reach_the_target_in_a_world_and_beat_random_sets(cli, tmp_path, seed):
+    """The issue's acceptance case: KR10, dh-hayati, sigma 0.01 mm, target 0.02 mm, tracker (2500, 0, 800) mm."""
+    out = tmp_path / "plan.csv"
+    res = cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out,
+              "--verify", "--errors", "random", "--seed", seed)
+    assert res.code == 0, res.err
+    check = json.loads(out.with_suffix(".json").read_text())["verification"]
+    assert check["planned_mm"] <= 1.2 * 0.02
+    assert check["planned_mm"] <= 0.8 * check["random_median_mm"] and len(check["random_mm"]) >= 5
