@@ -17,6 +17,7 @@ import typer
 from calsim.files import outputs
 from calsim.files.exceptions import InputError
 from calsim.models.dataset import dataset_inputs, dataset_outputs, sidecar_path
+from calsim.models.pool_rows import rows_path, selected_rows_text
 from calsim.models.pose_files import PLAN_COLUMNS, pose_header, read_poses
 from calsim.models.robot import DEFAULT_ROBOT
 
@@ -81,7 +82,9 @@ def plan(
                         options.parse_vector(smr_normal, 3, "--smr-normal") if smr_normal is not None else (0.0, 0.0, 1.0), smr_angle_deg)
     png = out.with_suffix(".png")
     drawn = plan_plot.available()
-    outputs.check_outputs(dataset_outputs("--out", out) + ([("--out", png)] if drawn else []), dataset_inputs("--pool", pool) + options.robot_inputs(robot))
+    rows_file = rows_path(out) if pool is not None else None
+    outputs.check_outputs(dataset_outputs("--out", out) + ([("--out", png)] if drawn else []) + (dataset_outputs("--out", rows_file) if rows_file else []),
+                          dataset_inputs("--pool", pool) + options.robot_inputs(robot))
     world = world_options = None
     if verify:  # reject bad world options before any work
         world = options.error_world(errors, arm, error_seed, error_length_mm, error_angle_rad)
@@ -98,12 +101,17 @@ def plan(
         checked = verify_plan(world, campaign, noise_mm=noise_mm, seed=seed, random_sets=random_sets, **world_options)
         report["verification"] = {"errors": errors, "error_seed": error_seed, "world": world.describe(), **checked.to_dict()}
     files = {out: plan_csv_text(campaign.poses_deg, campaign.plan.curve, arm.joint_units), sidecar_path(out): json.dumps(report, indent=2) + "\n"}
+    if rows_file is not None:  # the planned rows with every column of the pool file (and its sidecar), in measuring order
+        files[rows_file] = selected_rows_text(pool, campaign.pool_rows)
+        if sidecar_path(pool).is_file():
+            files[sidecar_path(rows_file)] = sidecar_path(pool).read_bytes()
     if drawn:
         title = f"calsim plan: {arm.name}, {model}, sigma {noise_mm:g} mm, tracker {tracker} mm"
         files[png] = plan_plot.plan_png(list(campaign.plan.curve), target_mm, title, checked.to_dict() if checked else None)
     outputs.write_files(files)
     typer.echo(describe(campaign, checked))
-    typer.echo(f"wrote {out} (+ {sidecar_path(out).name}" + (f", {png.name})" if drawn else "; no plot: install pillow for it)"))
+    typer.echo(f"wrote {out} (+ {sidecar_path(out).name}" + (f", {png.name})" if drawn else "; no plot: install pillow for it)")
+               + (f"; the planned rows of {pool.name} in {rows_file.name}" if rows_file else ""))
 
 
 def plan_csv_text(q_deg, curve, joint_units=None) -> str:

@@ -69,8 +69,11 @@ def poses(
 
         model = get_model(model).name  # an unknown name is one line before any work
     arm = options.robot_with_tool(robot, tool_offset)
+    from calsim.models.pool_rows import rows_path, selected_rows_text
+
     outputs.check_outputs(
-        dataset_outputs("--out", out) + (dataset_outputs("--measure", measure) if measure is not None else []),
+        dataset_outputs("--out", out) + (dataset_outputs("--measure", measure) if measure is not None else [])
+        + (dataset_outputs("--out", rows_path(out)) if pool is not None else []),
         dataset_inputs("--pool", pool) + options.robot_inputs(robot),
     )
     if measure is not None:  # reject bad measurement options before any work
@@ -92,12 +95,17 @@ def poses(
         "first_k_of_pool": baseline,
     }
     files = {out: pose_csv_text(chosen, arm.joint_units), sidecar_path(out): json.dumps(report, indent=2) + "\n"}
+    if pool is not None:  # the chosen rows with every column of the pool file (and its sidecar), to calibrate on as measured
+        files[rows_path(out)] = selected_rows_text(pool, sel.indices)
+        if sidecar_path(pool).is_file():
+            files[sidecar_path(rows_path(out))] = sidecar_path(pool).read_bytes()
     if measure is not None:
         data = simulate(arm, table, len(chosen), noise=noise, seed=seed, q_deg=chosen, extra_meta={"error_set": errors, "poses": str(out)})
         files.update(dataset_texts(measure, data))
     outputs.write_files(files)
     typer.echo(_describe(sel, baseline, len(pool_deg)))
-    typer.echo(f"wrote {out} (+ {sidecar_path(out).name})" + (f" and {measure} (+ {sidecar_path(measure).name})" if measure else ""))
+    typer.echo(f"wrote {out} (+ {sidecar_path(out).name})" + (f" and {measure} (+ {sidecar_path(measure).name})" if measure else "")
+               + (f"; the chosen rows of {pool.name} in {rows_path(out).name}" if pool is not None else ""))
 
 
 def _describe(sel: Selection, baseline: dict, pool_n: int) -> str:

@@ -182,3 +182,21 @@ def test_the_planned_poses_reach_the_target_in_a_world_and_beat_random_sets(cli,
     check = json.loads(out.with_suffix(".json").read_text())["verification"]
     assert check["planned_mm"] <= 1.2 * 0.02
     assert check["planned_mm"] <= 0.8 * check["random_median_mm"] and len(check["random_mm"]) >= 5
+
+
+@pytest.mark.parametrize("command", ["plan", "poses"])
+def test_a_pool_file_keeps_the_selected_rows_with_all_their_columns(cli, tmp_path, command):
+    from calsim.models.dataset import read_dataset
+
+    measured = tmp_path / "m.csv"
+    assert cli("simulate", "--out", measured, "--poses", 1500, "--noise-mm", 0.01, "--seed", 5).code == 0
+    out = tmp_path / "sel.csv"
+    args = (("plan", "--noise-mm", 0.01, "--target-mm", 0.03, "--tracker", TRACKER) if command == "plan" else ("poses", "--select", 15))
+    res = cli(*args, "--pool", measured, "--out", out)
+    assert res.code == 0, res.err
+    rows = tmp_path / "sel_rows.csv"
+    lines, kept = measured.read_text().splitlines(), rows.read_text().splitlines()
+    assert kept[0] == lines[0] and all(line in lines[1:] for line in kept[1:])  # verbatim: every column, every digit
+    subset = read_dataset(rows)
+    assert np.array_equal(subset.q_deg, read_poses(out, 6))  # the same poses, in the same (measuring) order
+    assert rows.with_suffix(".json").read_bytes() == measured.with_suffix(".json").read_bytes()

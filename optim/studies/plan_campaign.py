@@ -53,6 +53,11 @@ class PlannedCampaign:
         return self.pool.q_deg[self.pool.visible]
 
     @property
+    def pool_rows(self) -> list[int]:
+        """Indices into the pool of the planned poses, in measuring order."""
+        return [int(i) for i in np.flatnonzero(self.pool.visible)[list(self.plan.order)]]
+
+    @property
     def poses_deg(self) -> np.ndarray:
         """(n, J) the planned poses in measuring order."""
         return self.candidates_deg[list(self.plan.order)]
