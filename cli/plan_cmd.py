@@ -34,7 +34,7 @@ def plan(
     out: Annotated[Path, typer.Option("--out", help="Plan CSV to write (q1_deg..qN_deg, predicted_mm); report in <stem>.json, curve in <stem>.png.")],
     noise_mm: Annotated[float, typer.Option(help="Isotropic measurement noise sigma per axis, mm.")],
     target_mm: Annotated[float, typer.Option(help="Held-out mean error to reach, mm (against the true positions).")],
-    tracker: Annotated[str, typer.Option(help="Tracker position in the robot base frame, 'x,y,z' mm.")],
+    tracker: Annotated[str, typer.Option(help="Tracker position in the robot base frame, 'x,y,z' mm, or auto (8 placements 2.5 m around the base at 0.8 m; the one needing the fewest poses).")],
     robot: Annotated[str, typer.Option(help="Preset, robot TOML or URDF file (with --tip-link).")] = DEFAULT_ROBOT,
     tip_link: options.TipLinkOpt = None,
     base_link: options.BaseLinkOpt = None,
@@ -47,6 +47,7 @@ def plan(
     margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
     assurance: Annotated[str, typer.Option(help="mean: the expected held-out mean error <= target; p95: its 95th percentile over campaigns <= target.")] = "mean",
+    rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording: the curve, the arm at each planned pose and the beam.")] = None,
     verify: Annotated[bool, typer.Option("--verify", help="Measure the plan in the simulated world, calibrate (LM), report the held-out error.")] = False,
     random_sets: Annotated[int, typer.Option(help="--verify: random sets of the plan's size to compare with.")] = DEFAULT_RANDOM_SETS,
     errors: Annotated[str, typer.Option("--errors", help="--verify: error set table2, zero, random or realistic (docs/world.md).")] = "table2",
@@ -64,7 +65,7 @@ def plan(
     options.check_ranges(locals())
     robot = options.robot_choice(robot, tip_link, base_link)
     from calsim.optim.idmodels import get_model  # numba, scipy, MuJoCo: imported when the command runs
-    from calsim.optim.studies.plan_campaign import plan_campaign, verify_plan
+    from calsim.optim.studies.plan_campaign import auto_placements, plan_best_placement, plan_campaign, verify_plan
     from calsim.sim.visibility import LineOfSight
 
     from . import plan_plot
@@ -78,12 +79,14 @@ def plan(
         raise InputError(f"--random-sets must be at least 0, got {random_sets}")
     model = get_model(model).name
     arm = options.robot_with_tool(robot, tool_offset)
-    sight = LineOfSight(options.parse_vector(tracker, 3, "--tracker"),
+    auto = tracker.strip().lower() == "auto"
+    sight = LineOfSight(auto_placements()[0] if auto else options.parse_vector(tracker, 3, "--tracker"),
                         options.parse_vector(smr_normal, 3, "--smr-normal") if smr_normal is not None else (0.0, 0.0, 1.0), smr_angle_deg)
     png = out.with_suffix(".png")
     drawn = plan_plot.available()
     rows_file = rows_path(out) if pool is not None else None
-    outputs.check_outputs(dataset_outputs("--out", out) + ([("--out", png)] if drawn else []) + (dataset_outputs("--out", rows_file) if rows_file else []),
+    outputs.check_outputs(dataset_outputs("--out", out) + ([("--out", png)] if drawn else []) + (dataset_outputs("--out", rows_file) if rows_file else [])
+                          + ([("--rrd", rrd)] if rrd is not None else []),
                           dataset_inputs("--pool", pool) + options.robot_inputs(robot))
     world = world_options = None
     if verify:  # reject bad world options before any work
@@ -93,9 +96,16 @@ def plan(
     pool_deg = source = None
     if pool is not None:
         pool_deg, source = read_poses(pool, arm.n_joints, arm.joint_units), {"file": str(pool)}
-    campaign = plan_campaign(arm, model, sight, noise_mm=noise_mm, target_mm=target_mm, pool_deg=pool_deg,
-                             pool_n=DEFAULT_POOL if pool_size is None else pool_size, seed=seed, margin_deg=margin_deg, source=source, figure=assurance)
+    plan_options = dict(noise_mm=noise_mm, target_mm=target_mm, pool_deg=pool_deg, pool_n=DEFAULT_POOL if pool_size is None else pool_size,
+                        seed=seed, margin_deg=margin_deg, source=source, figure=assurance)
+    placements = None
+    if auto:
+        campaign, placements = plan_best_placement(arm, model, sight, auto_placements(), **plan_options)
+    else:
+        campaign = plan_campaign(arm, model, sight, **plan_options)
     report = {"robot": arm.source or arm.name, "tool_offset_mm": list(arm.tool_offset_mm), "seed": seed, **campaign.to_dict()}
+    if placements is not None:
+        report["tracker_auto"] = placements
     checked = None
     if verify:
         checked = verify_plan(world, campaign, noise_mm=noise_mm, seed=seed, random_sets=random_sets, **world_options)
@@ -106,12 +116,22 @@ def plan(
         if sidecar_path(pool).is_file():
             files[sidecar_path(rows_file)] = sidecar_path(pool).read_bytes()
     if drawn:
-        title = f"calsim plan: {arm.name}, {model}, sigma {noise_mm:g} mm, tracker {tracker} mm"
+        where = ",".join(f"{v:g}" for v in campaign.sight.tracker_mm)
+        title = f"calsim plan: {arm.name}, {model}, sigma {noise_mm:g} mm, tracker {where} mm"
         files[png] = plan_plot.plan_png(list(campaign.plan.curve), target_mm, title, checked.to_dict() if checked else None)
+    if rrd is not None:
+        from .plan_recording import write_plan_recording
+
+        write_plan_recording(rrd, arm, campaign, checked.to_dict() if checked else None, pending=files)
     outputs.write_files(files)
+    if placements is not None:
+        for row in placements:
+            where = ",".join(f"{v:g}" for v in row["tracker_mm"])
+            typer.echo(f"tracker at {where} mm: " + (f"{row['n_poses']} poses, predicted {row['predicted_mm']:.4g} mm" if row["n_poses"] else "target not reached"))
+        typer.echo(f"kept the tracker at {','.join(f'{v:g}' for v in campaign.sight.tracker_mm)} mm")
     typer.echo(describe(campaign, checked))
     typer.echo(f"wrote {out} (+ {sidecar_path(out).name}" + (f", {png.name})" if drawn else "; no plot: install pillow for it)")
-               + (f"; the planned rows of {pool.name} in {rows_file.name}" if rows_file else ""))
+               + (f"; the planned rows of {pool.name} in {rows_file.name}" if rows_file else "") + (f"; recording {rrd}" if rrd is not None else ""))
 
 
 def plan_csv_text(q_deg, curve, joint_units=None) -> str:

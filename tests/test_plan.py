@@ -174,10 +174,14 @@ def test_an_empty_candidate_set_is_an_input_error(jacobians):
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_planned_poses_reach_the_target_in_a_world_and_beat_random_sets(cli, tmp_path, seed):
-    """The issue's acceptance case: KR10, dh-hayati, sigma 0.01 mm, target 0.02 mm, tracker (2500, 0, 800) mm."""
+    """The issue's acceptance case: KR10, dh-hayati, sigma 0.01 mm, target 0.02 mm, tracker (2500, 0, 800) mm.
+
+    With --assurance p95: the expected-mean plan (the default) lands within 1.2x in 8 of 10
+    measured campaigns only (docs/workflow.md), one campaign's noise moving it about the mean.
+    """
     out = tmp_path / "plan.csv"
     res = cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out,
-              "--verify", "--errors", "random", "--seed", seed)
+              "--assurance", "p95", "--verify", "--errors", "random", "--seed", seed)
     assert res.code == 0, res.err
     check = json.loads(out.with_suffix(".json").read_text())["verification"]
     assert check["planned_mm"] <= 1.2 * 0.02
@@ -200,3 +204,30 @@ def test_a_pool_file_keeps_the_selected_rows_with_all_their_columns(cli, tmp_pat
     subset = read_dataset(rows)
     assert np.array_equal(subset.q_deg, read_poses(out, 6))  # the same poses, in the same (measuring) order
     assert rows.with_suffix(".json").read_bytes() == measured.with_suffix(".json").read_bytes()
+
+
+def test_tracker_auto_keeps_the_placement_needing_the_fewest_poses(arm):
+    from calsim.optim.studies.plan_campaign import auto_placements, plan_best_placement
+
+    around = auto_placements()
+    assert len(around) == 8 and all(np.hypot(x, y) == pytest.approx(2500.0) and z == 800.0 for x, y, z in around)
+    tried = [(2500.0, 0.0, 800.0), (0.0, 0.0, 2600.0), (-1800.0, 900.0, 400.0)]
+    best, rows = plan_best_placement(arm, "dh-hayati", LineOfSight(tried[0]), tried, noise_mm=0.01, target_mm=0.02, pool_n=1500, seed=3)
+    reached = [r for r in rows if r["n_poses"]]
+    assert [r["tracker_mm"] for r in rows] == [list(t) for t in tried]
+    fewest = min((r["n_poses"], r["predicted_mm"]) for r in reached)
+    assert (best.plan.n, best.plan.predicted_mm) == fewest
+    assert list(best.sight.tracker_mm) == next(r["tracker_mm"] for r in reached if (r["n_poses"], r["predicted_mm"]) == fewest)
+
+
+def test_the_recording_holds_the_curve_of_plan_json_and_the_arm_at_each_pose(cli, tmp_path):
+    from test_recording import read_back, scalars, verify
+
+    out, rrd = tmp_path / "plan.csv", tmp_path / "plan.rrd"
+    res = cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out, *SMALL, "--rrd", rrd)
+    assert res.code == 0, res.err
+    entities = read_back(rrd)
+    assert {"plan/curve/predicted", "plan/curve/target", "world/robot/plan/links", "plan/tracker", "plan/beam"} <= set(entities)
+    curve = [c["predicted_mm"] for c in json.loads(out.with_suffix(".json").read_text())["curve"] if c["predicted_mm"] is not None]
+    assert np.array_equal(scalars(entities["plan/curve/predicted"]), curve)
+    verify(rrd, tmp_path)

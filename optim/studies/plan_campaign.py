@@ -179,3 +179,51 @@ def verify_plan(
     randoms = tuple(held_out_truth_mm(world, campaign.model, cands[np.sort(rng.choice(len(cands), n, replace=False))], held_out, **options)
                     for _ in range(random_sets))
     return Verification(planned, campaign.plan.predicted_mm, randoms, n, seed)
+
+
+AUTO_RADIUS_MM = 2500.0  # --tracker auto: candidate placements on a circle about axis 1 ...
+AUTO_HEIGHT_MM = 800.0  # ... at the height of a tracker on its stand
+AUTO_COUNT = 8  # ... every 45 deg
+
+
+def auto_placements(radius_mm: float = AUTO_RADIUS_MM, height_mm: float = AUTO_HEIGHT_MM, count: int = AUTO_COUNT) -> list[tuple[float, float, float]]:
+    """``count`` tracker positions (mm) evenly around the robot's base axis, first on +x."""
+    turns = 2 * math.pi * np.arange(count) / count
+    return [(round(radius_mm * math.cos(t), 6) + 0.0, round(radius_mm * math.sin(t), 6) + 0.0, float(height_mm)) for t in turns]  # + 0.0: no -0
+
+
+def plan_best_placement(arm: Robot, model: str, sight: LineOfSight, placements, **options) -> tuple[PlannedCampaign, list[dict]]:
+    """Plan from each tracker position of ``placements`` (``sight`` gives the reflector) and keep the one needing the fewest poses.
+
+    Ties go to the lower predicted error, then to the earlier placement. ``options``: those of
+    ``plan_campaign``; a random pool is drawn once and shared. Returns the best campaign and one
+    row per placement (position, poses or None, predicted mm or the best reachable figure, visible
+    candidates). InputError if no placement reaches the target.
+    """
+    from dataclasses import replace
+
+    from calsim.optim.planning import Unreachable
+
+    if options.get("pool_deg") is None:
+        n, seed, margin = options.pop("pool_n", DEFAULT_PLAN_POOL), options.get("seed", 0), options.pop("margin_deg", DEFAULT_MARGIN_DEG)
+        options["pool_deg"] = candidate_pool(arm, n, seed, margin)
+        options["source"] = {"random": int(n), "seed": int(seed), "margin_deg": float(margin)}
+    best, rows, best_figure = None, [], None
+    for position in placements:
+        try:
+            campaign = plan_campaign(arm, model, replace(sight, tracker_mm=tuple(position)), **options)
+        except Unreachable as exc:
+            rows.append({"tracker_mm": list(position), "n_poses": None, "best_reachable_mm": exc.best_mm})
+            best_figure = exc.best_mm if best_figure is None or (exc.best_mm is not None and exc.best_mm < best_figure) else best_figure
+            continue
+        except InputError as exc:  # e.g. the tracker sees none of the pool from there
+            rows.append({"tracker_mm": list(position), "n_poses": None, "reason": str(exc)})
+            continue
+        p = campaign.plan
+        rows.append({"tracker_mm": list(position), "n_poses": p.n, "predicted_mm": p.predicted_mm, "visible": int(campaign.pool.visible.sum())})
+        if best is None or (p.n, p.predicted_mm) < (best.plan.n, best.plan.predicted_mm):
+            best = campaign
+    if best is None:
+        figure = "no figure" if best_figure is None else f"at best {best_figure:.4g} mm"
+        raise InputError(f"target {options['target_mm']:g} mm cannot be reached from any of the {len(rows)} tracker placements tried ({figure})")
+    return best, rows
