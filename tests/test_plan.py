@@ -100,29 +100,38 @@ def test_plan_writes_the_poses_in_order_the_curve_and_a_png(cli, tmp_path):
     assert again.read_bytes() == out.read_bytes()  # same inputs and seed, same plan bit for bit
 
 
-def test_no_planned_pose_has_a_blocked_beam_or_a_reflector_facing_away_in_the_exported_mjcf(cli, tmp_path):
-    """Checked on `calsim export-mjcf`'s file with MuJoCo directly, not through sim/visibility.py."""
-    out, xml = tmp_path / "plan.csv", tmp_path / "arm.xml"
-    assert cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out, *SMALL).code == 0
-    assert cli("export-mjcf", "--robot", "kr10-paper", "--out", xml).code == 0
+def mjcf_visible(xml, q_deg, tracker_mm, half_angle_deg=30.0):
+    """(N,) bool: the reflector seen from the tracker, by MuJoCo on an exported MJCF file (not through sim/visibility.py)."""
     model = mujoco.MjModel.from_xml_path(str(xml))
     data = mujoco.MjData(model)
     site = model.site("target").id
-    reflector = model.site_bodyid[site]
-    tracker_body = model.body("tracker").id
-    tracker = np.array([2.5, 0.0, 0.8])
-    for q_deg in read_poses(out, 6):
-        data.qpos[:6] = np.radians(q_deg)
+    reflector, tracker_body = model.site_bodyid[site], model.body("tracker").id
+    tracker = np.asarray(tracker_mm, float) * 1e-3
+    out = []
+    for row in np.atleast_2d(q_deg):
+        data.qpos[:6] = np.radians(row)
         mujoco.mj_kinematics(model, data)
         target = data.site_xpos[site].copy()
         geom = np.zeros(1, np.int32)
-        # from the reflector towards the tracker: the first thing hit must be the tracker itself or nothing
+        # from the reflector towards the tracker: the first thing hit must be the tracker's own box, or nothing
         x = mujoco.mj_ray(model, data, target, tracker - target, None, 0, reflector, geom)
-        if 0 <= x < 1:
-            assert model.geom_bodyid[geom[0]] == tracker_body, f"pose {q_deg}: beam blocked by body {model.geom_bodyid[geom[0]]}"
+        clear = not (0 <= x < 1) or model.geom_bodyid[geom[0]] == tracker_body
         axis = data.site_xmat[site].reshape(3, 3)[:, 2]
-        cos = axis @ (tracker - target) / np.linalg.norm(tracker - target)
-        assert cos >= np.cos(np.radians(30.0)) - 1e-6
+        facing = axis @ (tracker - target) / np.linalg.norm(tracker - target) >= np.cos(np.radians(half_angle_deg))
+        out.append(clear and facing)
+    return np.array(out)
+
+
+def test_no_planned_pose_has_a_blocked_beam_or_a_reflector_facing_away_in_the_exported_mjcf(cli, arm, tmp_path):
+    out, xml = tmp_path / "plan.csv", tmp_path / "arm.xml"
+    assert cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out, *SMALL).code == 0
+    assert cli("export-mjcf", "--robot", "kr10-paper", "--out", xml).code == 0
+    assert mjcf_visible(xml, read_poses(out, 6), (2500.0, 0.0, 800.0)).all()
+    # the same check on random poses: it rejects most of them, and agrees with sim/visibility.py pose by pose
+    pool = candidate_pool(arm, 300, 0)
+    independent = mjcf_visible(xml, pool, (2500.0, 0.0, 800.0))
+    assert 0 < independent.sum() < 0.5 * len(pool)
+    assert np.array_equal(independent, view_pool(arm, LineOfSight((2500.0, 0.0, 800.0)), pool).visible)
 
 
 def test_poses_chooses_for_the_named_model(cli, tmp_path):
