@@ -185,7 +185,7 @@ def test_an_empty_candidate_set_is_an_input_error(jacobians):
 def test_the_planned_poses_reach_the_target_in_a_world_and_beat_random_sets(cli, tmp_path, seed):
     """The issue's acceptance case: KR10, dh-hayati, sigma 0.01 mm, target 0.02 mm, tracker (2500, 0, 800) mm.
 
-    With --assurance p95: the expected-mean plan (the default) lands within 1.2x in 8 of 10
+    With --assurance p95: the expected-mean plan (the default) lands within 1.2x in 7 of 10
     measured campaigns only (docs/workflow.md), one campaign's noise moving it about the mean.
     """
     out = tmp_path / "plan.csv"
