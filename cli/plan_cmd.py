@@ -155,6 +155,8 @@ def describe(campaign, checked) -> str:
         lines.append(f"not identifiable from these candidates (left at nominal): {' '.join(p.not_identifiable)}")
     if checked is not None:
         randoms = " ".join(f"{v:.4g}" for v in checked.random_mm)
-        lines.append(f"verified (LM, {checked.n_poses} poses measured in the world): held-out mean error {checked.planned_mm:.4g} mm "
-                     f"(predicted {p.predicted_mm:.4g}); random sets of {checked.n_poses}: median {checked.random_median_mm:.4g} mm ({randoms})")
+        line = f"verified (LM, {checked.n_poses} poses measured in the world): held-out mean error {checked.planned_mm:.4g} mm (predicted {p.predicted_mm:.4g})"
+        if checked.random_mm:
+            line += f"; random sets of {checked.n_poses}: median {checked.random_median_mm:.4g} mm ({randoms})"
+        lines.append(line)
     return "\n".join(lines)

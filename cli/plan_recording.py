@@ -49,6 +49,8 @@ def write_plan_recording(path: Path, robot, campaign, verification: dict | None 
         if verification is not None:
             last = [rr.TimeColumn("pose", sequence=[len(plan.curve) - 1])]
             for name, value, colour in (("verified", verification["planned_mm"], [20, 150, 60]), ("random_median", verification["random_median_mm"], [140, 140, 140])):
+                if value is None:  # --random-sets 0
+                    continue
                 rec.send_columns(f"plan/curve/{name}", indexes=last, columns=rr.Scalars.columns(scalars=[value]))
                 rec.log(f"plan/curve/{name}", rr.SeriesPoints(names=name, colors=[colour], marker_sizes=[8.0]), static=True)
         q = robot.q_from_file(campaign.poses_deg)

@@ -77,7 +77,8 @@ class TrackerView:
         self._normal_dh = self.robot.flange[:3, :3] @ (normal / np.linalg.norm(normal))  # in DH frame J (the last body)
         self._cos_limit = float(np.cos(np.radians(sight.half_angle_deg)))
 
-    def _set(self, q_row: np.ndarray) -> None:
+    def set_pose(self, q_row: np.ndarray) -> None:
+        """Put the arm at q_row (J,) rad (mm for a slide); tracker_gap_mm, beam_blocked and facing_cosine then read this pose."""
         self.data.qpos[: self.robot.n_joints] = qpos(self.robot, q_row)
         mujoco.mj_kinematics(self.model, self.data)
 
@@ -106,7 +107,7 @@ class TrackerView:
         q = np.atleast_2d(np.asarray(q, float))
         out = np.full(len(q), -1, dtype=int)
         for k, q_row in enumerate(q):
-            self._set(q_row)
+            self.set_pose(q_row)
             if self.tracker_gap_mm() < self.sight.clearance_mm:
                 out[k] = CAUSES.index("tracker")
             elif self.beam_blocked():
@@ -120,7 +121,7 @@ class TrackerView:
         if self.sight.tracker_mm[2] < 0.0:
             raise InputError(f"the tracker at {_text(self.sight.tracker_mm)} mm is below the floor (z < 0)")
         home = np.clip(np.zeros(self.robot.n_joints), self.robot.limits[:, 0], self.robot.limits[:, 1])
-        self._set(home)
+        self.set_pose(home)
         if self.tracker_gap_mm() < 0.0:
             raise InputError(f"the tracker at {_text(self.sight.tracker_mm)} mm is inside the arm; place it outside the robot (base frame, mm)")
 

@@ -31,7 +31,7 @@ def test_a_reflector_facing_the_tracker_is_seen_and_one_facing_away_is_not(arm):
     away = view_pool(arm, LineOfSight(tuple(behind), half_angle_deg=30.0), np.degrees(POSE)[None])
     assert CAUSES[away.cause[0]] in ("facing", "beam")
     view = TrackerView(arm, LineOfSight(tuple(behind)))
-    view._set(POSE)
+    view.set_pose(POSE)
     assert view.facing_cosine() == pytest.approx(-1.0, abs=1e-9)  # exactly opposite the axis
 
 
@@ -53,12 +53,12 @@ def test_a_reflector_hidden_behind_the_upper_arm_has_its_beam_blocked(arm):
     upper_arm_middle = 0.5 * (frames[1][:3, 3] + frames[2][:3, 3])  # on the axis of link 2's capsule (o1 -> o2)
     tracker = target + 3.0 * (upper_arm_middle - target)  # the beam runs through the middle of the upper arm
     view = TrackerView(arm, LineOfSight(tuple(tracker)))
-    view._set(POSE)
+    view.set_pose(POSE)
     assert view.beam_blocked()
     assert CAUSES[view_pool(arm, LineOfSight(tuple(tracker)), np.degrees(POSE)[None]).cause[0]] == "beam"
     # the same reflector seen from straight along its axis is not blocked: the ray test is not "always hit"
     clear = TrackerView(arm, LineOfSight(tuple(target + 2000.0 * frames[-1][:3, 2])))
-    clear._set(POSE)
+    clear.set_pose(POSE)
     assert not clear.beam_blocked()
 
 
@@ -67,7 +67,7 @@ def test_an_arm_reaching_into_the_tracker_is_rejected(arm):
     elbow = frames[2][:3, 3]
     sight = LineOfSight(tuple(elbow + np.array([0.0, 0.0, 100.0])))  # 100 mm above the elbow: inside the clearance
     view = TrackerView(arm, sight)
-    view._set(POSE)
+    view.set_pose(POSE)
     assert view.tracker_gap_mm() < sight.clearance_mm
     assert CAUSES[view.causes(POSE[None])[0]] == "tracker"
 

@@ -135,8 +135,8 @@ class Verification:
     seed: int
 
     @property
-    def random_median_mm(self) -> float:
-        return float(np.median(self.random_mm)) if self.random_mm else math.nan
+    def random_median_mm(self) -> float | None:
+        return float(np.median(self.random_mm)) if self.random_mm else None
 
     def to_dict(self) -> dict:
         return {"method": "lm", "seed": self.seed, "n_poses": self.n_poses, "planned_mm": self.planned_mm, "predicted_mm": self.predicted_mm,
