@@ -51,11 +51,13 @@ def read_poses(path: Path, n_joints: int | None = None, joint_units=None) -> np.
     ``joint_units``: the robot's ("deg" / "mm" per joint); the file's q columns must say the same.
     Bad content is an InputError."""
     names, values = read_number_table(path, "pose file", select=_pose_and_number_columns)
+    names = names[: -len(PLAN_COLUMNS)] if names[-len(PLAN_COLUMNS):] == PLAN_COLUMNS else names  # a plan: its last column is not read
+
     joints = sum(1 for h in names if h.startswith("q"))
     units = tuple(joint_units) if joint_units is not None and len(joint_units) == joints else None
     expected = pose_header(joints, units)
-    if joints < 1 or names not in (expected, expected + POSITION_COLUMNS, expected + PLAN_COLUMNS):
-        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm or predicted_mm), got {','.join(names)}")
+    if joints < 1 or names not in (expected, expected + POSITION_COLUMNS):
+        raise InputError(f"{path}: header must be {','.join(expected) if joints else 'q1_deg..qN_deg'} (optionally followed by x_mm,y_mm,z_mm), got {','.join(names)}")
     if n_joints is not None and joints != n_joints:
         raise InputError(f"{path}: has {joints} joint columns, the robot has {n_joints} joints")
     return values[:, :joints]
