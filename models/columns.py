@@ -83,7 +83,7 @@ class Columns:
         temperature = None if temperature_column is None else temperature_column.strip()
         if temperature == "":
             raise InputError("--temperature-column must name a column")
-        return cls(joints, points, units.strip().lower(), angle_units.strip().lower(), sigma, temperature)
+        return cls(joints, points, units.strip().lower(), angle_units.strip().lower(), sigma, temperature=temperature)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ def selected_rows_text(path: Path, rows: Sequence[int]) -> str:
     path = Path(path)
     with path.open(newline="", encoding="utf-8-sig") as fh:
         lines = list(documents.bounded_lines(fh, path))
-    numbered = [number for number, _ in table_rows(lines)]
+    numbered = [number for number, *_ in table_rows(lines)]  # (line number, fields, delimiter)
     if not numbered:
         raise InputError(f"{path}: empty file")
     header, data = numbered[0], numbered[1:]

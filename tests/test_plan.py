@@ -185,8 +185,8 @@ def test_an_empty_candidate_set_is_an_input_error(jacobians):
 def test_the_planned_poses_reach_the_target_in_a_world_and_beat_random_sets(cli, tmp_path, seed):
     """The issue's acceptance case: KR10, dh-hayati, sigma 0.01 mm, target 0.02 mm, tracker (2500, 0, 800) mm.
 
-    With --assurance p95: the expected-mean plan (the default) lands within 1.2x in 7 of 10
-    measured campaigns only (docs/workflow.md), one campaign's noise moving it about the mean.
+    With the default --assurance p95 (given here explicitly): the expected-mean plan (--assurance mean) lands
+    within 1.2x in 7 of 10 measured campaigns only (docs/workflow.md), one campaign's noise moving it about the mean.
     """
     out = tmp_path / "plan.csv"
     res = cli("plan", "--model", "dh-hayati", "--noise-mm", 0.01, "--target-mm", 0.02, "--tracker", TRACKER, "--out", out,
