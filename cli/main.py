@@ -29,9 +29,9 @@ COMMAND_MODULES = {
     "compare": "compare_cmd", "robots": "data_commands", "simulate": "data_commands", "export-mjcf": "data_commands",
     "poses-evaluate": "evaluate_cmd", "frames-evaluate": "evaluate_cmd", "uncertainty-evaluate": "evaluate_cmd",
     "identifiability": "identifiability_cmd", "poses": "poses_cmd", "study": "study_cmd", "view": "view_cmd", "bench": "bench",
-    "compensate": "compensate_cmd", "accuracy": "accuracy_cmd",
+    "compensate": "compensate_cmd", "accuracy": "accuracy_cmd", "register": "register_cmd",
 }
-ALL_MODULES = ("accuracy_cmd", "bench", "calibrate_cmd", "compare_cmd", "compensate_cmd", "data_commands", "evaluate_cmd", "identifiability_cmd", "models_cmd", "poses_cmd", "study_cmd", "view_cmd")
+ALL_MODULES = ("accuracy_cmd", "bench", "calibrate_cmd", "compare_cmd", "compensate_cmd", "data_commands", "evaluate_cmd", "identifiability_cmd", "models_cmd", "poses_cmd", "register_cmd", "study_cmd", "view_cmd")
 
 
 def _register_commands(args: list[str] | None = None) -> None:
