@@ -63,9 +63,8 @@ def _read_inputs(data: Path, calibration: Path, robot: str | None, columns, vali
         from calsim.files.exceptions import InputError
 
         raise InputError(f"{data}: its sidecar's robot must be a preset name or a path")
-    named = robot if robot is not None or not meta.get("robot") else options.dataset_robot(None, meta, data)
-    if robot is not None:
-        named = options.dataset_robot(robot, meta, data)  # a --robot that disagrees with the sidecar: refused
+    # --robot, else the sidecar's (a --robot that disagrees with the sidecar is refused), else the calibration's
+    named = options.dataset_robot(robot, meta, data) if robot is not None or meta.get("robot") else None
     arm = read_calibration(calibration, named)  # another robot or chain than the calibration's: refused (models/calibration_files.py)
     dataset = read_dataset(data, robot=arm.nominal, columns=columns)
     held_out = None

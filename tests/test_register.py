@@ -165,6 +165,7 @@ def _write_json(path: Path, content) -> Path:
 
 @pytest.mark.parametrize("case, expected", [
     ("another_robot", "was identified on robot 'kr10-paper', not 'kr10r1420'"),
+    ("sidecar_of_another_robot", "was identified on robot 'kr10-paper', not 'kr10r1420'"),
     ("too_few_poses", "use at least 4 poses"),
     ("missing_column", "nope"),
     ("not_a_calibration", "not a calsim result"),
@@ -178,6 +179,10 @@ def test_bad_input_refused_in_one_line_nothing_written(campaign, cli, case, expe
         data = campaign / "plain.csv"
         body = (campaign / "new.csv").read_text()
         data.write_text(body)  # no sidecar: the robot is the option's
+    elif case == "sidecar_of_another_robot":
+        data = campaign / "other.csv"
+        data.write_text((campaign / "new.csv").read_text())
+        _write_json(campaign / "other.json", {"robot": "kr10r1420"})
     elif case == "too_few_poses":
         data = campaign / "three.csv"
         data.write_text("\n".join((campaign / "new.csv").read_text().splitlines()[:4]) + "\n")
