@@ -195,3 +195,21 @@ def test_bad_input_refused_in_one_line_nothing_written(campaign, cli, case, expe
     res = cli("register", data, "--calibration", calibration, "--out", campaign / "reg.json", *extra)
     assert_clean_refusal(res, expected)
     assert _outputs(campaign) == set()
+
+
+def test_register_of_a_mujoco_campaign_after_a_tracker_move_predicts_the_moved_points(robot, world, new_poses_deg):
+    """Noise-free sessions measured on the MuJoCo model of a DH world: a dh calibration of the first, registered on 10 poses
+    of the second seen from a moved tracker, predicts that session's other poses as well as the calibration predicts them
+    unmoved (a few 1e-6 mm: the dh model's dependencies judged at the nominal geometry, optim/local.py), within a factor 2."""
+    first = simulate(world, n_poses=40, noise=IsotropicNoise(0.0), seed=3)
+    cal = calibrate(robot, first, method="lm", estimate=("base", "tool"), model="dh")
+    arm, _ = exported_arm(cal)
+    second = simulate(world, q_deg=new_poses_deg, noise=IsotropicNoise(0.0), seed=9)
+    r_new = Rotation.from_rotvec(TRACKER_MOVE_ROTVEC).as_matrix()
+    moved = second.points_mm @ r_new.T + TRACKER_MOVE_MM
+    reg = register(arm, Dataset(second.q_deg[:10], moved[:10], {}))
+    q_rest = robot.q_from_file(second.q_deg[10:])
+    own = np.abs(arm.positions(q_rest) - second.points_mm[10:]).max()  # the calibration against MuJoCo, tracker unmoved
+    assert own < 1e-5
+    assert np.abs(reg.arm.positions(q_rest) - moved[10:]).max() < 2 * own
+    assert np.array_equal(reg.arm.dh_errors, arm.dh_errors)
