@@ -12,7 +12,8 @@ The one reader every command that takes a calibration calls (``compensate``, ``e
 - a robot TOML written by calsim (``calibrated.toml``): its rows and its ``[calibration]`` table
   (models/calibrated.py ``arm_of_robot``).
 
-The nominal robot is the one recorded in the file, or ``robot`` when given; it must be the robot
+The nominal robot is the one recorded in the file (a relative path as written, else relative to the
+result file's folder: ``calibrate`` records it relative to where it ran), or ``robot`` when given; it must be the robot
 the calibration was identified on: the same name and joint count and, for a URDF chain, the same
 tip and base links and the same chain geometry (a ``--tip-link`` one link short of the identified
 chain is refused, not silently compensated with another flange). Every problem is one InputError.
@@ -30,8 +31,8 @@ from calsim.files.exceptions import InputError
 from calsim.files.limits import MAX_FILE_NUMBER
 
 from .calibrated import CalibratedArm, arm_from_description, arm_of_robot
-from .robot import Robot, load_robot
-from .robot_refs import split_robot_ref
+from .robot import Robot, load_robot, preset_names
+from .robot_refs import URDF_SUFFIX, split_robot_ref
 
 TOML_SUFFIX = ".toml"
 _ARM_ARRAYS = ("tool_offset_mm", "dh_errors", "base", "placements", "registration", "gravity", "compliance_urad_per_nm", "gravity_terms_urad")
@@ -86,7 +87,7 @@ def _within(value, ndim: int | None, width: int | None) -> bool:
 def result_robot(doc: dict, robot: str | None, where) -> Robot:
     """The nominal robot a result was identified on; ``robot`` (a preset, TOML or URDF reference) must be that robot."""
     recorded_name = doc.get("robot_name")
-    recorded_ref = doc.get("robot")
+    recorded_ref = resolved_robot_ref(doc.get("robot"), where)
     if robot is None:
         if recorded_ref is None:
             raise InputError(f"{where}: names no robot; give --robot")
@@ -108,6 +109,22 @@ def result_robot(doc: dict, robot: str | None, where) -> Robot:
     if "tool_offset_mm" in doc:
         nominal = nominal.with_tool(doc["tool_offset_mm"])
     return nominal
+
+
+def resolved_robot_ref(ref, where):
+    """A recorded robot reference whose relative file path is found: as written (relative to the working
+    folder, where ``calibrate`` ran), else relative to the result file's folder; a preset, an absolute path
+    or a path found in neither place is returned unchanged (loading it then says what is missing)."""
+    if not isinstance(ref, str) or where is None:
+        return ref
+    head = ref.partition("#")[0]
+    path = head if head.lower().endswith(URDF_SUFFIX) else ref  # a URDF reference's file; a TOML path as it is
+    if not path or ref in preset_names() or Path(path).is_absolute() or Path(path).is_file():
+        return ref
+    beside = Path(where).parent / path
+    if not beside.is_file():
+        return ref
+    return str(beside) + ref[len(path):]  # the "#tip=...,base=..." fragment kept as recorded
 
 
 def _loaded_or_none(ref) -> Robot | None:
@@ -179,4 +196,4 @@ def arm_of_calibrated_toml(path, robot: str | None = None) -> CalibratedArm:
     return replace(arm, nominal=nominal.with_tool(arm.nominal.tool), dh_errors=rows - nominal.dh)
 
 
-__all__ = ["arm_of_calibrated_toml", "arm_of_result", "read_calibration", "read_result", "result_robot"]
+__all__ = ["arm_of_calibrated_toml", "arm_of_result", "read_calibration", "read_result", "resolved_robot_ref", "result_robot"]

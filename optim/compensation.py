@@ -3,8 +3,16 @@
 Two forms (docs/workflow.md "from measurements to an accurate robot"):
 
 - program filtering: nominal joint targets q_nom (what a program commands) -> corrected targets
-  q_cal with the *same flange pose* on the calibrated model as the nominal model gives at q_nom:
-  position of the target point and orientation of the flange (6 equations, 6 unknowns);
+  q_cal that give on the calibrated model what the nominal model gives at q_nom, for what the
+  calibration determined (``Hold``): the position of the measured point, and the flange
+  orientation only when held (the calibration measured it: full-pose rows, or three or more
+  non-collinear targets; the CLI decides from the result). Among the commands that do it, the
+  one of least joint change from q_nom in the metric |S (q - q_nom)| (``min_change``): S is 1
+  per rad for a revolute joint and 1 / L per mm for a slide, L (``slide_mm_per_rad``) the mean
+  lever arm of the revolute joints about the measured point, so a slide move costs what a joint
+  move that carries the point as far costs. Without that choice a redundant arm (TIAGo: a torso
+  slide and seven axes, 3 equations) is free to move its short-lever wrist joints or its slide
+  far, as the damped solve's column scaling makes them cheap;
 - target positions: p (N, 3) mm -> commands. A position leaves three degrees of freedom of a
   6-joint arm free; they are fixed by keeping the orientation of a *nominal solution*: given
   q_nom (the targets file's q columns, or else a nominal position-only solve from the home pose,
@@ -14,14 +22,13 @@ Two forms (docs/workflow.md "from measurements to an accurate robot"):
   (``compensate_targets``).
 
 An arm of fewer than six joints (a SCARA, a slide and three axes) cannot hold both a position and
-an orientation in general: both forms then solve the target position only, from the same seed.
-An arm with more (a torso slide and a 7-axis arm) holds both; the damped solve ends near its seed.
+an orientation in general: both forms then solve the target position only.
 
-The solve is Levenberg-Marquardt on the pose residual (position mm; orientation as a rotation
+The damped solve (``solve``) is Levenberg-Marquardt on the pose residual (position mm; orientation as a rotation
 vector, rad, weighted by ROT_WEIGHT_MM so 1 mrad counts as 1 mm), vectorised over rows, with
 central-difference Jacobians (the calibrated arm may include compliance, whose sag depends on q),
 steps clipped to the joint ranges (rad; mm for a prismatic joint, whose finite-difference step is
-then FD_STEP_RAD mm). Per row a status: ``ok`` (|position| < TOL_MM and the
+then FD_STEP_RAD mm); it also finishes program rows the minimum-change solve does not reach. Per row a status: ``ok`` (|position| < TOL_MM and the
 orientation within TOL_RAD), ``joint-limit`` (not reached with a joint on its range's end),
 ``unreachable`` (not reached at a stationary point), ``not-converged`` (still descending after
 MAX_ITER steps). A row that is not ok never stops the others. Everything in rad / mm; the CLI speaks degrees (mm for a
@@ -30,6 +37,7 @@ prismatic joint's q, as every joint file, models/pose_files.py).
 
 from __future__ import annotations
 
+import enum
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +58,18 @@ SEEDED_STARTS = 8  # position-only targets: seeded starts after the nominal solu
 START_SEED = 0  # their generator seed: the same starts for every row and every call (deterministic)
 STATUSES = ("ok", "joint-limit", "unreachable", "not-converged")
 POSE_JOINTS = 6  # an arm with fewer joints cannot hold a position and an orientation: position only
+RCOND = 1e-9  # min_change: singular values below this fraction of the largest are a lost direction, not a step
+STEP_TOL = 1e-9  # min_change: a reached row stops once its scaled step is below this (rad)
+ACCEPT_MM = 1e-3  # min_change: a step is kept when it lowers the residual or leaves it below this (null-space steps)
+HALVINGS = 8  # min_change: a step that raises the residual is halved at most this often
+MIN_CHANGE_ITER = 50  # min_change steps per row
+
+
+class Hold(enum.Enum):
+    """What a program row holds of the nominal model's flange pose at q_nom."""
+
+    POSITION = "position"  # the measured point's position (3 equations)
+    POSE = "pose"  # and the flange orientation (6 equations; an arm of fewer than POSE_JOINTS joints: position only)
 
 
 @dataclass(frozen=True)
@@ -180,16 +200,107 @@ def _reached(res: np.ndarray, with_rotation: bool) -> np.ndarray:
     return ok
 
 
-def compensate_program(calibrated: CalibratedArm, q_nominal_rad) -> Commands:
-    """Corrected joint targets: the flange pose the nominal model gives at q_nominal_rad (N, J), on the calibrated arm."""
+def compensate_program(calibrated: CalibratedArm, q_nominal_rad, *, hold: Hold = Hold.POSE, slide_mm: float | None = None) -> Commands:
+    """Corrected joint targets (N, J) for nominal targets q_nominal_rad (N, J) rad (mm for a slide).
+
+    Each row holds what the nominal model gives at q_nom (``hold``: the measured point's position, and the
+    flange orientation for Hold.POSE) and, among the commands that do, is the least change from q_nom in
+    the metric of ``joint_scale`` (``slide_mm``: L, default ``slide_mm_per_rad``); a row the minimum-change
+    solve does not reach is finished by the damped solve from q_nom (then nearest its seed, not least change)."""
     q_nom = np.atleast_2d(np.asarray(q_nominal_rad, float))
     position, rotation = flange_poses(nominal_arm(calibrated), q_nom)
-    return solve(calibrated, position, q_nom, _kept(calibrated, rotation))
+    rotation = _kept(calibrated, rotation) if Hold(hold) is Hold.POSE else None
+    out = min_change(calibrated, position, q_nom, rotation, joint_scale(calibrated, slide_mm))
+    rows = np.flatnonzero([s != "ok" for s in out.status])
+    if not rows.size:
+        return out
+    damped = solve(calibrated, position[rows], q_nom[rows], None if rotation is None else rotation[rows])
+    q, status = out.q_rad.copy(), list(out.status)
+    pos_err, rot_err = out.position_error_mm.copy(), out.orientation_error_rad.copy()
+    for k, row in enumerate(rows):
+        if damped.status[k] == "ok" or damped.position_error_mm[k] < pos_err[row]:
+            q[row], status[row] = damped.q_rad[k], damped.status[k]
+            pos_err[row], rot_err[row] = damped.position_error_mm[k], damped.orientation_error_rad[k]
+    return Commands(q, tuple(status), pos_err, rot_err)
 
 
 def _kept(calibrated: CalibratedArm, rotation: np.ndarray) -> np.ndarray | None:
     """The flange orientation to hold, or None for an arm of fewer than six joints (it cannot hold both)."""
     return rotation if calibrated.n_joints >= POSE_JOINTS else None
+
+
+def slide_mm_per_rad(arm: CalibratedArm) -> float:
+    """L, mm: the mean lever arm of the revolute joints (|d p / d q_k| of the measured point, mm per rad) on the
+    nominal arm at the home pose; 1.0 for an arm without revolute joints. One rad of a typical joint then
+    carries the point as far as L mm of a slide, and the metric S prices them alike."""
+    nominal = nominal_arm(arm)
+    home = home_pose(arm)[None]
+    lever = np.linalg.norm(_jacobian(nominal, home, np.zeros((1, 3)), None)[0], axis=0)  # (J,) mm per unit of q
+    revolute = ~np.asarray(arm.nominal.prismatic, bool)
+    return float(lever[revolute].mean()) if revolute.any() else 1.0
+
+
+def joint_scale(arm: CalibratedArm, slide_mm: float | None = None) -> np.ndarray:
+    """(J,) S of the joint metric |S dq|: 1 per rad for a revolute joint, 1 / L per mm for a slide (L = ``slide_mm``
+    or ``slide_mm_per_rad``)."""
+    prismatic = np.asarray(arm.nominal.prismatic, bool)
+    if not prismatic.any():
+        return np.ones(arm.n_joints)
+    length = slide_mm_per_rad(arm) if slide_mm is None else float(slide_mm)
+    return np.where(prismatic, 1.0 / length, 1.0)
+
+
+def min_change(arm: CalibratedArm, position_mm, reference_rad, rotation=None, scale=None) -> Commands:
+    """The joint commands (N, J) nearest ``reference_rad`` (N, J) in |scale (q - reference)| among those reaching
+    ``position_mm`` (N, 3) [and flange ``rotation`` (N, 3, 3)] on ``arm``; ``scale`` (J,), default ones.
+
+    Gauss-Newton on the constraint with minimum-norm steps in z = scale (q - reference): with J_z = J / scale,
+    z+ = pinv(J_z) (r + J_z z) reaches the linearised target and has the least |z+| of the steps that do. At a
+    fixed point r = 0 and z = J_z^T lambda, the first-order condition of the constrained minimum. A step that
+    raises the residual (above ACCEPT_MM) is halved; steps are clipped to the joint ranges. Rows are solved each
+    on its own (batched); a row stops when reached with a step below STEP_TOL. Statuses as ``solve``'s."""
+    position = np.atleast_2d(np.asarray(position_mm, float))
+    n, j = len(position), arm.n_joints
+    lower, upper = arm.nominal.limits.T
+    ref = np.broadcast_to(np.asarray(reference_rad, float), (n, j))
+    s = np.ones(j) if scale is None else np.asarray(scale, float)
+    with_rotation = rotation is not None
+    rotation = None if rotation is None else np.broadcast_to(np.asarray(rotation, float), (n, 3, 3))
+    q = np.clip(ref.copy(), lower, upper)
+    res = _residual(arm, q, position, rotation)
+    active = np.all(np.isfinite(res), axis=1)
+    for _ in range(MIN_CHANGE_ITER):
+        rows = np.flatnonzero(active)
+        if not rows.size:
+            break
+        pos, rot = position[rows], None if rotation is None else rotation[rows]
+        jz = _jacobian(arm, q[rows], pos, rot) / s
+        z = (q[rows] - ref[rows]) * s
+        u, sv, vt = np.linalg.svd(jz, full_matrices=False)
+        kept = sv > RCOND * sv[:, :1]
+        inv = np.where(kept, 1.0 / np.where(kept, sv, 1.0), 0.0)
+        rhs = res[rows] + np.einsum("nrk,nk->nr", jz, z)
+        dz = np.einsum("nik,ni,nri,nr->nk", vt, inv, u, rhs) - z
+        norm = np.linalg.norm(res[rows], axis=1)
+        done = np.zeros(len(rows), bool)
+        for _halving in range(HALVINGS + 1):
+            todo = np.flatnonzero(~done)
+            if not todo.size:
+                break
+            trial = np.clip(q[rows[todo]] + dz[todo] / s, lower, upper)
+            trial_res = _residual(arm, trial, pos[todo], None if rot is None else rot[todo])
+            trial_norm = np.linalg.norm(trial_res, axis=1)
+            good = trial_norm < np.maximum(norm[todo], ACCEPT_MM)  # False for NaN
+            took = rows[todo[good]]
+            q[took], res[took], done[todo[good]] = trial[good], trial_res[good], True
+            dz[todo[~good]] *= 0.5
+        small = np.linalg.norm(dz, axis=1) < STEP_TOL
+        active[rows] = done & ~(small & _reached(res[rows], with_rotation))
+    reached = _reached(res, with_rotation)
+    at_limit = np.any((q <= lower + 1e-9) | (q >= upper - 1e-9), axis=1)
+    status = tuple("ok" if ok else "joint-limit" if lim else "not-converged" for ok, lim in zip(reached, at_limit))
+    orient = np.linalg.norm(res[:, 3:], axis=1) / ROT_WEIGHT_MM if with_rotation else np.full(n, np.nan)
+    return Commands(q, status, np.linalg.norm(res[:, :3], axis=1), orient)
 
 
 def home_pose(arm: CalibratedArm) -> np.ndarray:
