@@ -63,6 +63,7 @@ STEP_TOL = 1e-9  # min_change: a reached row stops once its scaled step is below
 ACCEPT_MM = 1e-3  # min_change: a step is kept when it lowers the residual or leaves it below this (null-space steps)
 HALVINGS = 8  # min_change: a step that raises the residual is halved at most this often
 MIN_CHANGE_ITER = 50  # min_change steps per row
+MIN_CHANGE_FD_STEP = 1e-5  # min_change's difference step (rad; mm): its null space, hence the optimum, is only as good as the Jacobian (rounding ~1e-16 |p| / step)
 
 
 class Hold(enum.Enum):
@@ -166,14 +167,14 @@ def solve(arm: CalibratedArm, position_mm, seed_rad, rotation=None) -> Commands:
     return Commands(q, status, np.linalg.norm(res[:, :3], axis=1), orient)
 
 
-def _jacobian(arm, q, position, rotation) -> np.ndarray:
+def _jacobian(arm, q, position, rotation, fd_step: float = FD_STEP_RAD) -> np.ndarray:
     """(R, 3 or 6, J) d reached / d q at q (R, J), central differences (the arm may sag: no closed form)."""
     r, j = q.shape
     jac = np.empty((r, 3 if rotation is None else 6, j))
     for k in range(j):
         step = np.zeros(j)
-        step[k] = FD_STEP_RAD
-        jac[:, :, k] = -(_residual(arm, q + step, position, rotation) - _residual(arm, q - step, position, rotation)) / (2 * FD_STEP_RAD)
+        step[k] = fd_step
+        jac[:, :, k] = -(_residual(arm, q + step, position, rotation) - _residual(arm, q - step, position, rotation)) / (2 * fd_step)
     return jac
 
 
@@ -274,7 +275,7 @@ def min_change(arm: CalibratedArm, position_mm, reference_rad, rotation=None, sc
         if not rows.size:
             break
         pos, rot = position[rows], None if rotation is None else rotation[rows]
-        jz = _jacobian(arm, q[rows], pos, rot) / s
+        jz = _jacobian(arm, q[rows], pos, rot, MIN_CHANGE_FD_STEP) / s
         z = (q[rows] - ref[rows]) * s
         u, sv, vt = np.linalg.svd(jz, full_matrices=False)
         kept = sv > RCOND * sv[:, :1]
