@@ -167,6 +167,16 @@ def solve(arm: CalibratedArm, position_mm, seed_rad, rotation=None) -> Commands:
     return Commands(q, status, np.linalg.norm(res[:, :3], axis=1), orient)
 
 
+def _least_step(jz, z, res, free) -> np.ndarray:
+    """(R, J) min_change step dz: z + dz = pinv(J_z free) (res + J_z z), the joints not ``free`` (R, J) held where they are."""
+    jf = jz * free[:, None, :]
+    u, sv, vt = np.linalg.svd(jf, full_matrices=False)
+    kept = sv > RCOND * sv[:, :1]
+    inv = np.where(kept, 1.0 / np.where(kept, sv, 1.0), 0.0)
+    rhs = res + np.einsum("nrk,nk->nr", jf, z)
+    return np.einsum("nik,ni,nri,nr->nk", vt, inv, u, rhs) - z * free
+
+
 def _jacobian(arm, q, position, rotation, fd_step: float = FD_STEP_RAD) -> np.ndarray:
     """(R, 3 or 6, J) d reached / d q at q (R, J), central differences (the arm may sag: no closed form)."""
     r, j = q.shape
@@ -277,11 +287,11 @@ def min_change(arm: CalibratedArm, position_mm, reference_rad, rotation=None, sc
         pos, rot = position[rows], None if rotation is None else rotation[rows]
         jz = _jacobian(arm, q[rows], pos, rot, MIN_CHANGE_FD_STEP) / s
         z = (q[rows] - ref[rows]) * s
-        u, sv, vt = np.linalg.svd(jz, full_matrices=False)
-        kept = sv > RCOND * sv[:, :1]
-        inv = np.where(kept, 1.0 / np.where(kept, sv, 1.0), 0.0)
-        rhs = res[rows] + np.einsum("nrk,nk->nr", jz, z)
-        dz = np.einsum("nik,ni,nri,nr->nk", vt, inv, u, rhs) - z
+        dz = _least_step(jz, z, res[rows], np.ones(z.shape, bool))
+        trial = q[rows] + dz / s
+        pinned = ((q[rows] <= lower + 1e-12) & (trial < lower)) | ((q[rows] >= upper - 1e-12) & (trial > upper))
+        if pinned.any():  # a joint on its range's end that the step pushes out stays there; the others make up for it
+            dz = _least_step(jz, z, res[rows], ~pinned)
         norm = np.linalg.norm(res[rows], axis=1)
         done = np.zeros(len(rows), bool)
         for _halving in range(HALVINGS + 1):

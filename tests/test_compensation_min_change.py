@@ -61,6 +61,15 @@ def test_two_parallel_slides_share_a_height_error_equally():
     np.testing.assert_allclose(out.q_rad, q - 1.0, rtol=0, atol=1e-9)
 
 
+def test_a_slide_on_its_range_end_stays_there_and_the_other_makes_up_for_it():
+    robot = parse_robot(TWO_SLIDES, source="two-slides.toml")
+    errors = np.zeros((2, 4))
+    errors[0, 3] = -2.0  # 2 mm lower: the slides must rise 2 mm together, the first is at its 300 mm end
+    out = compensate_program(CalibratedArm(robot, errors), np.array([[300.0, 120.0]]), hold=Hold.POSITION)
+    assert out.status == ("ok",)
+    np.testing.assert_allclose(out.q_rad, [[300.0, 122.0]], rtol=0, atol=1e-9)
+
+
 def test_the_slide_metric_is_the_mean_lever_arm_of_the_revolute_joints():
     arm = _with_base_arm(parse_robot(SLIDER, source="slider.toml"), np.zeros(6))
     # home pose: the three revolute joints at 0 (all axes vertical), the arm stretched along x; the levers of the
