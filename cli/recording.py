@@ -49,6 +49,8 @@ from calsim.models.robot import Robot
 from calsim.optim.problem import Problem
 from calsim.optim.result import Result
 
+from . import recording_charts
+
 COLORS = {"nominal": [150, 150, 150], "actual": [40, 160, 60], "calibrated": [240, 120, 20]}
 AXIS_MM = 80.0  # length of the drawn frame axes
 AXIS_COLORS = {"x": [230, 60, 60], "y": [60, 190, 60], "z": [70, 110, 240], "abs": [40, 40, 40]}  # error plots, as the frame axes
@@ -69,8 +71,21 @@ def _arm_view() -> rrb.Spatial3DView:
     )
 
 
-def _series_view(name: str, paths: list[str]) -> rrb.TimeSeriesView:
-    return rrb.TimeSeriesView(origin="/", contents=[f"+ /{p}" for p in paths] or ["- /**"], name=name)
+def _series_view(name: str, paths: list[str], legend: bool = True) -> rrb.TimeSeriesView:
+    """A time-series plot of ``paths``; no legend where the title keys the colours (it covered the curves)."""
+    return rrb.TimeSeriesView(origin="/", contents=[f"+ /{p}" for p in paths] or ["- /**"], name=name, plot_legend=rrb.PlotLegend(corner="RightTop", visible=legend))
+
+
+ERROR_KEY = "x red, y green, z blue, |e| black"  # the error plots' colours (AXIS_COLORS), in their titles instead of a legend
+
+
+def _named_bars_view(group: str, name: str, n_rows: int) -> rrb.Spatial2DView:
+    x_range, y_range = recording_charts.bounds(n_rows)
+    return rrb.Spatial2DView(origin=f"params/named_bars/{group}", name=name, visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=y_range))
+
+
+def _in(names, chosen) -> np.ndarray:
+    return np.array([n in chosen for n in names], bool)
 
 
 def compare_blueprint(methods: list[str], runs: int) -> rrb.Blueprint:
@@ -126,33 +141,37 @@ def blueprint(kind: str = "run", method: str | None = None, names: tuple[str, ..
     mask = np.ones(len(names), bool) if length_mask is None else np.asarray(length_mask, bool)
     lengths = [f"params/{n}/**" for n, m in zip(names, mask) if m]
     angles = [f"params/{n}/**" for n, m in zip(names, mask) if not m]
-    by_unit = "params/final_error_by_unit"
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(_arm_view(), rrb.TextDocumentView(origin="summary", name="summary"), row_shares=[3, 2]),
             rrb.Vertical(
+                _arm_view(),
                 rrb.Tabs(
-                    _series_view("errors before calibration, mm (seed Figs. 4, 6)", ["errors/before/**"]),
-                    _series_view("validation errors before, mm", ["errors/validation/before/**"]),
-                ),
-                rrb.Tabs(
-                    _series_view("errors after calibration, mm (seed Figs. 5, 7)", ["errors/after/**"]),
-                    _series_view("validation errors after, mm", ["errors/validation/after/**"]),
-                ),
-                rrb.Tabs(
-                    rrb.BarChartView(origin=f"{prefix}/best_log10_bars" if method else prefix, name="convergence: best eq.(1) fitness, log10 mm, per iteration"),
+                    rrb.BarChartView(origin=f"{prefix}/best_log10_bars" if method else prefix, name="convergence: log10 of the best eq.(1) fitness (mm) per iteration",
+                                     plot_legend=rrb.PlotLegend(visible=False)),
                     _series_view("best eq.(1) fitness, log10 mm (iteration timeline)", [f"{prefix}/best_log10"] if method else ["convergence/**"]),
                     _series_view("population mean eq.(1) mm (iteration timeline)", [f"{prefix}/mean"] if method else []),
                     _series_view("pheromone and diversity (iteration timeline)", [f"{prefix}/pheromone", f"{prefix}/diversity"] if method else []),
                 ),
+                rrb.TextDocumentView(origin="summary", name="summary"),
+                row_shares=[5, 2, 3],
+            ),
+            rrb.Vertical(
                 rrb.Tabs(
-                    rrb.BarChartView(origin=f"{by_unit}/lengths_mm", name="final error of the length parameters, mm"),
-                    rrb.BarChartView(origin=f"{by_unit}/angles_mrad", name="final error of the angle parameters, mrad"),
-                    rrb.BarChartView(origin=f"{by_unit}/not_identifiable", name="not identifiable from these data (mm / mrad)"),
+                    _series_view(f"errors before calibration, mm: {ERROR_KEY} (seed Figs. 4, 6)", ["errors/before/**"], legend=False),
+                    _series_view(f"validation errors before, mm: {ERROR_KEY}", ["errors/validation/before/**"], legend=False),
+                ),
+                rrb.Tabs(
+                    _series_view(f"errors after calibration, mm: {ERROR_KEY} (seed Figs. 5, 7)", ["errors/after/**"], legend=False),
+                    _series_view(f"validation errors after, mm: {ERROR_KEY}", ["errors/validation/after/**"], legend=False),
+                ),
+                rrb.Tabs(
+                    _named_bars_view("lengths_mm", "final error of the length parameters (identified - true), mm", int(np.sum(mask & ~_in(names, dependent)))),
+                    _named_bars_view("angles_mrad", "final error of the angle parameters (identified - true), mrad", int(np.sum(~mask & ~_in(names, dependent)))),
+                    _named_bars_view("not_identifiable", "not identifiable from these data (mm / mrad): any value fits", int(np.sum(_in(names, dependent)))),
                     _series_view("length parameter estimates, mm (iteration timeline)", lengths),
                     _series_view("angle parameter estimates, rad (iteration timeline)", angles),
                 ),
-                row_shares=[1, 1, 1, 1],
+                row_shares=[3, 3, 4],
             ),
             column_shares=[1, 1],
         ),
@@ -364,6 +383,10 @@ def log_named_bars(rec, names, values, length_mask, dependent) -> None:
         group = "not_identifiable" if name in dependent else ("lengths_mm" if is_length else "angles_mrad")
         leaf = f"{name}_{unit}" if group == "not_identifiable" else name
         rec.log(f"params/final_error_by_unit/{group}/{leaf}", rr.BarChart([value], abscissa=[k], color=PALETTE[k % len(PALETTE)]), static=True)
+    chosen, mask, values = _in(names, dependent), np.asarray(length_mask, bool), np.asarray(values, float)
+    colors = np.array([PALETTE[k % len(PALETTE)] for k in range(len(names))])
+    for group, unit, pick in (("lengths_mm", "mm", mask & ~chosen), ("angles_mrad", "mrad", ~mask & ~chosen), ("not_identifiable", "mm / mrad", chosen)):
+        recording_charts.log_named_chart(rec, f"params/named_bars/{group}", [n for n, m in zip(names, pick) if m], values[pick], unit, colors[pick])
 
 
 def log_summary(rec, markdown: str) -> None:

@@ -52,6 +52,35 @@ def test_named_bars_hold_each_parameter_error_in_its_unit(run):
     assert {p.rsplit("/", 1)[-1].rsplit("_", 1)[0] for p in entities if p.startswith(f"{by_unit}/not_identifiable/")} == dependent
 
 
+def test_named_chart_rows_carry_each_parameter_name_and_value(run):
+    """params/named_bars/<group>: one row per parameter, its name and value as labels, bar length to scale."""
+    from calsim.cli.recording_charts import HALF_WIDTH, nice_limit
+
+    _, doc, entities = run
+    truth = make_error_table("table2", 6).reshape(-1)
+    found = np.array(doc["error_table"], float).reshape(-1)
+    dependent = set(doc["identifiability"]["dependent"])
+    names, mask = param_names(6), length_mask(6)
+    for group, pick in (("lengths_mm", lambda n, m: m and n not in dependent), ("angles_mrad", lambda n, m: not m and n not in dependent),
+                        ("not_identifiable", lambda n, m: n in dependent)):
+        chosen = [(k, n) for k, (n, m) in enumerate(zip(names, mask)) if pick(n, m)]
+        expected = np.array([(found[k] - truth[k]) * (1.0 if mask[k] else 1000.0) for k, _ in chosen])
+        base = f"params/named_bars/{group}"
+        labels = static_values(entities[f"{base}/names"], "Points2D:labels")[0][0]
+        assert list(labels) == [n for _, n in chosen]
+        values = static_values(entities[f"{base}/values"], "Points2D:labels")[0][0]
+        assert [float(v) for v in values] == pytest.approx(expected, rel=5e-3, abs=1e-12)  # printed with 3 significant digits: within half a unit of the third
+        strips = static_values(entities[f"{base}/bars"], "LineStrips2D:strips")[0][0]
+        lengths = np.array([np.asarray(s, float).reshape(-1, 2)[1, 0] for s in strips])
+        np.testing.assert_allclose(lengths, expected * HALF_WIDTH / nice_limit(expected), rtol=1e-6)
+
+
+def test_nice_limit_is_the_next_one_two_or_five():
+    from calsim.cli.recording_charts import nice_limit
+
+    assert [nice_limit([v]) for v in (0.186, 0.2, 0.21, 4.9, -7.0, 12.0, 0.0)] == pytest.approx([0.2, 0.2, 0.5, 5.0, 10.0, 20.0, 1.0])
+
+
 def test_compare_recording_colours_runs_by_method(cli, tmp_path):
     rrd = tmp_path / "cmp.rrd"
     res = cli("compare", "--methods", "lm,pso", "--runs", 2, "--rrd", rrd, "--quiet")
