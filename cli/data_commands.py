@@ -87,7 +87,7 @@ def simulate(
     outliers: OutliersOpt = None,
     tool_frame: ToolFrameOpt = "dh",
     targets: Annotated[Optional[str], typer.Option(help="Measure several targets per pose, 'x,y,z;x,y,z;...' mm in the flange (--tool-frame); CSV columns x1_mm,...,xK_mm.")] = None,
-    compliance: Annotated[str, typer.Option(help="Joint compliance of the measured arm: off, or kr10 (gravity sag solved in MuJoCo, sim/compliance.py).")] = "off",
+    compliance: Annotated[str, typer.Option(help="Joint compliance of the measured arm: off, or kr10 (the gravity sag, solved in MuJoCo).")] = "off",
     payload_kg: Annotated[Optional[float], typer.Option(help="With --compliance: payload on the flange, kg (default: the preset's, kr10 10 kg).")] = None,
     encoder_step_deg: Annotated[float, typer.Option(help="Encoder resolution of the recorded joint angles, deg (0: exact).")] = 0.0,
     backlash_deg: Annotated[float, typer.Option(help="Dead band of every joint's transmission, deg (0: none).")] = 0.0,
@@ -159,7 +159,7 @@ def export_mjcf(
     tool_offset: ToolOpt = None,
     from_result: Annotated[Optional[Path], typer.Option("--from", help="Export the calibrated arm of this result.json instead of an error set.")] = None,
 ) -> None:
-    """Write the MuJoCo scene of an arm for viewing (python -m mujoco.viewer --mjcf=FILE).
+    """Write the MuJoCo scene of an arm for viewing in MuJoCo's viewer (python -m mujoco.viewer).
 
     The actual arm of the error set, the laser tracker at its default placement, lights, a target
     marker and an "overview" camera. The XML keeps about six significant digits, so it is for

@@ -13,5 +13,5 @@ from calsim.optim.defaults import POSE_CRITERIA  # noqa: F401
 from calsim.optim.studies.folder import STUDY_FILE  # noqa: F401
 from calsim.sim import DEFAULT_MARGIN_DEG, DEFAULT_POOL  # noqa: F401
 
-ERROR_SEED_HELP = "Seed of a random / realistic error set: which arm is measured (default 0; --seed picks poses and noise only)."
+ERROR_SEED_HELP = "Seed of a random / realistic error set: which arm is measured (default 0, whatever seed picks the poses and the noise)."
 QUIET_HELP = "No progress bar or tables; the closing line still names the files written."  # every long command

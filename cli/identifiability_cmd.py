@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 DEFAULT_POSES = 20
 
 RobotOpt = Annotated[
-    Optional[str], typer.Option("--robot", help="Preset or robot TOML (default: the CSV sidecar's, else kr10-paper).")
+    Optional[str], typer.Option("--robot", help="Preset, robot TOML or URDF (with --tip-link) (default: the CSV sidecar's, else kr10-paper).")
 ]
 ToolOpt = Annotated[
     Optional[str], typer.Option(help="Target in the flange frame, 'x,y,z' mm (default: CSV sidecar, else robot file).")

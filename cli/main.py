@@ -40,6 +40,34 @@ def _register_commands(args: list[str] | None = None) -> None:
     modules = [COMMAND_MODULES[first]] if first in COMMAND_MODULES else ALL_MODULES
     for name in modules:
         importlib.import_module(f"{__package__}.{name}")
+    _in_workflow_order()
+
+
+# `calsim --help` lists the commands in a user's order, grouped; a command missing here comes last
+WORKFLOW = (
+    ("1. measure: robots, data, poses", ("robots", "simulate", "plan", "poses", "identifiability", "export-mjcf")),
+    ("2. calibrate", ("calibrate", "register", "models", "methods")),
+    ("3. use the calibration", ("compensate", "accuracy")),
+    ("4. review", ("view",)),
+    ("5. experiments: compare identifiers, studies, benchmarks", ("run", "compare", "study", "poses-evaluate", "frames-evaluate", "uncertainty-evaluate", "bench")),
+)
+
+
+def _in_workflow_order() -> None:
+    """Order the registered commands as WORKFLOW does and put each under its panel in the help."""
+    order = {name: (k, panel) for k, (panel, names) in enumerate(WORKFLOW) for name in names}
+    flat = [name for _, names in WORKFLOW for name in names]
+
+    def name_of(info) -> str:
+        return info.name or info.callback.__name__.replace("_", "-")
+
+    def key(info):
+        name = name_of(info)
+        return flat.index(name) if name in order else len(flat)
+
+    app.registered_commands.sort(key=key)
+    for info in app.registered_commands:
+        info.rich_help_panel = order.get(name_of(info), (None, "other"))[1]
 
 
 # errors of writing to a stream: an OSError with one of these and no file name that reaches main()

@@ -14,15 +14,14 @@ from calsim.models.robot import DEFAULT_ROBOT
 from . import options
 from .app import app
 from .defaults import DEFAULT_MODEL
-from .options import CvOpt, RidgeOpt
 
 
 @app.command("models")
 def models_cmd(
     robot: Annotated[Optional[str], typer.Option(help="Robot whose parameter counts are shown (with --select: default the sidecar's).")] = None,
     select: Annotated[Optional[Path], typer.Option("--select", help="Rank the models on this measurement CSV by cross-validation (writes nothing).")] = None,
-    ridge: RidgeOpt = None,
-    cv: CvOpt = "5",
+    ridge: Annotated[Optional[str], typer.Option(help="--select: the ridge of the ranked fits: auto (default: chosen by cross-validation), none, or lambda >= 0.")] = None,
+    cv: Annotated[str, typer.Option("--cv", help="--select: a number of folds (>= 2) or loo (leave-one-out).")] = "5",
     noise_mm: Annotated[Optional[float], typer.Option(help="--select: the measurement sigma per axis, mm, for the misfit column (default: sigma column, else sidecar).")] = None,
     seed: Annotated[int, typer.Option(help="--select: seed of the fold assignment.")] = 0,
     units: options.UnitsOpt = "mm",

@@ -33,7 +33,7 @@ PointColumnsOpt = Annotated[Optional[str], typer.Option(help="Point columns by n
 UnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's points and prismatic joints: mm (the format's) or m (converted).")]
 AngleUnitsOpt = Annotated[str, typer.Option(help="Unit of the CSV's revolute joint columns: deg (the format's) or rad (converted).")]
 SigmaColumnOpt = Annotated[Optional[str], typer.Option(help="A column of per-row measurement sigmas to carry (mm, or --units unless its name ends in _mm / _m); not used by the fit yet.")]
-FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
+FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (estimated base / tool frames stay free).")]
 FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]
 ToolFrameOpt = Annotated[str, typer.Option(help="Frame of --tool-offset: dh (DH frame J) or flange (the manufacturer's, e.g. KUKA $TOOL / ROS tool0).")]
 
@@ -108,7 +108,7 @@ def robot_inputs(robot: str | None, label: str = "--robot") -> list[tuple[str, P
     return [(label, Path(robot_file(robot)))]
 
 
-TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the measured link, end of the chain (models/urdf_chain.py).")]
+TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the link whose origin is measured, the end of the chain.")]
 BaseLinkOpt = Annotated[Optional[str], typer.Option("--base-link", help="URDF robot: the chain's first link (default the URDF's root).")]
 
 
