@@ -42,7 +42,7 @@ OrientationConventionOpt = Annotated[str, typer.Option(help="Euler convention of
 OrientationUnitsOpt = Annotated[str, typer.Option(help="Unit of the orientation columns and their sigmas: deg or rad.")]
 SigmaColumnsOpt = Annotated[Optional[str], typer.Option(help="Six per-row standard-deviation columns of full-pose rows: x, y, z (--units), then the three angles (--orientation-units); they weight the fit.")]
 OrientationNoiseOpt = Annotated[Optional[float], typer.Option(help="Orientation noise sigma per Euler angle, deg, weighting full-pose rows when no --sigma-columns are given (with --noise-mm).")]
-FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (the --estimate blocks stay free).")]
+FixOpt = Annotated[Optional[str], typer.Option(help="Hold the model's parameters matching these comma-separated glob patterns at nominal, e.g. 'dalpha*,dd6' (estimated base / tool frames stay free).")]
 FreeOpt = Annotated[Optional[str], typer.Option(help="Search only the model's parameters matching these glob patterns (with --fix: free them again), e.g. 'dtheta*'.")]
 ToolFrameOpt = Annotated[str, typer.Option(help="Frame of --tool-offset: dh (DH frame J) or flange (the manufacturer's, e.g. KUKA $TOOL / ROS tool0).")]
 
@@ -117,7 +117,7 @@ def robot_inputs(robot: str | None, label: str = "--robot") -> list[tuple[str, P
     return [(label, Path(robot_file(robot)))]
 
 
-TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the measured link, end of the chain (models/urdf_chain.py).")]
+TipLinkOpt = Annotated[Optional[str], typer.Option("--tip-link", help="URDF robot: the link whose origin is measured, the end of the chain.")]
 BaseLinkOpt = Annotated[Optional[str], typer.Option("--base-link", help="URDF robot: the chain's first link (default the URDF's root).")]
 
 
