@@ -46,7 +46,7 @@ def plan(
     seed: Annotated[int, typer.Option(help="Seed of the random pool, the workspace and the verification.")] = 0,
     margin_deg: Annotated[float, typer.Option(help="Random pool: keep joints this far inside their limits.")] = DEFAULT_MARGIN_DEG,
     tool_offset: Annotated[Optional[str], typer.Option(help="Target in the flange frame 'x,y,z' mm.")] = None,
-    assurance: Annotated[str, typer.Option(help="p95 (default): the 95th percentile over campaigns of the held-out mean error <= target, so one campaign reaches it; mean: its expectation <= target (the fewest poses, reached about half the time).")] = "p95",
+    assurance: Annotated[str, typer.Option(help="p95 (default): the 95th percentile over campaigns of the held-out mean error <= target; mean: its expectation <= target (fewer poses, reached about half the time).")] = "p95",
     rrd: Annotated[Optional[Path], typer.Option(help="Also write a Rerun recording: the curve, the arm at each planned pose and the beam.")] = None,
     verify: Annotated[bool, typer.Option("--verify", help="Measure the plan in the simulated world, calibrate (LM), report the held-out error.")] = False,
     random_sets: Annotated[int, typer.Option(help="--verify: random sets of the plan's size to compare with.")] = DEFAULT_RANDOM_SETS,
