@@ -121,7 +121,7 @@ def calibrate(
 def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export_urdf) -> None:
     """Identify ``case`` (a CalibrateCase) with the progress bar and the recording, write result.json and the robot files at once, print."""
     from .exports import calibrated_path, calibration_files
-    from .output import calibrate_and_record, print_summary, print_verdict, write_json
+    from .output import calibrate_and_record, held_out_figures, print_summary, print_verdict, write_json
 
     arm, dataset = case.spec.robot, case.identification
     recorded: dict = {}  # the recording, written with result.json (all or nothing)
@@ -131,7 +131,8 @@ def _write_calibration(case, out: Path, *, rrd, quiet: bool, export_mjcf, export
     if not quiet:
         print_summary(arm, dataset, record, case.validation, case.title, problem=cal.problem)
     print_verdict(record)
-    typer.echo(f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
+    figures = held_out_figures(record) if quiet else ""  # --quiet: the figures the user ran it for, on the closing line
+    typer.echo(figures + f"wrote {', '.join(str(p) for p in (out, *files))}" + (f" and {rrd}; open it with: calsim view {rrd}" if rrd else ""))
 
 
 def _selection_options(model: str, ridge: str | None, cv: str, method: str | None, robust: bool, *, default: str = DEFAULT_METHOD):
@@ -300,7 +301,7 @@ def _write_run(folder: Path, case, *, record: bool, quiet: bool, echo: bool, exp
     from .exports import calibration_files
     from calsim.optim.studies.run import least_squares_comparison
 
-    from .output import calibrate_and_record, print_summary, print_verdict, write_json
+    from .output import calibrate_and_record, held_out_figures, print_summary, print_verdict, write_json
 
     spec, model, ident, held_out = case.spec, case.model, case.identification, case.validation
     arm, noise_text = spec.robot, f"noise: {_describe_noise(spec.noise)}"
@@ -324,7 +325,7 @@ def _write_run(folder: Path, case, *, record: bool, quiet: bool, echo: bool, exp
         if comparison:
             say(comparison)
         robot_file = ", calibrated.toml" if files else ""
-        say(f"wrote {folder}/result.json{robot_file}, measurements.csv (+ .json), validation.csv (+ .json)" + (", run.rrd" if record else "")
+        say((held_out_figures(written) if quiet else "") + f"wrote {folder}/result.json{robot_file}, measurements.csv (+ .json), validation.csv (+ .json)" + (", run.rrd" if record else "")
             + "".join(f", {p}" for p in (export_mjcf, export_urdf) if p is not None)
             + ("" if files else f"; the calibrated {model.name} model is in result.json (no robot file: a target plate has no single tool)"))
         if record:

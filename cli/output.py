@@ -258,6 +258,15 @@ def label_polish_intervals(text: str, record: CalibrationRecord, problem: Proble
     return "\n".join(lines)
 
 
+def held_out_figures(record: CalibrationRecord) -> str:
+    """'held-out mean 0.0123 mm, RMS 0.0150 mm, max 0.0301 mm (200 points); ' for the closing line of a --quiet run, '' without a held-out set."""
+    v = record.validation
+    if v is None or not v.n:
+        return ""
+    angle = "" if v.rot_rms_deg is None else f", orientation RMS {v.rot_rms_deg:.4g} deg"
+    return f"held-out mean {v.mean_mm:.4g} mm, RMS {v.rms_mm:.4g} mm, max {v.max_mm:.4g} mm{angle} ({v.n} points); "
+
+
 def print_verdict(record: CalibrationRecord) -> None:
     """The calibration's one verdict line (optim/verdict.py), last before the files written, on stderr, even with --quiet."""
     verdict = record.verdict

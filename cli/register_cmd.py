@@ -84,7 +84,7 @@ def _register_and_write(arm, dataset, held_out, *, data: Path, calibration: Path
     from calsim.optim.studies.run import robot_entries
 
     from .exports import calibrated_path
-    from .output import print_verdict, write_json
+    from .output import held_out_figures, print_verdict, write_json
 
     for note in column_warnings((data, dataset), (validate, held_out)):
         typer.echo(note, err=True)
@@ -99,7 +99,7 @@ def _register_and_write(arm, dataset, held_out, *, data: Path, calibration: Path
         for line in summary_lines(reg, data, held_out):
             typer.echo(line)
     print_verdict(record)
-    typer.echo(f"wrote {out}, {toml}")
+    typer.echo((held_out_figures(record) if quiet else "") + f"wrote {out}, {toml}")
 
 
 def summary_lines(reg, data: Path, held_out) -> list[str]:
