@@ -177,6 +177,7 @@ class Misfit:
     stated_sigma_mm: float | None = None  # per-axis equivalent of the stated noise
     notes: tuple[str, ...] = ()
     warning: str | None = None
+    sigma_ratio_at_unweighted_minimum: float | None = None  # the figure where an unweighted least-squares fit ends (>= sigma_ratio)
 
     @property
     def flagged(self) -> bool:
@@ -193,6 +194,7 @@ class Misfit:
             "noise_source": self.noise_source,
             "chi2": self.chi2,
             "sigma_ratio_at_estimate": self.sigma_ratio_at_estimate,
+            **({} if self.sigma_ratio_at_unweighted_minimum is None else {"sigma_ratio_at_unweighted_minimum": self.sigma_ratio_at_unweighted_minimum}),
             "stated_sigma_mm": self.stated_sigma_mm,
             "threshold": P_THRESHOLD,
             "warning": self.warning,
@@ -211,6 +213,20 @@ def weighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, no
     js = jw / np.where(scale > 0, scale, 1.0)
     step, *_ = np.linalg.lstsq(js, rw, rcond=None)
     return rw, rw - js @ step
+
+
+def unweighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement) -> np.ndarray:
+    """(3n,) the whitened residual after one Gauss-Newton step on the *unweighted* sum of squares (what lm and the
+    other least-squares identifiers minimise): where such an identifier ends when it ends at its minimum."""
+    n = problem.n_residuals // 3
+    r = problem.residuals(x)
+    if basis.any():
+        jac = problem.jacobian(x)[:, basis]
+        scale = np.linalg.norm(jac, axis=0)
+        js = jac / np.where(scale > 0, scale, 1.0)
+        step, *_ = np.linalg.lstsq(js, r, rcond=None)
+        r = r - js @ step
+    return noise.whiten(r.reshape(n, 3)).reshape(-1)
 
 
 def misfit_test(
@@ -239,7 +255,11 @@ def misfit_test(
     ratio = math.sqrt(chi2 / dof)
     p = float(chdtrc(dof, chi2))
     at_estimate = math.sqrt(float(rw @ rw) / dof)
-    if at_estimate > 1.1 * ratio and at_estimate > 1.0:
+    # an unweighted least-squares fit ends above the weighted minimum when the noise is not the same for every row
+    # (the tracker model): "not at the minimum" compares it with its own minimum, whitened the same way
+    at_own = at_estimate if problem.full_pose is not None else math.sqrt(float(np.sum(unweighted_fit_residual(problem, x, basis, noise) ** 2)) / dof)
+    own_minimum = max(ratio, at_own)
+    if at_estimate > 1.1 * own_minimum and at_estimate > 1.0:
         notes.append(f"the estimate is not at the least-squares minimum: its own residual is {at_estimate:.3g}x the stated noise")
     if (meta or {}).get("outliers"):
         notes.append("the data hold gross errors (the sidecar's outliers): the test assumes Gaussian noise and reads them as misfit; use --robust")
@@ -252,7 +272,7 @@ def misfit_test(
             f"on {dof} degrees of freedom); "
             + ("try --model auto" if suggestion is None else f"try {suggestion}" if suggestion else "no registered model is richer: the residual holds effects no model contains")
         )
-    return Misfit(True, noise.source, dof, chi2, ratio, p, at_estimate, noise.equivalent_sigma_mm, tuple(notes), warning)
+    return Misfit(True, noise.source, dof, chi2, ratio, p, at_estimate, noise.equivalent_sigma_mm, tuple(notes), warning, own_minimum)
 
 
 def stated_uncertainty(unc: Uncertainty, problem: Problem, noise: NoiseStatement) -> Uncertainty | None:

@@ -84,8 +84,11 @@ def judge(
         answer_fun, optimum_fun = float(polish["method_fitness_mm"]), float(polish["polish_fitness_mm"])
         if answer_fun > SHORT_RATIO * optimum_fun and answer_fun - optimum_fun > SHORT_MM_PER_POSE * n_poses:
             short_reasons.append(f"eq. (1) {answer_fun:.4g} mm at its answer, {optimum_fun:.4g} mm at the least-squares optimum")
-    if tested and not regularised and at_answer is not None and at_answer > SHORT_RATIO * ratio and at_answer > 1.0 and not short_reasons:
-        short_reasons.append(f"its residual {at_answer:.3g}x the stated noise, {ratio:.3g}x at the least-squares minimum")
+    # compared with where an unweighted least-squares fit of these rows ends (the tracker model weighs rows unequally, so
+    # that is above the weighted minimum without the identifier stopping short), whitened alike (optim/misfit.py)
+    own = max(ratio, m.get("sigma_ratio_at_unweighted_minimum") or ratio) if tested else None
+    if tested and not regularised and at_answer is not None and at_answer > SHORT_RATIO * own and at_answer > 1.0 and not short_reasons:
+        short_reasons.append(f"its residual {at_answer:.3g}x the stated noise, {own:.3g}x at the least-squares minimum")
     if on_bounds:
         short_reasons.append(f"{len(on_bounds)} parameter(s) on the search bounds")
     figures = dict(sigma_ratio=ratio, p_value=p, answer_fitness_mm=answer_fun, optimum_fitness_mm=optimum_fun, on_bounds=tuple(on_bounds))

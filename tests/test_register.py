@@ -22,6 +22,7 @@ from calsim.models.world import World
 from calsim.optim.calibration import calibrate
 from calsim.optim.exported import exported_arm
 from calsim.optim.idmodels import MODELS, MODIFIERS
+from calsim.sim.thermal import ThermalDrift
 from calsim.optim.registration import register
 from calsim.sim.campaign import simulate
 from calsim.sim.noise import IsotropicNoise
@@ -77,7 +78,9 @@ def _moved_session(frames: dict, arm, q_deg, tool_shift=PROBE_MOVE_MM, rotvec=TR
 
 
 @pytest.mark.parametrize("model", EVERY_MODEL)
-def test_register_after_a_tracker_move_recovers_the_new_frames_and_keeps_the_arm(robot, first_session, new_poses_deg, model):
+def test_register_after_a_tracker_move_recovers_the_new_frames_and_keeps_the_arm(robot, world, first_session, new_poses_deg, model):
+    if "+thermal" in model:  # its first session carries each row's room temperature (the new one is read at T0)
+        first_session = simulate(world, n_poses=40, noise=IsotropicNoise(0.01), seed=3, thermal=ThermalDrift(12.0, 20.0, 24.0))
     cal, arm = _calibrated(robot, first_session, model)
     points, r_new, t_new, tool = _moved_session(cal.record.frames, arm, new_poses_deg)
     fit = Dataset(new_poses_deg[:12], points[:12], {})

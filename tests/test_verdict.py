@@ -47,6 +47,20 @@ def test_a_least_squares_fit_of_a_world_the_model_holds_fits_its_noise():
     assert not any("does not explain" in w or "search bounds" in w for w in cal.warnings)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_lm_under_the_range_dependent_tracker_noise_is_not_told_it_stopped_short(seed):
+    """The tracker model weighs rows unequally; lm minimises the unweighted sum of squares, which ends above the
+    weighted minimum (1.2x against 0.997x for calsim run's default case): that is its own minimum, not stopping short."""
+    from calsim.sim.noise import TrackerNoise
+
+    data = simulate(WORLD, n_poses=20, noise=TrackerNoise(), seed=seed)
+    cal = calibrate(ROBOT, data, method="lm")
+    m = cal.record.misfit
+    assert m["sigma_ratio_at_unweighted_minimum"] >= m["sigma_ratio"]
+    assert m["sigma_ratio_at_estimate"] == pytest.approx(m["sigma_ratio_at_unweighted_minimum"], rel=0.05)  # lm ends at its own minimum
+    assert _kind(cal) is not VerdictKind.STOPPED_SHORT, cal.record.verdict["line"]
+
+
 def test_a_gear_error_world_is_a_misfit_with_richer_models_to_try():
     cal = calibrate(ROBOT, _data(effects=GEARS), method="lm")
     verdict = cal.record.verdict
@@ -101,6 +115,8 @@ def test_judge_on_hand_made_misfit_blocks():
     assert "well below" in judge(low, **common).line and judge(low, **common).kind is VerdictKind.FITS_NOISE
     short = {**base, "sigma_ratio_at_estimate": 3.0}
     assert judge(short, **common).kind is VerdictKind.STOPPED_SHORT
+    assert judge({**short, "sigma_ratio_at_unweighted_minimum": 2.9}, **common).kind is VerdictKind.FITS_NOISE  # at its own minimum
+    assert judge({**short, "sigma_ratio_at_unweighted_minimum": 1.5}, **common).kind is VerdictKind.STOPPED_SHORT
     assert judge(short, **common, regularised=True).kind is VerdictKind.FITS_NOISE  # a ridge is off the minimum on purpose
     flagged = {**base, "p_value": 1e-9, "sigma_ratio": 3.0, "sigma_ratio_at_estimate": 3.0}
     assert "no registered model is richer" in judge(flagged, **common, suggestion="").line
