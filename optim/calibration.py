@@ -22,7 +22,7 @@ import numpy as np
 from calsim.models.dataset import Dataset
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
-from calsim.models.threads import SMALL_ROWS, single_blas_thread
+from calsim.models.threads import single_blas_thread
 
 from .budget import DEFAULT_BUDGET
 from .covariance_point import covariance_point, polish_note
@@ -140,7 +140,7 @@ def calibrate(
     """
     get_method(method)  # unknown method: fail before any work
     statement, noise_note = noise_statement(dataset, noise_mm)  # a bad stated sigma: fail before any work
-    with single_blas_thread(3 * dataset.n <= SMALL_ROWS):  # small problems: one BLAS thread, same numbers (models/threads.py)
+    with single_blas_thread():  # one BLAS thread at any size: a second waits for a busy core (models/threads.py, docs/budgets.md)
         return _calibrate(robot, dataset, method, seed, validation, estimate, bounds, callback, extra, model, budget, prepared,
                           fix, free, ridge, statement, noise_note)
 

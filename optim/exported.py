@@ -43,9 +43,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from calsim.models.calibrated import CalibratedArm
+from calsim.models.threads import single_blas_thread
 from calsim.models.transforms import placement, rotation_angles
 
-from .identifiability import RANK_RTOL, _column_scales
+from .identifiability import COMPRESS_ROWS, RANK_RTOL, _column_scales
 from .idmodels.gravity import GravityModel
 from .problem import Problem
 
@@ -67,7 +68,13 @@ def minimum_norm(problem: Problem, x, rank: int | None = None) -> MinimumNorm:
     current point (RANK_RTOL, as the identifiability report): at an identified x an exact dependency
     of the nominal geometry (dd2 = dd3) may have become a weak but real one the fit relies on.
     Only ``problem.free`` parameters move: the ``--fix``'ed ones keep their value (nominal, 0).
-    Estimated frame blocks are not in the norm: they explain all they can (module docstring)."""
+    Estimated frame blocks are not in the norm: they explain all they can (module docstring).
+    Its linear algebra runs on one BLAS thread, as the calibration's (models/threads.py)."""
+    with single_blas_thread():
+        return _minimum_norm(problem, x, rank)
+
+
+def _minimum_norm(problem: Problem, x, rank: int | None) -> MinimumNorm:
     x0 = np.asarray(x, float).reshape(-1)
     target = problem.predict(x0).reshape(-1)
     x = x0.copy()
@@ -98,7 +105,17 @@ def _arm_and_frame_step(js_arm, js_frame, z, r, rank):
     """One step: (the arm's new scaled values (A,), the frame blocks' scaled step (F,)).
 
     js_arm (3N, A), js_frame (3N, F): scaled Jacobian columns (mm per scaled unit); z (A,) the
-    arm's scaled values; r (3N,) the residual to the identified predictions, mm."""
+    arm's scaled values; r (3N,) the residual to the identified predictions, mm.
+
+    A tall system (more than COMPRESS_ROWS rows) is first reduced to the R factor of
+    [js_arm js_frame r] = Q R: every quantity below is an inner product of those columns (the
+    singular values and right vectors, P J_arm, U^T r), which R keeps exactly, so the step is
+    the same up to rounding at O(3N (A+F+1)^2) for one QR instead of three SVDs of 3N rows.
+    Small systems (every shipped test case) take the direct path, bit for bit as before."""
+    if len(r) > COMPRESS_ROWS and len(r) > js_arm.shape[1] + js_frame.shape[1] + 1:
+        a, f = js_arm.shape[1], js_frame.shape[1]
+        packed = np.linalg.qr(np.hstack([js_arm, js_frame, r[:, None]]), mode="r")
+        js_arm, js_frame, r = packed[:, :a], packed[:, a : a + f], packed[:, a + f]
     s_all = np.linalg.svd(np.hstack([js_arm, js_frame]), compute_uv=False)
     floor = RANK_RTOL * s_all[0]
     q_f = np.zeros((len(r), 0))

@@ -8,7 +8,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from calsim.models.threads import SMALL_ROWS, single_blas_thread
+from calsim.models.threads import single_blas_thread
 
 from .budget import DEFAULT_BUDGET
 from .identifiability import analyse
@@ -59,11 +59,11 @@ class LevenbergMarquardt:
     def solve(self, problem: Problem, *, rng=None, callback=None, x0=None, method="lm", budget=None) -> Result:
         """``budget`` is ignored: LM is local and converges in a few dozen iterations (max_nfev caps it).
 
-        A small problem's linear algebra runs on one BLAS thread (models/threads.py): same numbers, no wait for a busy core.
+        The linear algebra runs on one BLAS thread (models/threads.py): no wait for a busy core.
         """
         from scipy.optimize import least_squares  # ~0.6 s to import: only when LM runs
 
-        with single_blas_thread(3 * problem.n_poses <= SMALL_ROWS):
+        with single_blas_thread():
             return self._solve(problem, least_squares, callback=callback, x0=x0, method=method)
 
     def _solve(self, problem: Problem, least_squares, *, callback, x0, method) -> Result:

@@ -46,6 +46,7 @@ class JointFramesModel(ModelBase):
     name: str = "joint-frames"
     summary: str = "6-D placement error (x, y, z, rx, ry, rz) of the base and of every DH frame: complete, reduced by QR"
     _links_cache: dict = field(default_factory=dict, repr=False)  # nominal links of the last q: LM asks at the same poses each iteration
+    _chain_cache: dict = field(default_factory=dict, repr=False)  # the last chain (``_chain``)
 
     @property
     def n_params(self) -> int:
@@ -118,10 +119,24 @@ class JointFramesModel(ModelBase):
         return (places[:, None, 0, :3, :3] @ v + places[:, None, 0, :3, 3:])[..., 0]
 
     def _chain(self, x, q):
-        """Frames before each DH_i (N, J, 4, 4), after each DH_i (N, J, 4, 4), and F_0..F_J (N, J+1, 4, 4)."""
+        """Frames before each DH_i (N, J, 4, 4), after each DH_i (N, J, 4, 4), and F_0..F_J (N, J+1, 4, 4), read-only.
+
+        The last chain is kept: a frame-block Jacobian asks the flange frames (``frames``) right
+        after ``jacobian`` at the same x and poses (optim/frames.py), and gets the same arrays.
+        """
         x = np.asarray(x, dtype=float).reshape(self.robot.n_joints + 1, 6)
+        angles = np.ascontiguousarray(np.atleast_2d(joint_angles(q)), dtype=float)
+        key = (x.tobytes(), angles.shape, angles.tobytes())
+        if self._chain_cache.get("key") != key:
+            chain = self._walk(x, angles)
+            for part in chain:
+                part.flags.writeable = False
+            self._chain_cache.update(key=key, value=chain)
+        return self._chain_cache["value"]
+
+    def _walk(self, x: np.ndarray, angles: np.ndarray):
         places = placement(x)  # (J+1, 4, 4)
-        links = self._nominal(np.atleast_2d(joint_angles(q)))  # (N, J, 4, 4)
+        links = self._nominal(angles)  # (N, J, 4, 4)
         n, j = links.shape[0], self.robot.n_joints
         out = np.empty((n, j + 1, 4, 4))
         after = np.empty((n, j, 4, 4))
@@ -140,10 +155,17 @@ class JointFramesModel(ModelBase):
         return frame[:, :, :3, 2] * self.robot.signs[:, None], frame[:, :, :3, 3]
 
     def jacobian(self, x, q, tool=None):
-        return self.jacobians(x, q, tool)[0]
+        return self._parameter_jacobian(x, q, tool)[0]
 
     def jacobians(self, x, q, tool=None) -> tuple[np.ndarray, np.ndarray]:
         """(N, 3, P) parameter Jacobian and (N, 3, J) joint Jacobian (``joint_jacobian``) from one chain."""
+        jac, before, after, target = self._parameter_jacobian(x, q, tool)
+        frame = after if self.robot.modified else before  # joint_axes' frames, the same chain
+        joint = screw_columns(frame[:, :, :3, 2] * self.robot.signs[:, None], frame[:, :, :3, 3], target)
+        return jac, joint
+
+    def _parameter_jacobian(self, x, q, tool):
+        """(N, 3, P) parameter Jacobian, with the chain's frames before / after each DH_i and the target (N, 3)."""
         x = np.asarray(x, dtype=float).reshape(self.robot.n_joints + 1, 6)
         before, after, f = self._chain(x, q)
         n, j = f.shape[0], self.robot.n_joints
@@ -169,11 +191,10 @@ class JointFramesModel(ModelBase):
         jac[:, :, :, :3] = np.moveaxis(axes[:, :, :3], 3, 1)
         for r in range(3):
             jac[:, :, :, 3 + r] = screw_columns(axes[:, :, 3 + r], origin, target)
-        frame = after if self.robot.modified else before  # joint_axes' frames, the same chain
-        joint = screw_columns(frame[:, :, :3, 2] * self.robot.signs[:, None], frame[:, :, :3, 3], target)
-        return jac.reshape(n, 3, 6 * (j + 1)), joint
+        return jac.reshape(n, 3, 6 * (j + 1)), before, after, target
 
     def world_terms(self, x) -> dict:
         """(b, p_1..p_J) are the world's base and placements (the shared convention, module docstring)."""
         places = np.asarray(x, dtype=float).reshape(self.robot.n_joints + 1, 6)
         return {"dh_errors": np.zeros((self.robot.n_joints, 4)), "base": places[0].copy(), "placements": places[1:].copy()}
+

@@ -6,6 +6,7 @@ throughput of a 200-particle batch (as a swarm calls it) and LM wall time, besid
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -34,12 +35,12 @@ def bench_models(repeats: int, particles: int = 200) -> dict:
 
     def lm_before(problem):
         local._BASES.pop(problem, None)  # analysed again, as on every solve before
-        small = local.SMALL_ROWS
-        local.SMALL_ROWS = -1  # no single-thread block
+        one_thread = local.single_blas_thread
+        local.single_blas_thread = lambda active=True: contextlib.nullcontext()  # no single-thread block
         try:
             return lm(problem)
         finally:
-            local.SMALL_ROWS = small
+            local.single_blas_thread = one_thread
 
     runs = max(5, min(repeats, 30))
     for name in [m + suffix for m in MODELS for suffix in ("", "+compliance")]:
