@@ -44,7 +44,9 @@ import numpy as np
 from calsim.models.dataset import Dataset
 from calsim.files.exceptions import InputError
 from calsim.models.robot import Robot
+from calsim.models.threads import single_blas_thread
 
+from .identifiability import COMPRESS_ROWS
 from .idmodels import COMPLIANCE, GRAVITY, MODELS, get_model
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
@@ -137,6 +139,8 @@ def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray, penalised: np.ndarray 
     are eliminated exactly: with F their columns and P the projector off span(F), the penalised
     part solves |P b + P A_pen w|^2 + mu |w|^2 and the free part is the least-squares rest.
     """
+    if a.shape[0] > COMPRESS_ROWS and a.shape[0] > a.shape[1] + 1:
+        a, b = _packed(a, b)  # same solution from (L+1) rows: every quantity below is an inner product of [a b]'s columns
     if penalised is not None and not penalised.all():
         free = a[:, ~penalised]
         q, sv, _ = np.linalg.svd(free, full_matrices=False)
@@ -154,6 +158,18 @@ def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray, penalised: np.ndarray 
     with np.errstate(divide="ignore", invalid="ignore"):
         gain = np.where(mus[:, None] > 0, s / (s**2 + mus[:, None]), np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0))
     return -(gain * ub) @ vt
+
+
+def _packed(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """[a b] (m, L+1) replaced by its R factor (L+1, L+1): (R_a, r_b) with [a b] = Q [R_a r_b].
+
+    ``_solve`` uses a and b only through the singular values and right vectors of a (or of its
+    blocks and their projections) and through inner products with b, which Q keeps: the same w
+    up to rounding, for one O(m L^2) QR instead of SVDs of m rows (docs/budgets.md, "Scale").
+    Folds of up to COMPRESS_ROWS rows (1,000 poses) keep the direct path, bit for bit as before.
+    """
+    r = np.linalg.qr(np.hstack([a, b[:, None]]), mode="r")
+    return r[:, :-1], r[:, -1]
 
 
 def cross_validate(lin: Linearised, pose_rows: np.ndarray, fold: np.ndarray, ridges) -> tuple[np.ndarray, np.ndarray]:
@@ -302,8 +318,14 @@ def select(
     Raises InputError when the data are too few for the folds (the message gives the minimum).
     ``model_options``: ModelSpec.build options (payload_kg, mass_scale, compliance_joints) for the compliance variants.
     ``estimate``, ``fix``, ``free``: as for ``calibrate``; the frame blocks are fitted in every fold,
-    never regularised (``ridge_basis``).
+    never regularised (``ridge_basis``). The linear algebra runs on one BLAS thread, as a calibration's (models/threads.py).
     """
+    with single_blas_thread():
+        return _select(robot, dataset, models=models, folds=folds, ridge=ridge, seed=seed, noise=noise, model_options=model_options,
+                       estimate=estimate, fix=fix, free=free)
+
+
+def _select(robot, dataset, *, models, folds, ridge, seed, noise, model_options, estimate, fix, free) -> Selection:
     start = time.perf_counter()
     names = candidate_names(robot) if models is None else list(models)
     if dataset.targets_mm is not None and models is None:

@@ -95,6 +95,29 @@ def joint_angles(q) -> np.ndarray:
     return q.q if isinstance(q, kinematics.PoseSet) else np.asarray(q, dtype=float)
 
 
+POSE_SETS_KEPT = 8  # pose sets a model remembers its per-pose quantities for (``per_pose_set``)
+
+
+def per_pose_set(cache: dict, q_rad: np.ndarray, compute):
+    """compute(q_rad) for the pose set q_rad (N, J), remembered for the last POSE_SETS_KEPT sets.
+
+    A large campaign's Jacobian is taken in chunks of poses (optim/problem.py, JACOBIAN_CHUNK) and
+    its residuals on all poses, so one LM iteration asks about 7 pose sets in turn; a cache of the
+    last set alone missed every time. Each set's value is computed from that set, as before, so
+    the numbers do not change; memory: POSE_SETS_KEPT values of at most the whole campaign.
+    A modifier with per-pose terms (gravity torques, regressors, nominal links) keeps them here.
+    """
+    q_rad = np.ascontiguousarray(q_rad, dtype=float)
+    key = (q_rad.shape, q_rad.tobytes())
+    if key in cache:
+        cache[key] = cache.pop(key)  # most recent last
+    else:
+        cache[key] = compute(q_rad)
+        while len(cache) > POSE_SETS_KEPT:
+            del cache[next(iter(cache))]
+    return cache[key]
+
+
 def single(out: np.ndarray, was_single: bool) -> np.ndarray:
     return out[0] if was_single else out
 

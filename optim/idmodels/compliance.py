@@ -33,7 +33,7 @@ from calsim.files.exceptions import InputError
 from calsim.models.masses import MassModel, gravity_torque, mass_model
 from calsim.models.robot import Robot
 
-from .base import IdentificationModel, LinkSideModel, batch, joint_angles, single
+from .base import IdentificationModel, LinkSideModel, batch, joint_angles, per_pose_set, single
 
 C_UNIT = 1e-6  # rad / (N m) per parameter unit (urad per N m)
 C_BOUND = 200.0  # upper search bound, urad / (N m)
@@ -62,7 +62,7 @@ class CompliantModel(LinkSideModel):
     geometric: IdentificationModel  # the geometric model it extends
     masses: MassModel  # what the identifier assumes
     joints: tuple[int, ...]  # 0-based joints with a compliance parameter
-    _torque_cache: dict = field(default_factory=dict, repr=False)  # g of the last pose set: swarms re-ask it each call
+    _torque_cache: dict = field(default_factory=dict, repr=False)  # g of the last pose sets (base.per_pose_set): swarms and LM re-ask them each call
 
     @property
     def name(self) -> str:
@@ -90,11 +90,7 @@ class CompliantModel(LinkSideModel):
 
     def torque(self, q) -> np.ndarray:
         """(N, J) holding torques g(q), N m, nominal geometry, assumed masses."""
-        q_rad = np.ascontiguousarray(joint_angles(q))
-        key = (q_rad.shape, q_rad.tobytes())
-        if self._torque_cache.get("key") != key:
-            self._torque_cache.update(key=key, value=gravity_torque(self.robot, self.masses, q_rad))
-        return self._torque_cache["value"]
+        return per_pose_set(self._torque_cache, joint_angles(q), lambda q_rad: gravity_torque(self.robot, self.masses, q_rad))
 
     def link_angles(self, x, q) -> np.ndarray:
         """(K, N, J) link-side angles q - c ⊙ g(q), rad, for x (K, P); (N, J) for x (P,)."""

@@ -35,7 +35,7 @@ import numpy as np
 
 from calsim.models.lumped_gravity import G_UNIT, TERMS, gravity_regressor, parameter_layout  # noqa: F401  (models/: the exported arm uses it too)
 
-from .base import IdentificationModel, LinkSideModel, batch, joint_angles, single
+from .base import IdentificationModel, LinkSideModel, batch, joint_angles, per_pose_set, single
 
 G_BOUND = 5000.0  # swarm search bound, urad (per m for the mass terms)
 
@@ -43,7 +43,7 @@ G_BOUND = 5000.0  # swarm search bound, urad (per m for the mass terms)
 @dataclass(frozen=True, eq=False)
 class GravityModel(LinkSideModel):
     geometric: IdentificationModel  # the geometric model it extends
-    _cache: dict = field(default_factory=dict, repr=False)  # Phi of the last pose set
+    _cache: dict = field(default_factory=dict, repr=False)  # Phi of the last pose sets (base.per_pose_set)
 
     @property
     def name(self) -> str:
@@ -75,11 +75,7 @@ class GravityModel(LinkSideModel):
         return np.concatenate([lower, np.full(n, -G_BOUND)]), np.concatenate([upper, np.full(n, G_BOUND)])
 
     def regressor(self, q) -> np.ndarray:
-        q_rad = np.ascontiguousarray(joint_angles(q))
-        key = (q_rad.shape, q_rad.tobytes())
-        if self._cache.get("key") != key:
-            self._cache.update(key=key, value=gravity_regressor(self.robot, q_rad))
-        return self._cache["value"]
+        return per_pose_set(self._cache, joint_angles(q), lambda q_rad: gravity_regressor(self.robot, q_rad))
 
     def link_angles(self, x, q) -> np.ndarray:
         """(K, N, J) q - 1e-6 Phi(q) theta, rad, for x (K, P); (N, J) for x (P,)."""

@@ -33,7 +33,7 @@ from calsim.models import kinematics
 from calsim.models.robot import Robot
 from calsim.models.transforms import placement, rotation
 
-from .base import ModelBase, batch, joint_angles, screw_columns, single, symmetric_bounds
+from .base import ModelBase, batch, joint_angles, per_pose_set, screw_columns, single, symmetric_bounds
 from .kernels import frames_walk
 
 BOUND_MM, BOUND_RAD = 1.0, 0.01  # default search box: +-1 mm, +-10 mrad per placement entry
@@ -45,7 +45,7 @@ class JointFramesModel(ModelBase):
     robot: Robot
     name: str = "joint-frames"
     summary: str = "6-D placement error (x, y, z, rx, ry, rz) of the base and of every DH frame: complete, reduced by QR"
-    _links_cache: dict = field(default_factory=dict, repr=False)  # nominal links of the last q: LM asks at the same poses each iteration
+    _links_cache: dict = field(default_factory=dict, repr=False)  # nominal links of the last pose sets (base.per_pose_set): LM asks at the same poses each iteration
     _chain_cache: dict = field(default_factory=dict, repr=False)  # the last chain (``_chain``)
 
     @property
@@ -69,14 +69,13 @@ class JointFramesModel(ModelBase):
         return symmetric_bounds(self.length_mask, BOUND_MM if length_mm is None else length_mm, BOUND_RAD if angle_rad is None else angle_rad)
 
     def _nominal(self, q: np.ndarray) -> np.ndarray:
-        """(N, J, 4, 4) nominal link transforms at q (N, J); those of the last q are kept (read-only)."""
-        q = np.ascontiguousarray(q, dtype=float)
-        key = (q.shape, q.tobytes())
-        if self._links_cache.get("key") != key:
-            links = kinematics.dh_transforms(self.robot, np.zeros(self.robot.n_params), q)
-            links.flags.writeable = False
-            self._links_cache.update(key=key, value=links)
-        return self._links_cache["value"]
+        """(N, J, 4, 4) nominal link transforms at q (N, J); those of the last pose sets are kept (read-only)."""
+        return per_pose_set(self._links_cache, q, self._nominal_links)
+
+    def _nominal_links(self, q: np.ndarray) -> np.ndarray:
+        links = kinematics.dh_transforms(self.robot, np.zeros(self.robot.n_params), q)
+        links.flags.writeable = False
+        return links
 
     def _split_links(self) -> tuple[np.ndarray, np.ndarray]:
         """Constant parts of the nominal links, DH_i = pre_i Rz(theta_i) post_i: (J, 4, 4) each."""
