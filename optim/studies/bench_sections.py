@@ -27,6 +27,7 @@ SECTIONS = {
     "study": "bench:bench_study",
     "startup": "bench_commands:bench_startup",
     "scaling": "bench_scaling:bench_scaling",
+    "real": "bench_real:bench_real",
 }
 HOOKS = {"recording": ("run_command",)}  # sections that take hooks from the caller
 
