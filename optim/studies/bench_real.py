@@ -13,7 +13,9 @@ Three figures, each the median of interleaved runs (the machine is shared; docs/
   a ``2-point`` finite-difference Jacobian, tolerances 1e-8). Timed in this process around the
   call alone: the problem is built before, so it is charged nothing of what ``calibrate_a``
   includes (start-up, reading, checks, uncertainty, export), and the ratio is the conservative
-  one. Beside it ``lm_a``: calsim's own LM on the same built problem (its identifiable basis, the
+  one. A run longer than CAP_FACTOR times the round's ``calibrate_a`` is stopped there (scipy's
+  ``callback``): ``scipy_a.stopped`` is then true, its RMS is where it stood, and the ratio is a
+  lower bound. Beside it ``lm_a``: calsim's own LM on the same built problem (its identifiable basis, the
   analytic Jacobian), the like-for-like solve; and each run's RMS, to show they reach the same fit.
 - ``auto_b``: ``calsim calibrate --model auto`` of session B (1,495 poses), end to end (the
   12-model cross-validation, then the winner's fit and export).
@@ -55,6 +57,7 @@ RICHEST_A = "joint-frames+compliance"
 COMPLIANCE_JOINTS_A = "2,3"
 COLUMNS = ("--tip-link", "tool0", "--point-columns", "measurement_x,measurement_y,measurement_z", "--units", "mm", "--angle-units", "rad")
 TARGET_A_S, TARGET_RATIO, TARGET_B_S = 10.0, 10.0, 60.0  # issue 28, item 7
+CAP_FACTOR = 15.0  # the scipy run is stopped past this many times the round's calibrate: its ratio is then "at least"
 
 
 def data_folder() -> Path:
@@ -118,20 +121,29 @@ def session_a_problem(files: dict[str, Path]):
     return Problem.from_dataset(robot, data, estimate=("base", "tool"), model=model), robot, data
 
 
-def scipy_plain(problem):
-    """scipy's ``least_squares`` with its defaults on the model's residuals, every free parameter, from x = 0."""
+def scipy_plain(problem, cap_s: float = np.inf):
+    """scipy's ``least_squares`` with its defaults on the model's residuals, every free parameter, from x = 0.
+
+    (x, residual evaluations, stopped): past ``cap_s`` seconds the run is stopped at its current
+    iterate (scipy's ``callback``), so a figure then says "at least" (``scipy_a.stopped``)."""
     from scipy.optimize import least_squares
 
     free = np.flatnonzero(problem.free)
     x = np.zeros(problem.n_params)
+    start, stopped = time.perf_counter(), [False]
 
     def residuals(z):
         x[free] = z
         return problem.residuals(x)
 
-    sol = least_squares(residuals, np.zeros(free.size))
+    def give_up(intermediate_result):
+        if time.perf_counter() - start > cap_s:
+            stopped[0] = True
+            raise StopIteration
+
+    sol = least_squares(residuals, np.zeros(free.size), callback=give_up)
     x[free] = sol.x
-    return x, int(sol.nfev)
+    return x, int(sol.nfev), stopped[0]
 
 
 def _rms(problem, x) -> float:
@@ -161,12 +173,13 @@ def bench_real(repeats: int, runs: int | None = None) -> dict:
                 wall, cpu = _process_seconds(args)
                 times[f"{key}_wall"].append(wall)
                 times[f"{key}_cpu"].append(cpu)
-            for key, solve in (("scipy", lambda: scipy_plain(problem)), ("lm", lambda: _calsim_lm(problem, LevenbergMarquardt(), single_blas_thread))):
+            cap = CAP_FACTOR * times["a_wall"][-1]  # under the same load as this round's calibrate
+            for key, solve in (("scipy", lambda: scipy_plain(problem, cap)), ("lm", lambda: _calsim_lm(problem, LevenbergMarquardt(), single_blas_thread))):
                 wall0, cpu0 = time.perf_counter(), time.process_time()
-                x, nfev = solve()
+                x, nfev, stopped = solve()
                 times[f"{key}_wall"].append(time.perf_counter() - wall0)
                 times[f"{key}_cpu"].append(time.process_time() - cpu0)
-                fits[key] = {"rms_mm": _rms(problem, x), "nfev": nfev}
+                fits[key] = {"rms_mm": _rms(problem, x), "nfev": nfev, "stopped": fits.get(key, {}).get("stopped", False) or stopped}
         ratios = [s / a for s, a in zip(times["scipy_wall"], times["a_wall"])]
         ratios_cpu = [s / a for s, a in zip(times["scipy_cpu"], times["a_cpu"])]
         med = {k: _median(v) for k, v in times.items()}
@@ -194,7 +207,7 @@ def _calsim_lm(problem, lm, single_blas_thread):
     local._BASES.pop(problem, None)  # the identifiable basis analysed in every run, as in a fresh calibration
     with single_blas_thread():
         result = lm.solve(problem)
-    return result.x, result.nfev
+    return result.x, result.nfev, False
 
 
 def _rows(path: Path) -> int:
