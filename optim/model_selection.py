@@ -161,13 +161,9 @@ def _solve(a: np.ndarray, b: np.ndarray, mus: np.ndarray, penalised: np.ndarray 
 
 
 def _packed(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """[a b] (m, L+1) replaced by its R factor (L+1, L+1): (R_a, r_b) with [a b] = Q [R_a r_b].
-
-    ``_solve`` uses a and b only through the singular values and right vectors of a (or of its
-    blocks and their projections) and through inner products with b, which Q keeps: the same w
-    up to rounding, for one O(m L^2) QR instead of SVDs of m rows (docs/budgets.md, "Scale").
-    Folds of up to COMPRESS_ROWS rows (1,000 poses) keep the direct path, bit for bit as before.
-    """
+    """(R_a, r_b) with [a b] = Q [R_a r_b], (L+1) rows: ``_solve`` needs only inner products of those
+    columns, which Q keeps (the same w up to rounding; docs/budgets.md, "Scale"). Folds of up to
+    COMPRESS_ROWS rows keep the direct path, bit for bit."""
     r = np.linalg.qr(np.hstack([a, b[:, None]]), mode="r")
     return r[:, :-1], r[:, -1]
 
