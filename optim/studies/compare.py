@@ -66,6 +66,7 @@ class MethodRun:
     result: Result
     val_mean: float | None
     truth_mean: float | None
+    val_rms: float | None = None  # root mean square of the held-out errors, mm (None without held-out data)
 
 
 def seed_case(robot):
@@ -78,23 +79,32 @@ def seed_case(robot):
     )
 
 
-def compare_methods(robot, dataset, validation, names, runs, base_seed, *, progress=None, on_run=None, budget=DEFAULT_BUDGET):
+def compare_methods(robot, dataset, validation, names, runs, base_seed, *, progress=None, on_run=None, budget=DEFAULT_BUDGET,
+                    estimate: tuple[str, ...] = (), fix=None, free=None, bounds=None):
     """Run each method `runs` times (seeds base_seed .. base_seed + runs - 1). Returns (summaries, {method: (MethodRun, ...)}).
 
     ``budget``: fitness evaluations every global method may spend; None: their configured iterations.
     ``progress(name, run)`` may return an iteration callback for that run (a progress bar);
-    ``on_run(name, run, result)`` is called after each run.
+    ``on_run(name, run, result)`` is called after each run. ``estimate`` / ``fix`` / ``free`` /
+    ``bounds``: the problem's frame blocks, held and searched parameters and search box, as for
+    ``Problem.from_dataset``; with frame blocks the held-out poses are scored through the same
+    frames (``Problem.for_dataset``: the fitted base and tool, the prior registration of the fit).
     """
-    problem = Problem.from_dataset(robot, dataset)
+    problem = Problem.from_dataset(robot, dataset, estimate=tuple(estimate), fix=fix, free=free, bounds=bounds)
+    held_out = problem.for_dataset(validation) if validation is not None and problem.frames.n_extra else None
     raw = {}
     for name in names:
         raw[name] = []
         for r in range(runs):
             seed = base_seed + r
             res = identify(problem, name, seed, None if progress is None else progress(name, r), budget)
-            val = position_errors(robot, res.x, validation) if validation is not None else None
-            truth = truth_errors(robot, res.x, validation) if validation is not None else None
-            raw[name].append(MethodRun(seed, res, None if val is None else float(val.mean()), None if truth is None else float(truth.mean())))
+            if held_out is not None:  # the measurement frame is the fit's, not the robot base (no truth: real data)
+                val, truth = held_out.position_errors(res.x), None
+            else:
+                val = position_errors(robot, res.x, validation) if validation is not None else None
+                truth = truth_errors(robot, res.x, validation) if validation is not None else None
+            raw[name].append(MethodRun(seed, res, None if val is None else float(val.mean()), None if truth is None else float(truth.mean()),
+                                       None if val is None else float(np.sqrt(np.mean(val**2)))))
             if on_run is not None:
                 on_run(name, r, res)
     raw = {name: tuple(done) for name, done in raw.items()}
@@ -200,13 +210,16 @@ class Comparison:
 
 
 def compare(robot, dataset, *, methods=("pso", "wpso", "bpso", "pso-aco", "lm"), runs: int = 6, seed: int = 0,
-            validation=None, progress=None, on_run=None, budget: int | None = DEFAULT_BUDGET) -> Comparison:
+            validation=None, progress=None, on_run=None, budget: int | None = DEFAULT_BUDGET,
+            estimate: tuple[str, ...] = (), fix=None, free=None, bounds=None) -> Comparison:
     """Every method in ``methods`` over ``runs`` seeded runs (seeds seed .. seed + runs - 1) on ``dataset``.
 
     ``budget``: fitness evaluations each global method may spend per run (default 40,000, the
-    seed's 200 x 200); None runs each method's configured iterations. ``progress`` / ``on_run``:
-    as ``compare_methods``.
+    seed's 200 x 200); None runs each method's configured iterations. ``progress`` / ``on_run`` /
+    ``estimate`` / ``fix`` / ``free`` / ``bounds``: as ``compare_methods`` (a measured campaign in
+    the tracker's frame: ``estimate=("base", "tool")``).
     """
-    rows, raw = compare_methods(robot, dataset, validation, list(methods), runs, seed, progress=progress, on_run=on_run, budget=budget)
+    rows, raw = compare_methods(robot, dataset, validation, list(methods), runs, seed, progress=progress, on_run=on_run, budget=budget,
+                                estimate=estimate, fix=fix, free=free, bounds=bounds)
     tests = pairwise_ranksums(raw) if len(raw) > 1 and runs > 1 else ()
     return Comparison(rows, tests, raw, budget)
