@@ -112,3 +112,26 @@ def test_tip_link_without_robot_refused(tmp_path, cli, split):
     fit, _ = split
     res = cli("compare", "--data", fit, "--tip-link", "tool0", "--methods", "lm", "--runs", "1")
     assert_clean_refusal(res, "--tip-link / --base-link need --robot")
+
+
+def test_reregistration_on_session_a_is_the_independent_one(split):
+    """docs/scripts/compare_ur10.py's check on A: the arm fitted on B kept, base and tool refitted on 30 poses of A, as scipy does it."""
+    sys.path.insert(0, str(DATA.parents[2] / "docs" / "scripts"))
+    import compare_ur10 as script
+
+    from calsim.optim.calibration import identify
+    from calsim.optim.problem import Problem
+
+    fit, _ = (_read(p) for p in split)
+    session_a = _read(DATA / "Series_A" / "measurements_grid.csv")
+    on_a, test_on_a = np.arange(0, session_a.n, 397)[:30], np.arange(200, session_a.n, 397)
+    arm = load_robot(URDF, tip_link="tool0").with_tool(np.array([0.0, 0.0, 93.0]))  # the flange's z is DH frame 6's
+    problem = Problem.from_dataset(arm, fit, estimate=script.ESTIMATE)
+    x = identify(problem, "lm", 0).x
+    errors = script.reregister(arm, x, problem.n_model, script.rows(session_a, on_a), script.rows(session_a, test_on_a))
+
+    geometry, _ = reference.full_dh(fit.q, fit.points_mm)
+    registration, _ = reference.register(session_a.q[on_a], session_a.points_mm[on_a], geometry)
+    expected = reference.rms(session_a.q[test_on_a], session_a.points_mm[test_on_a], geometry, registration)
+    assert script.rms(errors) == pytest.approx(expected, rel=1e-4)
+    assert len(errors) == len(test_on_a)
