@@ -13,6 +13,7 @@ poses of B it did not use (what ``calsim compare --validate`` reports).
     python docs/scripts/compare_ur10.py --poses 50 --runs 10 --bound-mm 2 --out docs/compare-ur10/b50-box2
     python docs/scripts/compare_ur10.py --poses 50 --split /tmp/ur10-split   # the files for the CLI
     python docs/scripts/compare_ur10.py --summarise docs/compare-ur10/b50       # the tables of README.md
+    python docs/scripts/compare_ur10.py --summarise docs/compare-ur10/b1495 docs/compare-ur10/b1495-seeds3-5
 
 Draws: ``numpy.random.default_rng(--draw-seed).choice`` of 50 of B's 1,495 rows (default seed
 0), and of 30 of A's 11,911 with seed --draw-seed + 1. Runs use seeds --seed .. --seed + runs - 1.
@@ -93,10 +94,33 @@ def write_split(folder: Path, picked: np.ndarray) -> None:
     shutil.copy(DATA / "LICENSE.md", folder / "LICENSE.md")
 
 
-def summary(folder: Path) -> str:
-    """The tables of docs/compare-ur10/README.md from a folder this script wrote (markdown)."""
-    doc = json.loads((folder / "held-out-a.json").read_text())
-    ranks = json.loads((folder / "compare.json").read_text())["ranksums"]
+def pooled(folders) -> dict:
+    """held-out-a.json of several --out folders of the same case (other seeds), their runs put together."""
+    docs = [json.loads((f / "held-out-a.json").read_text()) for f in folders]
+    doc = dict(docs[0])
+    for other in docs[1:]:
+        same = ("poses_b", "draw_seed", "rows_b", "rows_a_registration", "tool_offset_mm_flange")
+        if any(other.get(k) != doc.get(k) for k in same) or other.get("bound_mm") != doc.get("bound_mm"):
+            raise SystemExit("--summarise: the folders are not the same case (poses, draws, tool offset, box)")
+    doc["methods"] = {m: [r for d in docs for r in d["methods"][m]] for m in doc["methods"]}
+    doc["seeds"] = sorted(r["seed"] for r in next(iter(doc["methods"].values())))
+    return doc
+
+
+def ranksum_rows(methods: dict, key: str) -> list[str]:
+    """Two-sided Wilcoxon rank-sum test of one per-run figure between every pair of methods, as markdown rows."""
+    names, out = list(methods), []
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            ra, rb = [r[key] for r in methods[a]], [r[key] for r in methods[b]]
+            stat, p = ranksums(ra, rb)
+            out.append(f"| {a} | {b} | {stat:.3f} | {p:.3g} | {a if np.median(ra) < np.median(rb) else b} |")
+    return out
+
+
+def summary(folders) -> str:
+    """The tables of docs/compare-ur10/README.md from one or more folders this script wrote (markdown)."""
+    doc = pooled(folders)
 
     def spread(values, digits=3):
         v = np.asarray([x for x in values if x is not None], float)
@@ -104,7 +128,7 @@ def summary(folder: Path) -> str:
 
     n = doc["poses_b"]
     nominal = doc["nominal_registration_a"]["rms_mm"]
-    lines = [f"{n} poses of B, {doc['runs']} runs per method (seeds {doc['seed']}..{doc['seed'] + doc['runs'] - 1}); "
+    lines = [f"{n} poses of B, runs of seeds {', '.join(map(str, doc['seeds']))} per method; "
              f"nominal arm re-registered on A: {nominal:.3f} mm RMS on A's rest.", "",
              "| method | eq.(1) mean ± std, mm | best | worst | per pose, mm | held-out B rest RMS, mm | held-out A RMS, mm | best A | median wall s |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -113,9 +137,11 @@ def summary(folder: Path) -> str:
         lines.append(f"| {name} | {spread(eq1, 2)} | {min(eq1):.2f} | {max(eq1):.2f} | {np.mean(eq1) / n:.4f} | "
                      f"{spread([r['rest_b_rms_mm'] for r in runs])} | {spread([r['a_rms_mm'] for r in runs])} | "
                      f"{min(r['a_rms_mm'] for r in runs):.3f} | {np.median([r['wall_s'] for r in runs]):.2f} |")
-    for what, tests in (("final eq. (1)", ranks), ("held-out A RMS", doc["ranksums_a_rms"])):
+    worse = ", ".join(f"{m} {sum(r['a_rms_mm'] > nominal for r in runs)}/{len(runs)}" for m, runs in doc["methods"].items())
+    lines += ["", f"Runs whose A RMS is above the nominal arm's: {worse}."]
+    for what, key in (("final eq. (1)", "eq1_mm"), ("held-out A RMS", "a_rms_mm")):
         lines += ["", f"Wilcoxon rank-sum tests of {what} (two-sided):", "", "| a | b | statistic | p | lower median |", "| --- | --- | --- | --- | --- |"]
-        lines += [f"| {t['a']} | {t['b']} | {t['statistic']:.3f} | {t['p_value']:.3g} | {t['lower_median'] if 'lower_median' in t else t['lower']} |" for t in tests]
+        lines += ranksum_rows(doc["methods"], key)
     return "\n".join(lines) + "\n"
 
 
@@ -129,7 +155,7 @@ def main() -> None:
     ap.add_argument("--bound-mm", type=float, help="the swarms' box on length errors, +-mm (default the seed's 0.25), as calsim compare --bound-mm")
     ap.add_argument("--out", type=Path)
     ap.add_argument("--split", type=Path, help="only write B-50.csv / B-rest.csv (the drawn rows) into this folder")
-    ap.add_argument("--summarise", type=Path, help="only print the tables of a folder --out wrote")
+    ap.add_argument("--summarise", type=Path, nargs="+", help="only print the tables of folders --out wrote (one case, runs pooled)")
     args = ap.parse_args()
     if args.summarise is not None:
         print(summary(args.summarise), end="")
