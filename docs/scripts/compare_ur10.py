@@ -10,6 +10,7 @@ poses of B it did not use (what ``calsim compare --validate`` reports).
 
     python docs/scripts/compare_ur10.py --poses 50 --runs 10 --out docs/compare-ur10/b50
     python docs/scripts/compare_ur10.py --poses all --runs 3 --out docs/compare-ur10/b1495
+    python docs/scripts/compare_ur10.py --poses all --runs 3 --seed 3 --out docs/compare-ur10/b1495-seeds3-5
     python docs/scripts/compare_ur10.py --poses 50 --runs 10 --bound-mm 2 --out docs/compare-ur10/b50-box2
     python docs/scripts/compare_ur10.py --poses 50 --split /tmp/ur10-split   # the files for the CLI
     python docs/scripts/compare_ur10.py --summarise docs/compare-ur10/b50       # the tables of README.md
