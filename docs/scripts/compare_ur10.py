@@ -90,7 +90,7 @@ def write_split(folder: Path, picked: np.ndarray) -> None:
     head, body = lines[0], lines[1:]
     chosen = set(picked.tolist())
     folder.mkdir(parents=True, exist_ok=True)
-    (folder / "B-50.csv").write_bytes(head + b"".join(body[i] for i in picked))
+    (folder / f"B-{len(picked)}.csv").write_bytes(head + b"".join(body[i] for i in picked))
     (folder / "B-rest.csv").write_bytes(head + b"".join(line for i, line in enumerate(body) if i not in chosen))
     shutil.copy(DATA / "LICENSE.md", folder / "LICENSE.md")
 
@@ -155,7 +155,7 @@ def main() -> None:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--bound-mm", type=float, help="the swarms' box on length errors, +-mm (default the seed's 0.25), as calsim compare --bound-mm")
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--split", type=Path, help="only write B-50.csv / B-rest.csv (the drawn rows) into this folder")
+    ap.add_argument("--split", type=Path, help="only write B-<poses>.csv / B-rest.csv (the drawn rows, as shipped) and the licence into this folder")
     ap.add_argument("--summarise", type=Path, nargs="+", help="only print the tables of folders --out wrote (one case, runs pooled)")
     args = ap.parse_args()
     if args.summarise is not None:
