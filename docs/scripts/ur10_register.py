@@ -5,7 +5,9 @@ into FOLDER): ``python docs/scripts/ur10_register.py FOLDER [SEEDS]``. For each 
 0-4) the 30 registration poses are ``sort(default_rng(seed).permutation(11911)[:30])`` over the
 data rows of A; ``calsim register`` is run on them with ``--validate`` on the other 11,881, and the
 independent fit of tests/ur10_reference.py (numpy DH, scipy least squares) is scored on the same
-split for the models it implements (registration only, full DH). Prints a markdown table, mm RMS.
+split for the models it implements: registration only, full DH, DH + compliance of joints 2-4
+(the URDF's masses), DH + harmonics, and DH + compliance + harmonics, the last also beside
+``--model auto``. Prints a markdown table, mm RMS.
 """
 
 from __future__ import annotations
@@ -31,7 +33,10 @@ DATA = ROOT / "data" / "real" / "ipa-ur10"
 SESSION_A = DATA / "Series_A" / "measurements_grid.csv"
 SESSION_B = DATA / "Series_B" / "measurements_joint_configurations.csv"
 OPTIONS = ["--point-columns", "measurement_x,measurement_y,measurement_z", "--units", "mm", "--angle-units", "rad"]
-MODELS = {"registration": "ur10-registration.json", "dh": "ur10-dh.json", "dh+compliance 2-4": "ur10-dh-compliance.json", "dh+gravity": "ur10-dh-gravity.json"}
+MODELS = {"registration": "ur10-registration.json", "dh": "ur10-dh.json", "dh+compliance 2-4": "ur10-dh-compliance.json", "dh+gravity": "ur10-dh-gravity.json",
+          "dh+harmonics": "ur10-dh-harmonics.json", "dh+compliance+harmonics": "ur10-dh-compliance-harmonics.json", "auto": "ur10-auto.json"}
+# The independent model each calsim calibration is compared with: auto against the richest one (issue 28, "Done when").
+REFERENCE = {"auto": "dh+compliance+harmonics"}
 
 
 def split(folder: Path, seed: int) -> tuple[Path, Path, np.ndarray]:
@@ -50,9 +55,14 @@ def main(folder: Path, seeds) -> None:
     robot = load_robot(DATA / "nominal" / "ur10_robot.urdf", tip_link="tool0")
     columns = Columns.parse(point_columns=OPTIONS[1], angle_units="rad")
     a, b = (read_dataset(p, robot=robot, columns=columns) for p in (SESSION_A, SESSION_B))
+    urdf = DATA / "nominal" / "ur10_robot.urdf"
+    torques_a, torques_b = reference.gravity_torques(a.q, urdf), reference.gravity_torques(b.q, urdf)
     geometry, _ = reference.full_dh(b.q, b.points_mm)
     independent = {"registration": {}, "dh": geometry}
-    print("| seed | model | calsim register, held out | independent | relative difference |")
+    for name, options in {"dh+compliance 2-4": {"harmonic": ()}, "dh+harmonics": {"compliant": ()}, "dh+compliance+harmonics": {}}.items():
+        if (folder / MODELS[name]).is_file() or REFERENCE.get("auto") == name and (folder / MODELS["auto"]).is_file():
+            independent[name] = reference.full_model(b.q, b.points_mm, torques_b, **options)[0]
+    print("| seed | model | calsim register, held out | independent (auto: dh+compliance+harmonics) | relative difference |")
     print("| --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as tmp:
         for seed in seeds:
@@ -66,9 +76,10 @@ def main(folder: Path, seeds) -> None:
                                 "--out", str(out), "--quiet"], check=True, capture_output=True)
                 got = json.loads(out.read_text())["validation"]["rms_mm"]
                 ref, diff = "–", "–"
-                if name in independent:
-                    x, _ = reference.register(a.q[pick], a.points_mm[pick], independent[name])
-                    expected = reference.rms(a.q[others], a.points_mm[others], independent[name], x)
+                model = independent.get(REFERENCE.get(name, name))
+                if model is not None:
+                    x, _ = reference.register(a.q[pick], a.points_mm[pick], dict(model, torques=torques_a[pick]))
+                    expected = reference.rms(a.q[others], a.points_mm[others], dict(model, torques=torques_a[others]), x)
                     ref, diff = f"{expected:.4f}", f"{abs(got - expected) / expected:.1e}"
                 print(f"| {seed} | {name} | {got:.4f} | {ref} | {diff} |", flush=True)
 
