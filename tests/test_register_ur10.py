@@ -122,3 +122,42 @@ def test_geometry_from_b_reregistered_on_30_poses_of_a_matches_an_independent_fi
         expected = reference.rms(a.q[rest], a.points_mm[rest], geo, x)
         assert doc["validation"]["n"] == a.n - 30
         assert doc["validation"]["rms_mm"] == pytest.approx(expected, rel=rel), name
+
+
+def test_reference_gravity_torques_match_a_hand_computation():
+    """At q = 0 the UR10 stretches horizontally: joint 2 carries every link beyond it on its lever, joint 3 the forearm and
+    the wrist, joint 1 (vertical axis) nothing; a turn of joint 1 changes none of them (URDF masses and centres of mass)."""
+    g = 9.81
+    wrist = 1.96 + 1.96 + 0.202  # wrist 1-3 links, their centres on the wrist-1 axis' line or below it
+    shoulder = g * (12.93 * 0.306 + 3.87 * (0.612 + 0.28615) + wrist * (0.612 + 0.5723))
+    elbow = g * (3.87 * 0.28615 + wrist * 0.5723)
+    q = np.zeros((2, 6))
+    q[1, 0] = 1.1
+    torques = reference.gravity_torques(q, URDF)
+    assert np.abs(torques[:, 0]).max() < 1e-9
+    assert np.abs(torques[:, 1]) == pytest.approx([shoulder] * 2, rel=1e-9)
+    assert np.abs(torques[:, 2]) == pytest.approx([elbow] * 2, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_compliance_and_harmonics_fit_of_b_reregistered_on_a_matches_an_independent_fit(tmp_path, cli, robot, sessions):
+    """``--model dh+compliance+harmonics --compliance-joints 2,3,4`` of all of B: the fit's RMS and compliances as the
+    independent model's (tests/ur10_reference.py: URDF masses, harmonics of joints 1-5, joint 6's being unobservable from
+    a point on its axis), and the seed-0 held-out figure on A after ``calsim register`` within 1 %."""
+    a, b = sessions
+    calibration = tmp_path / "b.json"
+    _run(cli, "calibrate", SESSION_B, *ROBOT, *OPTIONS, "--estimate", "base,tool", "--method", "lm", "--model", "dh+compliance+harmonics",
+         "--compliance-joints", "2,3,4", "--out", calibration, "--quiet")
+    fitted = json.loads(calibration.read_text())
+    torques_a, torques_b = reference.gravity_torques(a.q, URDF), reference.gravity_torques(b.q, URDF)
+    geometry, x_b, _ = reference.full_model(b.q, b.points_mm, torques_b)
+    assert fitted["rms_mm"] == pytest.approx(reference.rms(b.q, b.points_mm, geometry, x_b), rel=1e-3)
+    for j in (2, 3):  # the shoulder and the elbow carry the torque; wrist 1's compliance is poorly determined
+        assert fitted["parameters"][f"c{j}_urad_per_nm"] == pytest.approx(geometry["compliance"][j - 1] * 1e6, rel=0.02)
+    pick = draw(a.n, 0)
+    rest = np.setdiff1d(np.arange(a.n), pick)
+    fit_file, rest_file = split_rows(SESSION_A, tmp_path, pick)
+    doc = _register(cli, fit_file, rest_file, calibration, tmp_path / "reg.json")
+    x, _ = reference.register(a.q[pick], a.points_mm[pick], dict(geometry, torques=torques_a[pick]))
+    expected = reference.rms(a.q[rest], a.points_mm[rest], dict(geometry, torques=torques_a[rest]), x)
+    assert doc["validation"]["rms_mm"] == pytest.approx(expected, rel=0.01)
