@@ -72,8 +72,10 @@ def main(folder: Path, seeds) -> None:
                 if not (folder / file).is_file():
                     continue
                 out = Path(tmp) / "reg.json"
-                subprocess.run([calsim, "register", str(fit), "--calibration", str(folder / file), *OPTIONS, "--validate", str(rest),
-                                "--out", str(out), "--quiet"], check=True, capture_output=True)
+                run = subprocess.run([calsim, "register", str(fit), "--calibration", str(folder / file), *OPTIONS, "--validate", str(rest),
+                                      "--out", str(out), "--quiet"], capture_output=True, text=True)
+                if run.returncode:  # e.g. the calibrated robot file that result.json names is not beside it
+                    sys.exit(f"calsim register with {file} exited {run.returncode}: {run.stderr.strip()}")
                 got = json.loads(out.read_text())["validation"]["rms_mm"]
                 ref, diff = "–", "–"
                 model = independent.get(REFERENCE.get(name, name))
