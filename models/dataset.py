@@ -45,6 +45,7 @@ if TYPE_CHECKING:
 TEMPERATURE_COLUMN = "temperature_c"  # calsim's name of the per-row temperature column, deg C
 MAX_ROWS = MAX_POSES  # data rows read from one CSV; memory and time stay bounded (files/limits.py)
 MAX_SIGMA_MM = 1000.0  # a sigma above 1 m describes no measurement: --noise-mm's bound (optim/misfit.py MAX_STATED_MM)
+MIN_SIGMA_MM = 1e-6  # nor one below a nanometre (optim/misfit.py MIN_STATED_MM)
 
 
 @dataclass(frozen=True, eq=False)
@@ -452,7 +453,11 @@ def _check_tracker(tracker, where) -> None:
 
 
 def check_sigmas(sigma: np.ndarray, path, column: str) -> None:
-    """A --sigma-column's values (N,) mm, positive already: at most MAX_SIGMA_MM, like a stated --noise-mm."""
+    """A --sigma-column's values (N,) mm, positive already: from MIN_SIGMA_MM to MAX_SIGMA_MM, like a stated --noise-mm."""
+    if np.min(sigma) < MIN_SIGMA_MM:
+        row = int(np.argmin(sigma)) + 1
+        raise InputError(f"{path}: column {column} (--sigma-column) holds a sigma of {float(np.min(sigma)):g} mm (data row {row}); "
+                         f"at least {MIN_SIGMA_MM:g} mm (no instrument measures below a nanometre)")
     if np.max(sigma) > MAX_SIGMA_MM:
         row = int(np.argmax(sigma)) + 1
         raise InputError(

@@ -51,6 +51,7 @@ from .uncertainty import Uncertainty, measurement_sigma, parameter_uncertainty
 
 P_THRESHOLD = 0.01  # warn below this p-value
 MAX_STATED_MM = 1000.0  # a noise sigma above 1 m describes no measurement
+MIN_STATED_MM = 1e-6  # nor one below a nanometre (the residual's squares would overflow long before)
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,6 +108,8 @@ def check_stated_sigma(value, option: str = "--noise-mm") -> float:
         raise InputError(f"{option} states the measurement noise sigma per axis and must be a finite number above 0 mm, got {value!r}")
     if value > MAX_STATED_MM:
         raise InputError(f"{option} must be at most {MAX_STATED_MM:g} mm, got {value!r} (a noise sigma above 1 m describes no measurement)")
+    if value < MIN_STATED_MM:
+        raise InputError(f"{option} must be at least {MIN_STATED_MM:g} mm, got {value!r} (no instrument measures below a nanometre)")
     return float(value)
 
 
@@ -252,6 +255,9 @@ def misfit_test(
         return Misfit(False, None if noise is None else noise.source, dof, notes=tuple(notes))
     rw, fitted = weighted_fit_residual(problem, x, basis, noise)
     chi2 = float(fitted @ fitted)
+    if not (math.isfinite(chi2) and math.isfinite(float(rw @ rw))):  # sigmas far below the residual: no number to test
+        notes.append("the whitened residual overflows at the stated noise: the sigmas are far below the residual; the test is not made")
+        return Misfit(False, noise.source, dof, notes=tuple(notes))
     ratio = math.sqrt(chi2 / dof)
     p = float(chdtrc(dof, chi2))
     at_estimate = math.sqrt(float(rw @ rw) / dof)

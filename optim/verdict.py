@@ -74,7 +74,7 @@ def judge(
     ``regularised``: a ridge fit, away from the plain least-squares minimum on purpose.
     """
     m = misfit or {}
-    tested = bool(m.get("tested")) and m.get("p_value") is not None
+    tested = bool(m.get("tested")) and m.get("p_value") is not None and m.get("sigma_ratio") is not None
     ratio, p = (m.get("sigma_ratio"), m.get("p_value")) if tested else (None, None)
     flagged = tested and p < m.get("threshold", 0.01)
     at_answer = m.get("sigma_ratio_at_estimate") if tested else None

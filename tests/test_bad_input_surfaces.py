@@ -45,6 +45,10 @@ CASES = [
     # 4. silent acceptances
     (["calibrate", "sig.csv", "--sigma-column", "s_mm", "--out", "r.json", *LM], "holds a sigma of 1e+09 mm (data row 20); at most 1000 mm"),
     (["calibrate", "sig-m.csv", "--sigma-column", "s", "--units", "m", "--point-columns", "x,y,z", "--out", "r.json", *LM], "holds a sigma of 2000 mm"),
+    (["calibrate", "sig-tiny.csv", "--sigma-column", "s_mm", "--out", "r.json", *LM], "holds a sigma of 1e-300 mm (data row 1); at least 1e-06 mm"),
+    (["calibrate", "m.csv", "--noise-mm", "1e-300", "--out", "r.json", *LM], "--noise-mm must be at least 1e-06 mm"),
+    (["calibrate", "m.csv", "--noise-mm", "5e-324", "--out", "r.json", *LM], "--noise-mm must be at least 1e-06 mm"),
+    (["models", "--select", "m.csv", "--noise-mm", "1e-9"], "--noise-mm must be at least 1e-06 mm"),
     (["calibrate", "noise-str.csv", "--out", "r.json", *LM], "noise must be an object with model = 'isotropic' or 'tracker', got 'loud'"),
     (["calibrate", "noise-model.csv", "--out", "r.json", *LM], "noise must be an object with model"),
     (["calibrate", "noise-neg.csv", "--out", "r.json", *LM], "noise sigma_mm must be a number from 0 to 1000"),
@@ -72,6 +76,7 @@ def files(work):
     sig = np.full(len(q), 0.01)
     sig[-1] = 1e9
     (work / "sig.csv").write_text(table("s_mm", sig))
+    (work / "sig-tiny.csv").write_text(table("s_mm", np.full(len(q), 1e-300)))
     (work / "sig-m.csv").write_text(table("s", np.full(len(q), 2.0), p / 1000).replace(head, head.replace("_mm", "")))
     side = json.loads((work / "m.json").read_text())
     edits = {
@@ -172,6 +177,21 @@ def test_the_partial_file_of_a_private_target_is_never_readable_by_others(work, 
 
 
 @pytest.mark.slow
+def test_a_sidecar_sigma_far_below_the_residual_is_not_tested_and_prints_no_infinity(cli, work):
+    """A sidecar noise of 1e-300 mm (within its range, so read): the whitened residual overflows; the misfit test is
+    not made (said so), the verdict says untested, no "infx", no RuntimeWarning, no traceback (issue 30 item 5)."""
+    side = json.loads((work / "m.json").read_text())
+    (work / "tiny.csv").write_bytes((work / "m.csv").read_bytes())
+    (work / "tiny.json").write_text(json.dumps({**side, "noise": {"model": "isotropic", "sigma_mm": 1e-300}}))
+    res = cli("calibrate", "tiny.csv", "--out", "r.json", "--method", "lm")
+    assert res.code == 0, res.err
+    text = res.out + res.err
+    assert "infx" not in text and "inf" not in text.split() and "RuntimeWarning" not in text and "Traceback" not in text
+    doc = json.loads((work / "r.json").read_text())
+    assert doc["misfit"]["tested"] is False and any("overflows" in n for n in doc["misfit"]["notes"])
+    assert doc["verdict"]["kind"] == "untested"
+
+
 def test_a_target_the_arm_cannot_reach_is_stated_instead_of_a_ratio(cli, work):
     """A point inside the reach bound that the inverse kinematics cannot reach: named, no AP ratio."""
     (work / "t.csv").write_text("x_mm,y_mm,z_mm\n1000,0,800\n0,0,0\n")
@@ -182,3 +202,17 @@ def test_a_target_the_arm_cannot_reach_is_stated_instead_of_a_ratio(cli, work):
     assert "not stated: 1 point(s) unreachable" in res.out and "/ predicted =" not in res.out
     doc = json.loads((work / "a.json").read_text())
     assert doc["sets"]["nominal"]["status"][1] != "ok" and len(doc["unreached"]) == 1
+
+
+def test_quartiles_of_a_cell_skip_values_that_are_not_finite():
+    """A run whose figure is not finite is left out of its cell's quartiles instead of making them nan (issue 30 item 5)."""
+    import warnings
+
+    from calsim.optim.studies.summary import _quartiles
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no RuntimeWarning either
+        q = _quartiles([1.0, float("nan"), 3.0, None, float("inf"), 2.0])
+        empty = _quartiles([float("nan")])
+    assert (q.q25, q.median, q.q75) == (1.5, 2.0, 2.5)
+    assert empty.median is None

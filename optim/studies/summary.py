@@ -43,6 +43,7 @@ def noise_floor_mm(runs: list[Run], sigma_mm: float) -> float | None:
 
 def _quartiles(values) -> Quartiles:
     v = np.asarray([x for x in values if x is not None], float)
+    v = v[np.isfinite(v)]  # a run without a finite figure has none to rank (printed "nan [nan, nan]" before)
     if v.size == 0:
         return Quartiles()
     q25, med, q75 = np.percentile(v, [25, 50, 75])
