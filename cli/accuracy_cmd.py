@@ -67,7 +67,9 @@ def accuracy(
     doc["world"] = {"errors": errors, "seed": seed, "effects": effects.describe()}
     if points is None:
         doc["cube"] = {"centre_mm": list(CUBE_CENTRE_MM), "side_mm": CUBE_SIDE_MM}
-    text = table(doc)
+    where = "your --targets points" if points is not None else "the ISO cube's five points"
+    text = (f"ISO 9283 pose accuracy (AP) and repeatability (RP), mm, at {where}, {cycles} cycles each, "
+            f"world {errors} (seed {seed}); rows: the commands sent\n" + table(doc))
     if rrd is not None:
         from .accuracy_recording import write_accuracy_recording
 
@@ -81,7 +83,7 @@ def accuracy(
         typer.echo(f"calsim: warning: {line}; its AP is the miss distance, not the arm's accuracy", err=True)
     ratio = (f"compensated AP mean / predicted = {doc['compensated_AP_over_predicted']:.2f}" if not missed
              else f"compensated AP mean / predicted not stated: {len(missed)} point(s) unreachable")
-    typer.echo(f"calibration: held-out mean {doc['held_out_mean_mm']:.4f} mm, predicted {doc['predicted_held_out_mm']:.4f} mm; {ratio}; wrote {out}")
+    typer.echo(f"calibration: held-out mean {doc['held_out_mean_mm']:.4f} mm, predicted {doc['predicted_held_out_mm']:.4f} mm; {ratio}; wrote {out}" + (f" and {rrd}" if rrd is not None else ""))
 
 
 MAX_CYCLES = 10_000  # ISO 9283 asks for 30; each cycle simulates every point of every command set

@@ -208,6 +208,8 @@ def test_accuracy_command_reports_iso_figures(cli, tmp_path):
     sets = doc["sets"]
     assert sets["compensated"]["AP_mean_mm"] < 0.3 * sets["nominal"]["AP_mean_mm"]  # rigid realistic world: 0.15 -> 0.03 mm (3 cycles)
     assert len(sets["nominal"]["per_point"]) == 5 and "| compensated |" in res.out
+    assert res.out.startswith("ISO 9283 pose accuracy (AP) and repeatability (RP), mm,")  # the table says what and in which unit
+    assert res.out.strip().splitlines()[-1].endswith(f"wrote {out}")
 
 
 @pytest.mark.slow
@@ -219,4 +221,4 @@ def test_compensated_accuracy_reaches_the_calibrations_predicted_error(cli, tmp_
     doc = json.loads(out.read_text())
     assert doc["sets"]["nominal"]["AP_mean_mm"] > 0.4  # about 0.5 mm and more before calibration
     assert doc["compensated_AP_over_predicted"] <= 1.2
-    assert rrd.stat().st_size > 0
+    assert rrd.stat().st_size > 0 and res.out.strip().endswith(f"wrote {out} and {rrd}")
