@@ -48,6 +48,7 @@ from calsim.models.threads import single_blas_thread
 
 from .identifiability import COMPRESS_ROWS
 from .idmodels import COMPLIANCE, GRAVITY, HARMONICS, MODELS, get_model
+from .coverage import is_data_driven, left_out_reason
 from .misfit import NoiseStatement, misfit_test
 from .problem import Problem
 from .ridge import RANK_RTOL, RidgeLeastSquares, basis_scale, ridge_basis  # noqa: F401  (part of this module's interface)
@@ -264,6 +265,7 @@ class Selection:
     ridge_mode: str  # "auto" (chosen per model), "fixed"
     wall_s: float = 0.0
     lowest: str | None = None  # the model of the lowest CV score (the winner, or a richer one within one standard error of it)
+    left_out: str | None = None  # why the data-driven joint terms were not candidates (optim/coverage.py), None: they were
 
     def to_dict(self) -> dict:
         return {
@@ -276,6 +278,7 @@ class Selection:
             "winner_ridge": self.ridge,
             "table": [r.to_dict() for r in self.rows],
             "wall_s": self.wall_s,
+            **({"left_out": self.left_out} if self.left_out else {}),
         }
 
     def lines(self) -> list[str]:
@@ -294,6 +297,8 @@ class Selection:
             out.append(f"  {r.model:28s} {r.n_params:6d} {r.identifiable:6d} {ridge:>8s} {edof:>6s} {cv:>10s} {se:>8s} {r.fit_rms_mm:10.5g} {misfit:>14s}{mark}")
         if self.lowest is not None and self.lowest != self.winner:
             out.append(f"  {self.winner} is the simplest model within one standard error of the lowest CV score ({self.lowest})")
+        if self.left_out:
+            out.append(f"  {self.left_out}")
         return out
 
 
@@ -327,6 +332,9 @@ def select(
 def _select(robot, dataset, *, models, folds, ridge, seed, noise, model_options, estimate, fix, free) -> Selection:
     start = time.perf_counter()
     names = candidate_names(robot) if models is None else list(models)
+    left_out = left_out_reason(robot, dataset) if models is None else None  # optim/coverage.py: no extrapolated joint terms
+    if left_out:
+        names = [n for n in names if not is_data_driven(n)]
     if dataset.targets_mm is not None and models is None:
         names = ["dh"]  # several targets per pose: the dh model only (optim/problem.py)
     ridge = parse_ridge(ridge) if isinstance(ridge, str) or ridge is None else parse_ridge(float(ridge))
@@ -385,7 +393,7 @@ def _select(robot, dataset, *, models, folds, ridge, seed, noise, model_options,
             f"{smallest.identifiable} parameters of {smallest.model}); the data have {n_poses} (or use --ridge auto)"
         )
     lowest, winner = one_standard_error_choice(scored)
-    return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start, lowest.model)
+    return Selection(tuple(rows), winner.model, winner.ridge, folds, "auto" if ridge == "auto" else "fixed", time.perf_counter() - start, lowest.model, left_out)
 
 
 def one_standard_error_choice(scored: list[Row]) -> tuple[Row, Row]:
