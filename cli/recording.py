@@ -79,15 +79,6 @@ def _series_view(name: str, paths: list[str], legend: bool = True) -> rrb.TimeSe
 ERROR_KEY = "x red, y green, z blue, |e| black"  # the error plots' colours (AXIS_COLORS), in their titles instead of a legend
 
 
-def _named_bars_view(group: str, name: str, n_rows: int) -> rrb.Spatial2DView:
-    x_range, y_range = recording_charts.bounds(n_rows)
-    return rrb.Spatial2DView(origin=f"params/named_bars/{group}", name=name, visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=y_range))
-
-
-def _in(names, chosen) -> np.ndarray:
-    return np.array([n in chosen for n in names], bool)
-
-
 def compare_blueprint(methods: list[str], runs: int) -> rrb.Blueprint:
     """Compare: every run's convergence, coloured by method (see ``method_color``), best on a log scale."""
     paths = [f"convergence/{m}/run{r + 1}" for m in methods for r in range(runs)]
@@ -165,9 +156,7 @@ def blueprint(kind: str = "run", method: str | None = None, names: tuple[str, ..
                     _series_view(f"validation errors after, mm: {ERROR_KEY}", ["errors/validation/after/**"], legend=False),
                 ),
                 rrb.Tabs(
-                    _named_bars_view("lengths_mm", "final error of the length parameters (identified - true), mm", int(np.sum(mask & ~_in(names, dependent)))),
-                    _named_bars_view("angles_mrad", "final error of the angle parameters (identified - true), mrad", int(np.sum(~mask & ~_in(names, dependent)))),
-                    _named_bars_view("not_identifiable", "not identifiable from these data (mm / mrad): any value fits", int(np.sum(_in(names, dependent)))),
+                    *(recording_charts.named_bars_view(group, int(pick.sum())) for group, pick in recording_charts.group_masks(names, mask, dependent).items()),
                     _series_view("length parameter estimates, mm (iteration timeline)", lengths),
                     _series_view("angle parameter estimates, rad (iteration timeline)", angles),
                 ),
@@ -383,10 +372,7 @@ def log_named_bars(rec, names, values, length_mask, dependent) -> None:
         group = "not_identifiable" if name in dependent else ("lengths_mm" if is_length else "angles_mrad")
         leaf = f"{name}_{unit}" if group == "not_identifiable" else name
         rec.log(f"params/final_error_by_unit/{group}/{leaf}", rr.BarChart([value], abscissa=[k], color=PALETTE[k % len(PALETTE)]), static=True)
-    chosen, mask, values = _in(names, dependent), np.asarray(length_mask, bool), np.asarray(values, float)
-    colors = np.array([PALETTE[k % len(PALETTE)] for k in range(len(names))])
-    for group, unit, pick in (("lengths_mm", "mm", mask & ~chosen), ("angles_mrad", "mrad", ~mask & ~chosen), ("not_identifiable", "mm / mrad", chosen)):
-        recording_charts.log_named_chart(rec, f"params/named_bars/{group}", [n for n, m in zip(names, pick) if m], values[pick], unit, colors[pick])
+    recording_charts.log_named_charts(rec, names, values, length_mask, dependent, [PALETTE[k % len(PALETTE)] for k in range(len(names))])
 
 
 def log_summary(rec, markdown: str) -> None:

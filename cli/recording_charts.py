@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 HALF_WIDTH = 100.0  # chart units from zero to the largest bar
 PITCH = 10.0  # chart units between rows
@@ -66,3 +67,34 @@ def log_named_chart(rec, entity: str, names, values, unit: str, colors) -> None:
     rec.log(f"{entity}/grid", rr.LineStrips2D([[[x, top], [x, bottom]] for x in (-HALF_WIDTH, HALF_WIDTH)], colors=[GRID_COLOR], radii=[0.25]), static=True)
     rec.log(f"{entity}/scale", rr.Points2D([[-HALF_WIDTH, top - 5.0], [0.0, top - 5.0], [HALF_WIDTH, top - 5.0]], radii=[0.0], colors=[TEXT_COLOR],
                                            labels=[f"{-limit:+.3g} {unit}", f"0 {unit}", f"{limit:+.3g} {unit}"], show_labels=True), static=True)
+
+
+# the three charts: entity group, view title, unit
+GROUPS = (
+    ("lengths_mm", "final error of the length parameters (identified - true), mm", "mm"),
+    ("angles_mrad", "final error of the angle parameters (identified - true), mrad", "mrad"),
+    ("not_identifiable", "not identifiable from these data (mm / mrad): any value fits", "mm / mrad"),
+)
+
+
+def group_masks(names, length_mask, dependent) -> dict[str, np.ndarray]:
+    """group -> (P,) bool: which parameters each chart holds (the ones the data cannot identify on their own chart)."""
+    chosen = np.array([n in dependent for n in names], bool)
+    mask = np.ones(len(names), bool) if length_mask is None else np.asarray(length_mask, bool)
+    return {"lengths_mm": mask & ~chosen, "angles_mrad": ~mask & ~chosen, "not_identifiable": chosen}
+
+
+def named_bars_view(group: str, n_rows: int) -> rrb.Spatial2DView:
+    """The 2-D view of one group's chart, bounded to its ``n_rows`` rows."""
+    x_range, y_range = bounds(n_rows)
+    title = dict((g, t) for g, t, _ in GROUPS)[group]
+    return rrb.Spatial2DView(origin=f"params/named_bars/{group}", name=title, visual_bounds=rrb.VisualBounds2D(x_range=x_range, y_range=y_range))
+
+
+def log_named_charts(rec, names, values, length_mask, dependent, colors) -> None:
+    """params/named_bars/<group>: the three charts of ``values`` (P,) (mm for lengths, mrad for angles), ``colors`` (P, 3)."""
+    values, colors = np.asarray(values, float), np.asarray(colors)
+    picks = group_masks(names, length_mask, dependent)
+    for group, _, unit in GROUPS:
+        pick = picks[group]
+        log_named_chart(rec, f"params/named_bars/{group}", [n for n, m in zip(names, pick) if m], values[pick], unit, colors[pick])

@@ -20,8 +20,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from .idmodels import GRAVITY, HARMONICS
+
 COVERAGE = 0.8  # fraction of a revolute joint's range the identification poses must span
-DATA_DRIVEN = ("gravity", "harmonics")  # modifiers that are free functions of the joint angles (optim/idmodels)
+DATA_DRIVEN = (GRAVITY, HARMONICS)  # modifiers that are free functions of the joint angles (optim/idmodels)
 
 
 def joint_coverage(robot, dataset) -> np.ndarray:

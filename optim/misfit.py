@@ -205,31 +205,30 @@ class Misfit:
         }
 
 
-def weighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement) -> tuple[np.ndarray, np.ndarray]:
-    """(whitened residual at x (3n,), whitened residual after one Gauss-Newton step on the basis (3n,))."""
-    n = problem.n_residuals // 3  # points; full-pose rows: positions then orientations, whitened already (a unit statement)
-    rw = noise.whiten(problem.residuals(x).reshape(n, 3)).reshape(-1)
-    if not basis.any():
-        return rw, rw
-    jw = noise.whiten(problem.jacobian(x)[:, basis].reshape(n, 3, -1)).reshape(3 * n, -1)
-    scale = np.linalg.norm(jw, axis=0)
-    js = jw / np.where(scale > 0, scale, 1.0)
-    step, *_ = np.linalg.lstsq(js, rw, rcond=None)
-    return rw, rw - js @ step
+def _after_step(jac: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """r minus its least-squares fit by the column-scaled jac (one Gauss-Newton step)."""
+    scale = np.linalg.norm(jac, axis=0)
+    js = jac / np.where(scale > 0, scale, 1.0)
+    step, *_ = np.linalg.lstsq(js, r, rcond=None)
+    return r - js @ step
 
 
-def unweighted_fit_residual(problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement) -> np.ndarray:
-    """(3n,) the whitened residual after one Gauss-Newton step on the *unweighted* sum of squares (what lm and the
-    other least-squares identifiers minimise): where such an identifier ends when it ends at its minimum."""
-    n = problem.n_residuals // 3
+def fit_residuals(problem: Problem, x: np.ndarray, basis: np.ndarray, noise: NoiseStatement) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whitened residuals (3n,) at x, after one Gauss-Newton step on the weighted sum of squares, and after one on the
+    *unweighted* sum (what lm and the other least-squares identifiers minimise: where such an identifier ends when it
+    ends at its minimum), whitened alike. One residual and one Jacobian evaluation for the three. Full-pose rows are
+    fitted whitened already (a unit statement): their unweighted step is the weighted one."""
+    n = problem.n_residuals // 3  # points; full-pose rows: positions then orientations
     r = problem.residuals(x)
-    if basis.any():
-        jac = problem.jacobian(x)[:, basis]
-        scale = np.linalg.norm(jac, axis=0)
-        js = jac / np.where(scale > 0, scale, 1.0)
-        step, *_ = np.linalg.lstsq(js, r, rcond=None)
-        r = r - js @ step
-    return noise.whiten(r.reshape(n, 3)).reshape(-1)
+    rw = noise.whiten(r.reshape(n, 3)).reshape(-1)
+    if not basis.any():
+        return rw, rw, rw
+    jac = problem.jacobian(x)[:, basis]
+    jw = noise.whiten(jac.reshape(n, 3, -1)).reshape(3 * n, -1)
+    weighted = _after_step(jw, rw)
+    if problem.full_pose is not None:
+        return rw, weighted, weighted
+    return rw, weighted, noise.whiten(_after_step(jac, r).reshape(n, 3)).reshape(-1)
 
 
 def misfit_test(
@@ -253,7 +252,7 @@ def misfit_test(
         if dof <= 0:
             notes.append(f"no residual degrees of freedom (3N = {3 * problem.n_poses}, rank {int(basis.sum())})")
         return Misfit(False, None if noise is None else noise.source, dof, notes=tuple(notes))
-    rw, fitted = weighted_fit_residual(problem, x, basis, noise)
+    rw, fitted, unweighted = fit_residuals(problem, x, basis, noise)
     chi2 = float(fitted @ fitted)
     if not (math.isfinite(chi2) and math.isfinite(float(rw @ rw))):  # sigmas far below the residual: no number to test
         notes.append("the whitened residual overflows at the stated noise: the sigmas are far below the residual; the test is not made")
@@ -263,8 +262,7 @@ def misfit_test(
     at_estimate = math.sqrt(float(rw @ rw) / dof)
     # an unweighted least-squares fit ends above the weighted minimum when the noise is not the same for every row
     # (the tracker model): "not at the minimum" compares it with its own minimum, whitened the same way
-    at_own = at_estimate if problem.full_pose is not None else math.sqrt(float(np.sum(unweighted_fit_residual(problem, x, basis, noise) ** 2)) / dof)
-    own_minimum = max(ratio, at_own)
+    own_minimum = max(ratio, math.sqrt(float(unweighted @ unweighted) / dof))
     if at_estimate > 1.1 * own_minimum and at_estimate > 1.0:
         notes.append(f"the estimate is not at the least-squares minimum: its own residual is {at_estimate:.3g}x the stated noise")
     if (meta or {}).get("outliers"):

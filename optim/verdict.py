@@ -86,7 +86,7 @@ def judge(
             short_reasons.append(f"eq. (1) {answer_fun:.4g} mm at its answer, {optimum_fun:.4g} mm at the least-squares optimum")
     # compared with where an unweighted least-squares fit of these rows ends (the tracker model weighs rows unequally, so
     # that is above the weighted minimum without the identifier stopping short), whitened alike (optim/misfit.py)
-    own = max(ratio, m.get("sigma_ratio_at_unweighted_minimum") or ratio) if tested else None
+    own = (m.get("sigma_ratio_at_unweighted_minimum") or ratio) if tested else None  # >= ratio; files before it: ratio
     if tested and not regularised and at_answer is not None and at_answer > SHORT_RATIO * own and at_answer > 1.0 and not short_reasons:
         short_reasons.append(f"its residual {at_answer:.3g}x the stated noise, {own:.3g}x at the least-squares minimum")
     if on_bounds:

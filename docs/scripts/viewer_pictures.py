@@ -29,7 +29,7 @@ sys.path.insert(0, str(REPO / "tests"))
 
 from chromium import Chromium, find_chromium  # noqa: E402
 
-from calsim.cli import recording  # noqa: E402
+from calsim.cli import recording, recording_charts  # noqa: E402
 from calsim.cli.calibrate_cmd import execute_run  # noqa: E402
 
 
@@ -43,10 +43,6 @@ def single(view) -> rrb.Blueprint:
     return rrb.Blueprint(view, rrb.TimePanel(timeline="pose", state="collapsed"), *recording.PANELS)
 
 
-def _count(names, mask, dependent, lengths: bool | None) -> int:
-    return sum(1 for n, m in zip(names, mask) if (n in dependent if lengths is None else (n not in dependent and bool(m) == lengths)))
-
-
 # picture name -> the layout it shows, from what ``recording.blueprint`` is given (None: the default layout)
 VIEWS = {
     "view-web": None,
@@ -56,12 +52,10 @@ VIEWS = {
         recording._series_view(f"errors after calibration, mm: {recording.ERROR_KEY}", ["errors/after/**"], legend=False)),
     "view-convergence": lambda method, names, mask, dependent: single(rrb.BarChartView(
         origin=f"convergence/{method}/best_log10_bars", plot_legend=rrb.PlotLegend(visible=False), name="convergence: log10 of the best eq.(1) fitness (mm) per iteration")),
-    "view-params-lengths": lambda method, names, mask, dependent: single(recording._named_bars_view(
-        "lengths_mm", "final error of the length parameters (identified - true), mm", _count(names, mask, dependent, True))),
-    "view-params-angles": lambda method, names, mask, dependent: single(recording._named_bars_view(
-        "angles_mrad", "final error of the angle parameters (identified - true), mrad", _count(names, mask, dependent, False))),
-    "view-params-not-identifiable": lambda method, names, mask, dependent: single(recording._named_bars_view(
-        "not_identifiable", "not identifiable from these data (mm / mrad): any value fits", _count(names, mask, dependent, None))),
+    **{picture: (lambda method, names, mask, dependent, group=group: single(recording_charts.named_bars_view(
+        group, int(recording_charts.group_masks(names, mask, dependent)[group].sum()))))
+       for picture, group in (("view-params-lengths", "lengths_mm"), ("view-params-angles", "angles_mrad"),
+                              ("view-params-not-identifiable", "not_identifiable"))},
 }
 
 

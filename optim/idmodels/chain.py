@@ -29,14 +29,8 @@ from .compliance import C_BOUND, C_UNIT, CompliantModel
 from .gravity import G_BOUND, G_UNIT, GravityModel
 
 
-@dataclass(frozen=True, eq=False)
-class CompliantTerm:
-    """``+compliance`` as a joint term (assumed masses, one c per chosen joint, urad per N m)."""
-
-    model: CompliantModel  # the single modifier's model: torques, joints, masses
-    key = "compliance"
-    exports = frozenset({"toml", "mjcf"})  # MJCF: joint stiffness
-    refusal = "URDF cannot express the joint compliance of model {model!r}; use --export-mjcf (joint stiffness) or the calibrated.toml"
+class _SingleModifierTerm:
+    """A joint term read off a single modifier's model (its parameters after the geometric ones)."""
 
     @property
     def names(self):
@@ -45,6 +39,19 @@ class CompliantTerm:
     @property
     def units(self):
         return self.model.units[self.model.n_geometric :]
+
+    def describe(self) -> dict:
+        return self.model.describe()[self.key]
+
+
+@dataclass(frozen=True, eq=False)
+class CompliantTerm(_SingleModifierTerm):
+    """``+compliance`` as a joint term (assumed masses, one c per chosen joint, urad per N m)."""
+
+    model: CompliantModel  # the single modifier's model: torques, joints, masses
+    key = "compliance"
+    exports = frozenset({"toml", "mjcf"})  # MJCF: joint stiffness
+    refusal = "URDF cannot express the joint compliance of model {model!r}; use --export-mjcf (joint stiffness) or the calibrated.toml"
 
     def bounds(self, angle_rad=None):
         m = len(self.model.joints)
@@ -57,9 +64,6 @@ class CompliantTerm:
             out[:, j, k] = -C_UNIT * torque[:, j]
         return out
 
-    def describe(self) -> dict:
-        return self.model.describe()["compliance"]
-
     def arm_fields(self, x_term) -> dict:
         c = np.zeros(self.model.robot.n_joints)
         c[list(self.model.joints)] = x_term
@@ -67,7 +71,7 @@ class CompliantTerm:
 
 
 @dataclass(frozen=True, eq=False)
-class GravityTerm:
+class GravityTerm(_SingleModifierTerm):
     """``+gravity`` as a joint term (lumped compliance x mass-moment products)."""
 
     model: GravityModel  # the single modifier's model: layout, regressor cache
@@ -75,23 +79,12 @@ class GravityTerm:
     exports = frozenset({"toml"})
     refusal = "URDF and MJCF cannot express the lumped gravity sag of model {model!r} (no stiffness and masses behind it); it is in the calibrated.toml"
 
-    @property
-    def names(self):
-        return self.model.names[self.model.n_geometric :]
-
-    @property
-    def units(self):
-        return self.model.units[self.model.n_geometric :]
-
     def bounds(self, angle_rad=None):
         m = len(self.model.layout)
         return np.full(m, -G_BOUND), np.full(m, G_BOUND)
 
     def basis(self, q) -> np.ndarray:
         return -G_UNIT * self.model.regressor(joint_angles(q))
-
-    def describe(self) -> dict:
-        return self.model.describe()["gravity"]
 
     def arm_fields(self, x_term) -> dict:
         return {"gravity_terms_urad": np.asarray(x_term, float)}
